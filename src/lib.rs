@@ -28,6 +28,7 @@ pub mod params;
 pub mod raster;
 pub mod sim;
 pub mod tracking;
+pub mod viz;
 
 pub use error::{Error, Result};
 pub use map::{Constellation, MapTree, Stem, StemMap};

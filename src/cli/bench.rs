@@ -30,6 +30,8 @@ pub enum BenchWhat {
     Matching(super::bench_matching::BenchArgs),
     /// World generation, orthophoto + CHM rendering, ray casting.
     Synth(super::bench_synth::BenchSynthArgs),
+    /// The simulator with and without a Rerun recording (`--rrd`): time overhead.
+    Rerun(super::bench_rerun::BenchRerunArgs),
 }
 
 /// Arguments of `canopus bench crowns`.
@@ -63,6 +65,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
         BenchWhat::Stems(a) => super::bench_stems::run(a),
         BenchWhat::Matching(a) => super::bench_matching::run(a),
         BenchWhat::Synth(a) => super::bench_synth::run(a),
+        BenchWhat::Rerun(a) => super::bench_rerun::run(a),
     }
 }
 

@@ -36,7 +36,7 @@ pub struct BenchSynthArgs {
 const USER_HZ: f64 = 100.0;
 
 /// CPU seconds (user + system) used by this process so far, if `/proc` is readable.
-fn cpu_seconds() -> Option<f64> {
+pub fn cpu_seconds() -> Option<f64> {
     let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
     let rest = stat.rsplit_once(')')?.1;
     let f: Vec<&str> = rest.split_whitespace().collect();

@@ -8,6 +8,8 @@ use canopus::io::maps::write_constellation;
 use canopus::overhead::{tiles, CrownParams, Source, Verdict};
 use canopus::{params, Result};
 
+use super::rerun_args::{finish, RerunArgs};
+
 /// Arguments of `canopus crowns`.
 #[derive(Debug, Args)]
 pub struct CrownsArgs {
@@ -31,6 +33,9 @@ pub struct CrownsArgs {
     /// Tile size in pixels for big images (tiles overlap by the largest crown diameter).
     #[arg(long, default_value_t = tiles::DEFAULT_TILE_PX)]
     pub tile_px: usize,
+    /// Rerun sink: every stage of the whole image (in one tile, as `--stages`) and the map.
+    #[command(flatten)]
+    pub viz: RerunArgs,
 }
 
 /// `--source` values.
@@ -53,6 +58,12 @@ pub fn run(a: CrownsArgs) -> Result<()> {
     }
     if let Some(dir) = &a.stages {
         write_stage_pictures(&a.image, &p, dir)?;
+    }
+    if let Some(mut rec) = a.viz.open()? {
+        let r = canopus::io::geotiff::read_raster(&a.image)?;
+        rec.log_params("crowns", &p)?;
+        rec.log_crowns(&r, &canopus::overhead::run(&r, &p)?)?;
+        finish(Some(rec), &a.viz)?;
     }
     let out = tiles::run_tiled(&a.image, &p, a.tile_px, true)?;
     write_constellation(&a.output, &out.constellation)?;

@@ -15,7 +15,8 @@ use canopus::eval::metrics::table9;
 use canopus::sim::output::{synthesize, SynthParams};
 use canopus::{Error, Result};
 
-use super::simulate::{load, simulate, write_outputs, DetectorKind, LocalizerKind, Mode, SimSetup, SimulateParams};
+use super::rerun_args::{finish, RerunArgs};
+use super::simulate::{load, simulate_observed, write_outputs, DetectorKind, LocalizerKind, Mode, SimSetup, SimulateParams};
 
 /// Arguments of `canopus demo`.
 #[derive(Debug, Args)]
@@ -26,11 +27,15 @@ pub struct DemoArgs {
     /// World seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Rerun sink: the consensus run (map, scans, stems, fixes, errors) is logged.
+    #[command(flatten)]
+    pub viz: RerunArgs,
 }
 
 /// Runs the demo and prints its tables.
 pub fn run(a: DemoArgs) -> Result<()> {
     let keep = a.out.is_some();
+    let mut rec = a.viz.open()?;
     let dir =
         a.out.clone().unwrap_or_else(|| std::env::temp_dir().join(format!("canopus-demo-{}", std::process::id())));
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
@@ -52,11 +57,13 @@ pub fn run(a: DemoArgs) -> Result<()> {
     println!("crowns: {} trees in the constellation map from ortho.tif", map.trees.len());
     for kind in [LocalizerKind::Thesis, LocalizerKind::Consensus] {
         let s = setup(&world_dir, kind);
-        let (results, summary) = simulate(&s, &load(&s)?, &p)?;
+        let r = if kind == LocalizerKind::Consensus { rec.as_mut() } else { None };
+        let (results, summary) = simulate_observed(&s, &load(&s)?, &p, r)?;
         write_outputs(&dir.join(format!("{kind:?}").to_lowercase()), &results, &summary)?;
         println!("\n{kind:?} matcher (stems from ray-cast VLP-16 scans):");
         print!("{}", table9(&summary));
     }
+    finish(rec, &a.viz)?;
     if keep {
         println!("\nwrote {}", dir.display());
     } else {

@@ -8,6 +8,8 @@ use canopus::io::maps::{read_constellation, read_stems};
 use canopus::matching::{GlobalIndex, Localizer, MatchParams, Mode, Prior};
 use canopus::{Error, Result};
 
+use super::rerun_args::{finish, RerunArgs};
+
 /// Arguments of `canopus localize`.
 #[derive(Debug, Args)]
 pub struct LocalizeArgs {
@@ -32,6 +34,8 @@ pub struct LocalizeArgs {
     /// Matching parameters JSON (`canopus params matching` prints the defaults).
     #[arg(long)]
     pub params: Option<PathBuf>,
+    #[command(flatten)]
+    pub viz: RerunArgs,
 }
 
 /// The local modes selectable on the command line.
@@ -84,5 +88,14 @@ pub fn run(a: LocalizeArgs) -> Result<()> {
     let fix =
         if a.global { loc.localize_with(&stems, None, Mode::Global) } else { loc.localize(&stems, prior.as_ref()) };
     println!("{}", fix.to_json());
+    if let Some(mut rec) = a.viz.open()? {
+        rec.log_params("matching", &p)?;
+        // An index file holds no crown radii: the map is then drawn from nothing (pairs omitted).
+        let is_idx = a.map.extension().is_some_and(|e| e.eq_ignore_ascii_case("idx"));
+        let map = if is_idx { canopus::Constellation::default() } else { read_constellation(&a.map)? };
+        rec.log_constellation(&map)?;
+        rec.log_fix(&map, &stems, &fix)?;
+        finish(Some(rec), &a.viz)?;
+    }
     Ok(())
 }

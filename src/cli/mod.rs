@@ -6,6 +6,7 @@ use canopus::Result;
 
 mod bench;
 mod bench_matching;
+mod bench_rerun;
 mod bench_stems;
 mod bench_synth;
 mod crowns;
@@ -16,6 +17,7 @@ mod ground;
 mod index;
 mod localize;
 mod params;
+mod rerun_args;
 mod simulate;
 mod stems;
 mod synth;

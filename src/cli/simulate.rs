@@ -9,18 +9,21 @@ use clap::{Args, ValueEnum};
 use serde::{Deserialize, Serialize};
 
 use canopus::eval::metrics::{summarise, table9, write_poses_csv, write_summary_json, PoseResult, Summary};
-use canopus::lidar::StemParams;
+use canopus::lidar::{StemParams, StemStages};
 use canopus::map::StemMap;
 use canopus::sim::cloudbox::{CloudBoxes, DEFAULT_BOX_M};
 use canopus::sim::output::{read_world, PATH_CSV};
 use canopus::sim::path::{read_paths, RobotPath};
 use canopus::sim::run::{
-    run_path, OdometryOnly, Oracle, PoseLocalizer, PriorMode, RunParams, ScanInput, ScanSource, StemDetector,
+    run_path_observed, OdometryOnly, PoseObserver, Oracle, PoseLocalizer, PriorMode, RunParams, ScanInput, ScanSource, StemDetector,
     TruthStems, TruthStemsParams,
 };
 use canopus::sim::scan::Scene;
 use canopus::sim::world::World;
+use canopus::viz::Recorder;
 use canopus::{Error, Result};
+
+use super::rerun_args::RerunArgs;
 
 /// Arguments shared by `simulate` and `doe`.
 #[derive(Debug, Args, Clone)]
@@ -60,6 +63,8 @@ pub struct SimulateArgs {
     /// Output folder (poses.csv, summary.json).
     #[arg(short, long)]
     pub out: PathBuf,
+    #[command(flatten)]
+    pub viz: RerunArgs,
 }
 
 /// Localization modes.
@@ -91,13 +96,19 @@ impl StemDetector for LidarStems {
         "lidar".into()
     }
     fn detect(&self, input: &ScanInput) -> StemMap {
+        self.detect_stages(input).0
+    }
+    fn detect_stages(&self, input: &ScanInput) -> (StemMap, Option<StemStages>) {
         let Some(cloud) = input.cloud else {
-            return StemMap::default();
+            return (StemMap::default(), None);
         };
         let mut p = self.params.clone();
         p.sensor = Some([0.0, 0.0, input.sensor_z_m]);
         // A failed run is an empty stem map: the localizer then reports too_few.
-        canopus::lidar::run(cloud, &p).map(|s| s.stems).unwrap_or_default()
+        match canopus::lidar::run(cloud, &p) {
+            Ok(s) => (s.stems.clone(), Some(s)),
+            Err(_) => (StemMap::default(), None),
+        }
     }
 }
 
@@ -202,13 +213,36 @@ pub fn load_map(s: &SimSetup, p: &SimulateParams) -> Result<canopus::Constellati
         .constellation)
 }
 
+/// Whether the localizer of `s` matches against a constellation map.
+pub fn uses_map(s: &SimSetup) -> bool {
+    matches!(s.localizer, LocalizerKind::Consensus | LocalizerKind::Thesis)
+}
+
 /// The localizer of `kind` (the matcher's modes plug in here).
 pub fn make_localizer(s: &SimSetup, p: &SimulateParams) -> Result<Box<dyn PoseLocalizer>> {
+    let map = if uses_map(s) { Some(load_map(s, p)?) } else { None };
+    make_localizer_with(s, p, map.as_ref())
+}
+
+/// [`make_localizer`] with the map already loaded (`None` for localizers without a map).
+pub fn make_localizer_with(
+    s: &SimSetup,
+    p: &SimulateParams,
+    map: Option<&canopus::Constellation>,
+) -> Result<Box<dyn PoseLocalizer>> {
     use canopus::matching::Mode as M;
     use canopus::sim::matcher::MatcherLocalizer;
     let matcher = |mode: M| -> Result<Box<dyn PoseLocalizer>> {
         let mode = if s.mode == Mode::Global { M::Global } else { mode };
-        Ok(Box::new(MatcherLocalizer::new(&load_map(s, p)?, &p.matching, mode)))
+        let loaded;
+        let map = match map {
+            Some(m) => m,
+            None => {
+                loaded = load_map(s, p)?;
+                &loaded
+            }
+        };
+        Ok(Box::new(MatcherLocalizer::new(map, &p.matching, mode)))
     };
     match s.localizer {
         LocalizerKind::Consensus => matcher(M::Consensus),
@@ -223,8 +257,22 @@ pub fn make_localizer(s: &SimSetup, p: &SimulateParams) -> Result<Box<dyn PoseLo
 
 /// Runs every path once with `p`; returns the per-pose results and the summary.
 pub fn simulate(s: &SimSetup, l: &Loaded, p: &SimulateParams) -> Result<(Vec<PoseResult>, Summary)> {
+    simulate_observed(s, l, p, None)
+}
+
+/// [`simulate`] that also logs the map, every pose and the results to a Rerun recorder.
+pub fn simulate_observed(
+    s: &SimSetup,
+    l: &Loaded,
+    p: &SimulateParams,
+    mut rec: Option<&mut Recorder>,
+) -> Result<(Vec<PoseResult>, Summary)> {
     let detector = make_detector(s.detector, l, p)?;
-    let mut localizer = make_localizer(s, p)?;
+    let map = if uses_map(s) { Some(load_map(s, p)?) } else { None };
+    if let Some(r) = rec.as_deref_mut() {
+        log_inputs(r, s, p, map.as_ref())?;
+    }
+    let mut localizer = make_localizer_with(s, p, map.as_ref())?;
     let mut rp: RunParams = p.run.clone();
     if s.mode == Mode::Global {
         rp.prior = PriorMode::None;
@@ -236,29 +284,41 @@ pub fn simulate(s: &SimSetup, l: &Loaded, p: &SimulateParams) -> Result<(Vec<Pos
     };
     let mut results = Vec::new();
     for (i, path) in l.paths.iter().enumerate() {
-        results.extend(run_path(
-            l.world.as_ref(),
-            source.as_ref(),
-            path,
-            i,
-            detector.as_ref(),
-            localizer.as_mut(),
-            &rp,
-        )?);
+        let obs = rec.as_deref_mut().map(|r| r as &mut dyn PoseObserver);
+        let (w, src) = (l.world.as_ref(), source.as_ref());
+        results.extend(run_path_observed(w, src, path, i, detector.as_ref(), localizer.as_mut(), &rp, obs)?);
     }
     let run = serde_json::json!({
         "mode": s.mode, "detector": detector.name(), "localizer": localizer.name(),
         "world": s.world.as_ref().map(|p| p.display().to_string()),
     });
     let summary = summarise(&results, run);
+    if let Some(r) = rec {
+        r.log_simulation(&l.paths, &results, &summary)?;
+    }
     Ok((results, summary))
+}
+
+/// Logs what a simulation starts from: the params, the world's orthophoto, the map.
+fn log_inputs(r: &mut Recorder, s: &SimSetup, p: &SimulateParams, map: Option<&canopus::Constellation>) -> Result<()> {
+    r.log_params("simulate", p)?;
+    let ortho = s.world.as_ref().map(|w| w.join(canopus::sim::output::ORTHO_TIF)).filter(|o| o.exists());
+    if let Some(o) = ortho {
+        r.log_ortho(&canopus::io::geotiff::read_raster(&o)?)?;
+    }
+    match map {
+        Some(m) => r.log_constellation(m),
+        None => Ok(()),
+    }
 }
 
 /// Runs `canopus simulate`.
 pub fn run(a: SimulateArgs) -> Result<()> {
     let p: SimulateParams = canopus::params::load(a.setup.params.as_deref())?;
     let l = load(&a.setup)?;
-    let (results, summary) = simulate(&a.setup, &l, &p)?;
+    let mut rec = a.viz.open()?;
+    let (results, summary) = simulate_observed(&a.setup, &l, &p, rec.as_mut())?;
+    super::rerun_args::finish(rec, &a.viz)?;
     write_outputs(&a.out, &results, &summary)?;
     print!("{}", table9(&summary));
     println!("wrote {}", a.out.display());

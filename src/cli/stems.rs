@@ -9,6 +9,8 @@ use canopus::io::cloud::{read_cloud_with, ReadOptions};
 use canopus::lidar::{self, ground::GroundMethod, StemParams};
 use canopus::{Error, Result};
 
+use super::rerun_args::{finish, RerunArgs};
+
 /// Arguments of `canopus stems`.
 #[derive(Debug, Args)]
 pub struct StemsArgs {
@@ -32,6 +34,8 @@ pub struct StemsArgs {
     /// Breast height above ground, metres (overrides the params file; thesis 2.0, forestry 1.3).
     #[arg(long)]
     pub breast_height: Option<f64>,
+    #[command(flatten)]
+    pub viz: RerunArgs,
 }
 
 /// Ground filters selectable on the command line.
@@ -83,6 +87,11 @@ pub fn run(a: StemsArgs) -> Result<()> {
         other => other,
     })?;
     canopus::io::maps::write_stems(&a.output, &st.stems)?;
+    if let Some(rec) = a.viz.open()? {
+        rec.log_params("stems", &p)?;
+        rec.log_stems(&cloud, &st)?;
+        finish(Some(rec), &a.viz)?;
+    }
     if let Some(path) = &a.candidates {
         write_candidates(path, &cloud.origin, &st.candidates)?;
     }

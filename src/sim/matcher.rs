@@ -8,12 +8,14 @@ use crate::sim::run::{LocalizeInput, PoseEstimate, PoseLocalizer};
 pub struct MatcherLocalizer {
     localizer: Localizer,
     mode: Mode,
+    /// The fix of the last pose (for [`PoseLocalizer::last_fix`]).
+    last: Option<Fix>,
 }
 
 impl MatcherLocalizer {
     /// Builds the map index once for all poses.
     pub fn new(map: &Constellation, params: &MatchParams, mode: Mode) -> MatcherLocalizer {
-        MatcherLocalizer { localizer: Localizer::new(map, params), mode }
+        MatcherLocalizer { localizer: Localizer::new(map, params), mode, last: None }
     }
 }
 
@@ -22,7 +24,13 @@ impl PoseLocalizer for MatcherLocalizer {
         let prior =
             input.prior.map(|p| Prior { easting: p.easting, northing: p.northing, heading_deg: Some(p.heading_deg) });
         let mode = if prior.is_none() { Mode::Global } else { self.mode };
-        to_estimate(&self.localizer.localize_with(input.stems, prior.as_ref(), mode))
+        let fix = self.localizer.localize_with(input.stems, prior.as_ref(), mode);
+        let est = to_estimate(&fix);
+        self.last = Some(fix);
+        est
+    }
+    fn last_fix(&self) -> Option<&Fix> {
+        self.last.as_ref()
     }
     fn name(&self) -> String {
         format!("{:?}", self.mode).to_lowercase()

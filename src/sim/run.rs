@@ -27,7 +27,9 @@ use super::world::World;
 use crate::error::Result;
 use crate::eval::metrics::{PoseResult, Status};
 use crate::io::cloud::Cloud;
+use crate::lidar::StemStages;
 use crate::map::{Stem, StemMap};
+use crate::matching::Fix;
 
 /// Cell of the stem index used by [`TruthStems`], metres.
 const STEM_CELL_M: f64 = 4.0;
@@ -52,6 +54,11 @@ pub trait StemDetector: Sync {
     }
     /// Detects stems.
     fn detect(&self, input: &ScanInput) -> StemMap;
+    /// Detects stems and keeps the pipeline's intermediates when it has them (the stem
+    /// pipeline's [`StemStages`]; default: none). [`run_path_observed`] calls this one.
+    fn detect_stages(&self, input: &ScanInput) -> (StemMap, Option<StemStages>) {
+        (self.detect(input), None)
+    }
     /// Name for reports.
     fn name(&self) -> String;
 }
@@ -101,6 +108,11 @@ pub trait PoseLocalizer {
     fn localize(&mut self, input: &LocalizeInput) -> PoseEstimate;
     /// Called before each path (reset tracking state).
     fn start_path(&mut self, _path: &RobotPath) {}
+    /// The matcher's full [`Fix`] of the last [`localize`](Self::localize) call, when the
+    /// localizer is the matcher (default: none).
+    fn last_fix(&self) -> Option<&Fix> {
+        None
+    }
     /// Name for reports.
     fn name(&self) -> String;
 }
@@ -166,6 +178,29 @@ pub fn scan_to_cloud(p: &ScanPoints) -> Cloud {
     }
 }
 
+/// Everything one pose produced, for sinks that show more than a [`PoseResult`] (Rerun).
+pub struct PoseDetail<'a> {
+    /// Index of the path in the run.
+    pub path_index: usize,
+    pub result: &'a PoseResult,
+    /// The robot-frame scan, when the detector used one.
+    pub scan: Option<&'a Cloud>,
+    /// The detected stems, robot frame.
+    pub stems: &'a StemMap,
+    /// The stem pipeline's intermediates (`--detector lidar`).
+    pub stages: Option<&'a StemStages>,
+    /// The matcher's fix (matcher localizers).
+    pub fix: Option<&'a Fix>,
+    /// The prior the localizer got.
+    pub prior: Option<PriorPose>,
+}
+
+/// A sink called once per pose by [`run_path_observed`].
+pub trait PoseObserver {
+    /// Shows or stores one pose.
+    fn observe(&mut self, pose: &PoseDetail) -> Result<()>;
+}
+
 /// Runs one path; `path_index` seeds its odometry and scan noise.
 pub fn run_path(
     world: Option<&World>,
@@ -175,6 +210,21 @@ pub fn run_path(
     detector: &dyn StemDetector,
     localizer: &mut dyn PoseLocalizer,
     p: &RunParams,
+) -> Result<Vec<PoseResult>> {
+    run_path_observed(world, source, path, path_index, detector, localizer, p, None)
+}
+
+/// [`run_path`] that also hands every pose's scan, stages and fix to `observer`.
+#[allow(clippy::too_many_arguments)]
+pub fn run_path_observed(
+    world: Option<&World>,
+    source: Option<&ScanSource>,
+    path: &RobotPath,
+    path_index: usize,
+    detector: &dyn StemDetector,
+    localizer: &mut dyn PoseLocalizer,
+    p: &RunParams,
+    mut observer: Option<&mut dyn PoseObserver>,
 ) -> Result<Vec<PoseResult>> {
     let steps = odometry(path, &p.odometry, path_index as u64);
     let reckoned = dead_reckon(path, &steps);
@@ -201,7 +251,10 @@ pub fn run_path(
             pose_index: k,
             true_pose: *truth,
         };
-        let stems = detector.detect(&input);
+        let (stems, stages) = match observer {
+            Some(_) => detector.detect_stages(&input),
+            None => (detector.detect(&input), None),
+        };
         let stems_ms = t0.elapsed().as_secs_f64() * 1e3;
         let sigma = if p.prior_sigma_m > 0.0 { p.prior_sigma_m } else { (0.02 * travelled).max(1.0) };
         let prior = (p.prior == PriorMode::Odometry).then(|| {
@@ -212,7 +265,7 @@ pub fn run_path(
         let est = localizer.localize(&LocalizeInput { pose_index: k, stems: &stems, prior, odometry: steps[k] });
         let loc_ms = t1.elapsed().as_secs_f64() * 1e3;
         let has = est.status == Status::Fix && est.easting.is_finite() && est.northing.is_finite();
-        out.push(PoseResult {
+        let result = PoseResult {
             path: path.name.clone(),
             pose: k,
             true_e: truth.easting,
@@ -225,7 +278,14 @@ pub fn run_path(
             ms: stems_ms + loc_ms,
             stems_ms,
             loc_ms,
-        });
+        };
+        if let Some(obs) = observer.as_deref_mut() {
+            let scan = scan.as_ref().map(|s| &s.0);
+            let fix = localizer.last_fix();
+            let stages = stages.as_ref();
+            obs.observe(&PoseDetail { path_index, result: &result, scan, stems: &stems, stages, fix, prior })?;
+        }
+        out.push(result);
     }
     Ok(out)
 }
