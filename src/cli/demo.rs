@@ -16,7 +16,9 @@ use canopus::sim::output::{synthesize, SynthParams};
 use canopus::{Error, Result};
 
 use super::rerun_args::{finish, RerunArgs};
-use super::simulate::{load, simulate_observed, write_outputs, DetectorKind, LocalizerKind, Mode, SimSetup, SimulateParams};
+use super::simulate::{
+    load, simulate_observed, write_outputs, DetectorKind, LocalizerKind, Mode, SimSetup, SimulateParams,
+};
 
 /// Arguments of `canopus demo`.
 #[derive(Debug, Args)]

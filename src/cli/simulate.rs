@@ -15,8 +15,8 @@ use canopus::sim::cloudbox::{CloudBoxes, DEFAULT_BOX_M};
 use canopus::sim::output::{read_world, PATH_CSV};
 use canopus::sim::path::{read_paths, RobotPath};
 use canopus::sim::run::{
-    run_path_observed, OdometryOnly, PoseObserver, Oracle, PoseLocalizer, PriorMode, RunParams, ScanInput, ScanSource, StemDetector,
-    TruthStems, TruthStemsParams,
+    run_path_observed, OdometryOnly, Oracle, PoseLocalizer, PoseObserver, PriorMode, RunParams, ScanInput, ScanSource,
+    StemDetector, TruthStems, TruthStemsParams,
 };
 use canopus::sim::scan::Scene;
 use canopus::sim::world::World;
