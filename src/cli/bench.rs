@@ -47,11 +47,23 @@ pub struct BenchCrownsArgs {
     /// Side of the generated image, pixels.
     #[arg(long, default_value_t = 5000)]
     pub size: usize,
+    /// The peer's Python; default: the venv that ../shared/peers/setup.sh makes (beside it,
+    /// in $PEERS_VENV, or in the temporary folder when the peers folder is read-only).
+    #[arg(long)]
+    pub python: Option<PathBuf>,
+    /// Keep the generated images in this folder and reuse them on the next run.
+    #[arg(long)]
+    pub keep: Option<PathBuf>,
+    /// A crown preset (JSON) for canopus's side.
+    #[arg(long)]
+    pub params: Option<PathBuf>,
 }
 
 /// One measured run.
 struct Run {
     seconds: f64,
+    /// CPU seconds of the process's main thread (canopus only; NaN for the peer).
+    cpu: f64,
     peak_mb: f64,
     trees: usize,
 }
@@ -72,50 +84,76 @@ fn bench_crowns(a: BenchCrownsArgs) -> Result<()> {
         return Err(Error::format(&osbs, "benchmark input missing (pass --data DIR)"));
     }
     let tmp = tempdir()?;
+    let images = match &a.keep {
+        Some(d) => {
+            std::fs::create_dir_all(d).map_err(|e| Error::io(d, e))?;
+            d.clone()
+        }
+        None => tmp.clone(),
+    };
     let mut cases = vec![("OSBS_029 400x400".to_string(), osbs.clone())];
-    let big = tmp.join(format!("tiled_{}.tif", a.size));
-    eprintln!("bench: writing a {0}x{0} image tiled from OSBS_029 ...", a.size);
-    tile_image(&osbs, a.size, &big)?;
-    cases.push((format!("OSBS tiled {0}x{0}", a.size), big));
+    let mut sizes = vec![a.size];
     if a.big {
-        let huge = tmp.join("tiled_20000.tif");
-        eprintln!("bench: writing a 20000x20000 image ...");
-        tile_image(&osbs, 20000, &huge)?;
-        cases.push(("OSBS tiled 20000x20000".into(), huge));
+        sizes.push(20000);
     }
-    let python = a.peers.join(".venv/bin/python");
+    for size in sizes {
+        let img = images.join(format!("tiled_{size}.tif"));
+        if !img.is_file() {
+            eprintln!("bench: writing a {size}x{size} image tiled from OSBS_029 ...");
+            tile_image(&osbs, size, &img)?;
+        }
+        cases.push((format!("OSBS tiled {size}x{size}"), img));
+    }
+    let python = a.python.clone().unwrap_or_else(|| peer_python(&a.peers));
     let peer = a.peers.join("crowns_skimage.py");
     let have_peer = python.is_file() && peer.is_file();
     if !have_peer {
         eprintln!("bench: peer venv not found in {} (run its setup.sh); peer column skipped", a.peers.display());
     }
     println!(
-        "{:<26} {:>8} {:>10} {:>9} {:>7} | {:>8} {:>9} {:>7} {:>7}",
-        "image", "Mpx", "canopus s", "Mpx/s", "peakMB", "peer s", "peer MB", "trees", "speedup"
+        "{:<26} {:>8} {:>10} {:>8} {:>9} {:>7} {:>7} | {:>8} {:>9} {:>7} {:>7}",
+        "image", "Mpx", "canopus s", "cpu s", "Mpx/s", "peakMB", "trees", "peer s", "peer MB", "trees", "speedup"
     );
     for (name, path) in &cases {
         let mpx = mpx(path)?;
-        let ours = run_ours(path, &tmp)?;
+        let ours = run_ours(path, &tmp, a.params.as_deref())?;
         let theirs = if have_peer && mpx <= 30.0 { Some(run_peer(&python, &peer, path, &tmp)?) } else { None };
-        let (ps, pm, ratio) = match &theirs {
-            Some(t) => {
-                (format!("{:.3}", t.seconds), format!("{:.0}", t.peak_mb), format!("{:.1}x", t.seconds / ours.seconds))
-            }
-            None => ("-".into(), "-".into(), "-".into()),
+        let (ps, pm, pt, ratio) = match &theirs {
+            Some(t) => (
+                format!("{:.3}", t.seconds),
+                format!("{:.0}", t.peak_mb),
+                t.trees.to_string(),
+                format!("{:.1}x", t.seconds / ours.seconds),
+            ),
+            None => ("-".into(), "-".into(), "-".into(), "-".into()),
         };
         println!(
-            "{name:<26} {mpx:>8.2} {:>10.3} {:>9.2} {:>7.0} | {ps:>8} {pm:>9} {:>7} {ratio:>7}",
+            "{name:<26} {mpx:>8.2} {:>10.3} {:>8.3} {:>9.2} {:>7.0} {:>7} | {ps:>8} {pm:>9} {pt:>7} {ratio:>7}",
             ours.seconds,
+            ours.cpu,
             mpx / ours.seconds,
             ours.peak_mb,
             ours.trees
         );
     }
     println!(
-        "canopus: whole process (read, pipeline, write CSV), single-threaded; peer: its own elapsed_s (after imports)."
+        "canopus: whole process (read, pipeline, write CSV), single-threaded, wall clock (speedup on it) and main-thread \
+         CPU; peer: its own elapsed_s (after imports)."
     );
     let _ = std::fs::remove_dir_all(&tmp);
     Ok(())
+}
+
+/// Where `setup.sh` puts the peers' venv: beside the script, `$PEERS_VENV`, or the temporary
+/// folder's `canopus-peers-venv` (when the peers folder is read-only).
+fn peer_python(peers: &Path) -> PathBuf {
+    let candidates = [
+        Some(peers.join(".venv")),
+        std::env::var_os("PEERS_VENV").map(PathBuf::from),
+        Some(std::env::temp_dir().join("canopus-peers-venv")),
+    ];
+    let python = |d: &PathBuf| d.join("bin/python");
+    candidates.iter().flatten().map(python).find(|p| p.is_file()).unwrap_or_else(|| python(&peers.join(".venv")))
 }
 
 fn tempdir() -> Result<PathBuf> {
@@ -154,18 +192,16 @@ fn tile_image(src: &Path, size: usize, out: &Path) -> Result<()> {
     canopus::io::geotiff_write::write_rgb8(out, &Grid::from_vec(size, size, data), &georef)
 }
 
-fn run_ours(img: &Path, tmp: &Path) -> Result<Run> {
+fn run_ours(img: &Path, tmp: &Path, params: Option<&Path>) -> Result<Run> {
     let exe = std::env::current_exe().map_err(|e| Error::io("canopus", e))?;
     let out = tmp.join("ours.csv");
     let t0 = Instant::now();
-    let o = Command::new(exe)
-        .arg("crowns")
-        .arg(img)
-        .arg("-o")
-        .arg(&out)
-        .arg("--stats")
-        .output()
-        .map_err(|e| Error::io("canopus", e))?;
+    let mut cmd = Command::new(exe);
+    cmd.arg("crowns").arg(img).arg("-o").arg(&out).arg("--stats");
+    if let Some(p) = params {
+        cmd.arg("--params").arg(p);
+    }
+    let o = cmd.output().map_err(|e| Error::io("canopus", e))?;
     let seconds = t0.elapsed().as_secs_f64();
     let text = String::from_utf8_lossy(&o.stdout).to_string();
     if !o.status.success() {
@@ -173,6 +209,7 @@ fn run_ours(img: &Path, tmp: &Path) -> Result<Run> {
     }
     Ok(Run {
         seconds,
+        cpu: field(&text, "cpu_s").unwrap_or(f64::NAN),
         peak_mb: field(&text, "peak_rss_mb").unwrap_or(0.0),
         trees: field(&text, "trees").unwrap_or(0.0) as usize,
     })
@@ -194,7 +231,7 @@ fn run_peer(python: &Path, script: &Path, img: &Path, tmp: &Path) -> Result<Run>
     let seconds = field(&so, "elapsed_s").ok_or_else(|| Error::Invalid(format!("peer printed no elapsed_s: {se}")))?;
     let peak_mb = field(&se, "peak_kb").unwrap_or(0.0) / 1024.0;
     let trees = std::fs::read_to_string(&out).map(|s| s.lines().count().saturating_sub(1)).unwrap_or(0);
-    Ok(Run { seconds, peak_mb, trees })
+    Ok(Run { seconds, cpu: f64::NAN, peak_mb, trees })
 }
 
 /// The number after `key=` on the last line holding it.

@@ -59,8 +59,9 @@ pub fn run(a: CrownsArgs) -> Result<()> {
     print_summary(&a, &out);
     if a.stats {
         println!(
-            "stats: ms={:.1} trees={} peak_rss_mb={:.1}",
+            "stats: ms={:.1} cpu_s={:.3} trees={} peak_rss_mb={:.1}",
             out.ms,
+            super::bench_stems::thread_cpu_secs(),
             out.constellation.trees.len(),
             super::bench_stems::peak_rss_mb().unwrap_or(0.0)
         );

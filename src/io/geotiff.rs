@@ -205,17 +205,20 @@ impl GeoTiff {
         for plane in 0..planes {
             let ci = (plane * self.chunks_per_plane() + idx) as u32;
             let (dw, dh) = self.decoder.chunk_data_dimensions(ci);
-            let vals = match self.decoder.read_chunk(ci) {
-                Ok(data) => to_f32(data),
-                Err(e) if self.tiled && self.lzw => {
-                    self.lenient_lzw(ci, dw as usize, dh as usize).map_err(|_| tiff_err(&self.path, e))?
-                }
-                Err(e) => return Err(tiff_err(&self.path, e)),
-            };
             let stride = if self.planar { 1 } else { self.samples };
             let first_band = if self.planar { plane } else { 0 };
             let geom = ChunkGeom { cx, cy, dw: dw as usize, dh: dh as usize, stride };
-            scatter(&vals, &geom, win, first_band, bands);
+            match self.decoder.read_chunk(ci) {
+                Ok(DecodingResult::U8(v)) => scatter(&v, f32::from, &geom, win, first_band, bands),
+                Ok(DecodingResult::U16(v)) => scatter(&v, f32::from, &geom, win, first_band, bands),
+                Ok(DecodingResult::F32(v)) => scatter(&v, |x| x, &geom, win, first_band, bands),
+                Ok(data) => scatter(&to_f32(data), |x| x, &geom, win, first_band, bands),
+                Err(e) if self.tiled && self.lzw => {
+                    let v = self.lenient_lzw(ci, dw as usize, dh as usize).map_err(|_| tiff_err(&self.path, e))?;
+                    scatter(&v, |x| x, &geom, win, first_band, bands)
+                }
+                Err(e) => return Err(tiff_err(&self.path, e)),
+            }
         }
         Ok(())
     }
@@ -245,26 +248,31 @@ struct ChunkGeom {
     stride: usize,
 }
 
-/// Copies the chunk's samples that fall inside the window into the band grids.
-fn scatter(vals: &[f32], g: &ChunkGeom, (x0, y0): (usize, usize), first_band: usize, bands: &mut [Grid<f32>]) {
+/// Copies the chunk's samples that fall inside the window into the band grids, row by row
+/// (a short chunk fills what it holds).
+fn scatter<T: Copy>(
+    vals: &[T],
+    conv: impl Fn(T) -> f32,
+    g: &ChunkGeom,
+    (x0, y0): (usize, usize),
+    first_band: usize,
+    bands: &mut [Grid<f32>],
+) {
     let (w, h) = (bands[0].width, bands[0].height);
-    let nb = if g.stride == 1 { 1 } else { g.stride };
-    for r in 0..g.dh {
-        let y = g.cy + r;
-        if y < y0 || y >= y0 + h {
-            continue;
-        }
-        for c in 0..g.dw {
-            let x = g.cx + c;
-            if x < x0 || x >= x0 + w {
-                continue;
-            }
-            let base = (r * g.dw + c) * g.stride;
-            for b in 0..nb {
-                let band = first_band + b;
-                if let (Some(v), Some(grid)) = (vals.get(base + b), bands.get_mut(band)) {
-                    *grid.get_mut(x - x0, y - y0) = *v;
-                }
+    let (xa, xb) = (g.cx.max(x0), (g.cx + g.dw).min(x0 + w));
+    let (ya, yb) = (g.cy.max(y0), (g.cy + g.dh).min(y0 + h));
+    if xa >= xb {
+        return;
+    }
+    let nb = g.stride.min(bands.len().saturating_sub(first_band));
+    for y in ya..yb {
+        let start = ((y - g.cy) * g.dw + (xa - g.cx)) * g.stride;
+        let src = vals.get(start..).unwrap_or(&[]);
+        let row = (y - y0) * w;
+        for b in 0..nb {
+            let dst = &mut bands[first_band + b].data[row + xa - x0..row + xb - x0];
+            for (d, &v) in dst.iter_mut().zip(src.iter().skip(b).step_by(g.stride)) {
+                *d = conv(v);
             }
         }
     }

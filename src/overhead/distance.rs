@@ -19,20 +19,39 @@ pub fn distance_transform(mask: &Grid<bool>, pixel_m: f64) -> Grid<f32> {
 /// Squared pixel distances to the nearest background pixel (`FAR` if there is none).
 pub fn squared_distance_px(mask: &Grid<bool>) -> Grid<f64> {
     let (w, h) = (mask.width, mask.height);
-    let mut g: Vec<f64> = mask.data.iter().map(|&m| if m { FAR } else { 0.0 }).collect();
+    let mut g = column_distances(mask);
     let mut buf = Scratch::new(w.max(h));
-    for x in 0..w {
-        let col: Vec<f64> = (0..h).map(|y| g[y * w + x]).collect();
-        let out = buf.envelope(&col);
-        for y in 0..h {
-            g[y * w + x] = out[y];
-        }
-    }
     for row in g.chunks_mut(w) {
         let out = buf.envelope(row);
         row.copy_from_slice(&out[..w]);
     }
     Grid::from_vec(w, h, g)
+}
+
+/// First pass: the squared distance along each column to the nearest background pixel
+/// (`FAR` if the column has none), by a downward and an upward sweep over whole rows.
+fn column_distances(mask: &Grid<bool>) -> Vec<f64> {
+    let (w, h) = (mask.width, mask.height);
+    const NONE: u32 = u32::MAX;
+    let mut d = vec![NONE; w * h];
+    let mut above = vec![NONE; w];
+    for (y, row) in mask.data.chunks(w).enumerate() {
+        for ((a, &m), out) in above.iter_mut().zip(row).zip(&mut d[y * w..(y + 1) * w]) {
+            *a = if m { a.saturating_add(1) } else { 0 };
+            *out = *a;
+        }
+    }
+    let mut below = vec![NONE; w];
+    for y in (0..h).rev() {
+        let row = &mask.data[y * w..(y + 1) * w];
+        for ((b, &m), out) in below.iter_mut().zip(row).zip(&mut d[y * w..(y + 1) * w]) {
+            *b = if m { b.saturating_add(1) } else { 0 };
+            *out = (*out).min(*b);
+        }
+    }
+    // Runs of NONE+1.. only arise in columns with no background at all.
+    let far_from = (h as u32).saturating_add(1);
+    d.into_iter().map(|v| if v >= far_from { FAR } else { (v as f64) * (v as f64) }).collect()
 }
 
 /// Reusable buffers of the 1-D transform.

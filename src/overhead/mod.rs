@@ -2,6 +2,9 @@
 //! constellation map S.
 //!
 //! RGB source ([`run_rgb`]):
+//! 0. area-averaged to the working resolution ([`resample`]; the thesis preset keeps the
+//!    native one), so every later stage, and every grid in [`CrownStages`], is at
+//!    [`work_georef`]'s resolution;
 //! 1. green index `g - r/2 - b/2 > t` ([`green`]);
 //! 2. luminance grey of the vegetation pixels;
 //! 3. Gaussian blur ([`blur`]);
@@ -23,6 +26,7 @@ pub mod distance;
 pub mod green;
 pub mod merge;
 pub mod render;
+pub mod resample;
 pub mod tiles;
 pub mod watershed;
 
@@ -40,6 +44,7 @@ pub use chm::ChmParams;
 pub use classify::{ClassifyParams, Crown, Position, Verdict};
 pub use green::GreenParams;
 pub use merge::MergeParams;
+pub use resample::ResampleParams;
 pub use watershed::WatershedParams;
 
 /// Which overhead source to read.
@@ -60,6 +65,8 @@ pub enum Source {
 #[serde(default, deny_unknown_fields)]
 pub struct CrownParams {
     pub source: Source,
+    /// RGB only: the working resolution (stage 0).
+    pub resample: ResampleParams,
     pub green: GreenParams,
     pub blur: BlurParams,
     pub binary: BinaryParams,
@@ -127,10 +134,40 @@ fn check_raster(r: &Raster) -> Result<()> {
     Ok(())
 }
 
-/// The thesis's RGB pipeline, stage by stage.
+/// The block size of the working resolution for this raster and these parameters (1 = the
+/// native resolution; always 1 for a CHM).
+pub fn work_factor(r: &Raster, p: &CrownParams) -> usize {
+    match resolve_source(r, p.source) {
+        Source::Chm => 1,
+        _ => resample::factor(r.georef.pixel_m, &p.resample),
+    }
+}
+
+/// The georeference of the grids in [`CrownStages`] (the working raster's) for a run of `p`
+/// on `r`: the raster's own when [`work_factor`] is 1.
+pub fn work_georef(r: &Raster, p: &CrownParams) -> GeoRef {
+    resample::scaled_georef(&r.georef, work_factor(r, p), r.width(), r.height())
+}
+
+/// The thesis's RGB pipeline, stage by stage, at the working resolution. Crown centroids
+/// (`Crown::centroid_px`) are given in pixels of `r`; markers and grids in working pixels.
 pub fn run_rgb(r: &Raster, p: &CrownParams) -> Result<CrownStages> {
-    let px = r.georef.pixel_m;
     let scale = green::check_rgb(r)?;
+    let k = resample::factor(r.georef.pixel_m, &p.resample);
+    if k == 1 {
+        return run_rgb_native(r, p, scale);
+    }
+    let work = resample::downsample(r, k); // 0. working resolution
+    let mut s = run_rgb_native(&work, p, scale)?;
+    for c in &mut s.crowns {
+        c.centroid_px = (c.centroid_px.0 * k as f64, c.centroid_px.1 * k as f64);
+    }
+    Ok(s)
+}
+
+/// Stages 1-9 on `r` at its own resolution (`scale` brings its samples to 0-255).
+fn run_rgb_native(r: &Raster, p: &CrownParams, scale: f32) -> Result<CrownStages> {
+    let px = r.georef.pixel_m;
     let index = green::green_index(r, scale); // 1. green index
     let mask = green::green_mask(&index, &p.green); //    > t
     let grey = green::grey(r, scale, &mask); // 2. luminance grey

@@ -38,13 +38,23 @@ pub fn colour(k: u32) -> [u8; 3] {
     [(h >> 24) as u8 | 64, (h >> 16) as u8 | 64, (h >> 8) as u8 | 64]
 }
 
-/// The image with valid crowns tinted green, rejected ones red, centroids as white `+`.
+/// The block size `k` with which a `base`-sized image was reduced to `work` (the labels of a
+/// run at a working resolution; 1 when the sizes agree).
+fn block_of(base: usize, work: usize) -> usize {
+    (1..=base.max(1)).find(|&k| base.div_ceil(k) == work).unwrap_or(1)
+}
+
+/// The image with valid crowns tinted green, rejected ones red, centroids as white `+`
+/// (labels at a coarser working resolution are drawn over the blocks they cover).
 pub fn overlay(base: &Picture, s: &CrownStages) -> Picture {
     let mut out = base.clone();
     let verdict: Vec<Option<Verdict>> = std::iter::once(None)
         .chain((1..=s.markers.len() as u32).map(|k| s.crowns.iter().find(|c| c.label == k).map(|c| c.verdict)))
         .collect();
-    for (px, &l) in out.data.iter_mut().zip(&s.labels.data) {
+    let (kx, ky) = (block_of(base.width, s.labels.width), block_of(base.height, s.labels.height));
+    for (i, px) in out.data.iter_mut().enumerate() {
+        let (x, y) = ((i % base.width) / kx, (i / base.width) / ky);
+        let Some(&l) = (x < s.labels.width && y < s.labels.height).then(|| s.labels.get(x, y)) else { continue };
         let tint = match verdict.get(l as usize).copied().flatten() {
             Some(Verdict::Valid) => [0u8, 255, 0],
             Some(_) => [255, 0, 0],

@@ -38,8 +38,11 @@ pub fn run_tiled(path: &Path, p: &CrownParams, tile_px: usize, progress: bool) -
     let t0 = Instant::now();
     let mut tif = GeoTiff::open(path)?;
     let (w, h, px) = (tif.width, tif.height, tif.georef.pixel_m);
-    let tile = if tile_px == 0 { w.max(h) } else { tile_px };
-    let ov = overlap_px(p, px);
+    // Cores and overlaps in whole working-resolution blocks, so that every tile averages the
+    // same blocks as a whole-image run.
+    let k = super::resample::factor(px, &p.resample);
+    let tile = if tile_px == 0 { w.max(h) } else { tile_px }.div_ceil(k) * k;
+    let ov = overlap_px(p, px).div_ceil(k) * k;
     let cores = cores(w, h, tile);
     let mut crowns = Vec::new();
     let mut params = p.clone();

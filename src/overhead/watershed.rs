@@ -118,24 +118,28 @@ pub fn dynamics(dist: &Grid<f32>, mask: &Grid<bool>) -> Vec<f32> {
     let (w, h) = (dist.width, dist.height);
     let mut order: Vec<usize> = (0..dist.len()).filter(|&i| mask.data[i]).collect();
     radix_sort_desc(&mut order, |i| order_key(dist.data[i]));
-    let mut parent: Vec<usize> = (0..dist.len()).collect();
-    let mut seen = vec![false; dist.len()];
+    const UNSEEN: u32 = u32::MAX;
+    // Union-find over u32 indices (tiles stay far below 2^32 pixels); UNSEEN until swept.
+    let mut parent = vec![UNSEEN; dist.len()];
     let mut dynamic = vec![0.0f32; dist.len()];
-    fn root(p: &mut [usize], mut i: usize) -> usize {
-        while p[i] != i {
-            p[i] = p[p[i]];
-            i = p[i];
+    fn root(p: &mut [u32], mut i: u32) -> u32 {
+        while p[i as usize] != i {
+            let g = p[p[i as usize] as usize];
+            p[i as usize] = g;
+            i = g;
         }
         i
     }
     for &i in &order {
-        seen[i] = true;
+        parent[i] = i as u32;
         dynamic[i] = f32::INFINITY;
+        // The root of i's set, kept current across the merges below.
+        let mut ri = i;
         for j in neighbours8(i, w, h) {
-            if !seen[j] {
+            if parent[j] == UNSEEN {
                 continue;
             }
-            let (ri, rj) = (root(&mut parent, i), root(&mut parent, j));
+            let rj = root(&mut parent, j as u32) as usize;
             if ri == rj {
                 continue;
             }
@@ -146,7 +150,8 @@ pub fn dynamics(dist: &Grid<f32>, mask: &Grid<bool>) -> Vec<f32> {
             } else {
                 dynamic[lo] = dynamic[lo].min(dist.data[lo] - dist.data[i]);
             }
-            parent[lo] = hi;
+            parent[lo] = hi as u32;
+            ri = hi;
         }
     }
     dynamic
@@ -243,7 +248,7 @@ pub fn watershed(dist: &Grid<f32>, mask: &Grid<bool>, markers: &[(usize, usize)]
 
 /// A monotone priority queue over integer levels, FIFO within a level.
 struct BucketQueue {
-    buckets: Vec<VecDeque<usize>>,
+    buckets: Vec<VecDeque<u32>>,
     current: usize,
 }
 
@@ -252,12 +257,12 @@ impl BucketQueue {
         BucketQueue { buckets: vec![VecDeque::new(); levels], current: 0 }
     }
     fn push(&mut self, level: usize, i: usize) {
-        self.buckets[level.max(self.current)].push_back(i);
+        self.buckets[level.max(self.current)].push_back(i as u32);
     }
     fn pop(&mut self) -> Option<(usize, usize)> {
         while self.current < self.buckets.len() {
             if let Some(i) = self.buckets[self.current].pop_front() {
-                return Some((self.current, i));
+                return Some((self.current, i as usize));
             }
             self.current += 1;
         }
