@@ -158,8 +158,54 @@ impl GeoTiff {
         }
         let mut bands = vec![Grid::filled(w, h, 0.0f32); self.samples];
         for chunk in self.chunks_overlapping(x0, y0, w, h) {
-            self.copy_chunk(chunk, (x0, y0), &mut bands)?;
+            self.copy_chunk(chunk, (x0, y0), (w, h), &mut bands, 1)?;
         }
+        Ok(self.window_raster(bands, x0, y0))
+    }
+
+    /// True when [`GeoTiff::read_window_binned`] can average blocks while decoding: integer
+    /// samples and no `GDAL_NODATA` (every pixel holds data).
+    pub fn can_bin(&self) -> bool {
+        self.nodata.is_none() && matches!(self.kind, SampleKind::U8 | SampleKind::U16)
+    }
+
+    /// Reads a window as [`GeoTiff::read_window`] and averages it over `k x k` blocks while
+    /// decoding (partial blocks at the window's right and bottom edges average what they
+    /// hold), so the full-resolution window is never held. `Err` unless [`GeoTiff::can_bin`].
+    pub fn read_window_binned(&mut self, x0: usize, y0: usize, w: usize, h: usize, k: usize) -> Result<Raster> {
+        let w = w.min(self.width.saturating_sub(x0));
+        let h = h.min(self.height.saturating_sub(y0));
+        if w == 0 || h == 0 {
+            return Err(Error::format(&self.path, "empty window or empty image"));
+        }
+        if !self.can_bin() {
+            return Err(Error::format(&self.path, "block averaging while reading needs integer samples, no nodata"));
+        }
+        let k = k.max(1);
+        let (ow, oh) = (w.div_ceil(k), h.div_ceil(k));
+        let mut bands = vec![Grid::filled(ow, oh, 0.0f32); self.samples];
+        for chunk in self.chunks_overlapping(x0, y0, w, h) {
+            self.copy_chunk(chunk, (x0, y0), (w, h), &mut bands, k)?;
+        }
+        for b in &mut bands {
+            for (i, v) in b.data.iter_mut().enumerate() {
+                let (bx, by) = (i % ow, i / ow);
+                let n = (k.min(w - bx * k) * k.min(h - by * k)) as f32;
+                *v /= n;
+            }
+        }
+        let mut r = self.window_raster(bands, x0, y0);
+        for i in [1, 2, 4, 5] {
+            r.georef.transform.0[i] *= k as f64;
+        }
+        let map_crs = r.georef.map_crs;
+        r.georef = GeoRef::new(r.georef.transform, r.georef.crs, ow, oh);
+        r.georef.map_crs = map_crs;
+        Ok(r)
+    }
+
+    /// The raster of window bands whose top-left pixel is `(x0, y0)` of the image.
+    fn window_raster(&self, bands: Vec<Grid<f32>>, x0: usize, y0: usize) -> Raster {
         let (ox, oy) = (x0 as f64, y0 as f64);
         let mut t = self.georef.transform;
         let (e, n) = t.apply(ox, oy);
@@ -167,7 +213,7 @@ impl GeoTiff {
         t.0[3] = n;
         let mut georef = self.georef;
         georef.transform = t;
-        Ok(Raster { bands, kind: self.kind, nodata: self.nodata, georef, path: self.path.clone() })
+        Raster { bands, kind: self.kind, nodata: self.nodata, georef, path: self.path.clone() }
     }
 
     fn chunks_across(&self) -> usize {
@@ -199,7 +245,9 @@ impl GeoTiff {
         &mut self,
         (idx, cx, cy): (usize, usize, usize),
         win: (usize, usize),
+        size: (usize, usize),
         bands: &mut [Grid<f32>],
+        k: usize,
     ) -> Result<()> {
         let planes = if self.planar { self.samples } else { 1 };
         for plane in 0..planes {
@@ -208,14 +256,15 @@ impl GeoTiff {
             let stride = if self.planar { 1 } else { self.samples };
             let first_band = if self.planar { plane } else { 0 };
             let geom = ChunkGeom { cx, cy, dw: dw as usize, dh: dh as usize, stride };
+            let put = Put { g: &geom, win, size, first_band, k };
             match self.decoder.read_chunk(ci) {
-                Ok(DecodingResult::U8(v)) => scatter(&v, f32::from, &geom, win, first_band, bands),
-                Ok(DecodingResult::U16(v)) => scatter(&v, f32::from, &geom, win, first_band, bands),
-                Ok(DecodingResult::F32(v)) => scatter(&v, |x| x, &geom, win, first_band, bands),
-                Ok(data) => scatter(&to_f32(data), |x| x, &geom, win, first_band, bands),
+                Ok(DecodingResult::U8(v)) => put.run(&v, f32::from, bands),
+                Ok(DecodingResult::U16(v)) => put.run(&v, f32::from, bands),
+                Ok(DecodingResult::F32(v)) => put.run(&v, |x| x, bands),
+                Ok(data) => put.run(&to_f32(data), |x| x, bands),
                 Err(e) if self.tiled && self.lzw => {
                     let v = self.lenient_lzw(ci, dw as usize, dh as usize).map_err(|_| tiff_err(&self.path, e))?;
-                    scatter(&v, |x| x, &geom, win, first_band, bands)
+                    put.run(&v, |x| x, bands)
                 }
                 Err(e) => return Err(tiff_err(&self.path, e)),
             }
@@ -248,33 +297,79 @@ struct ChunkGeom {
     stride: usize,
 }
 
-/// Copies the chunk's samples that fall inside the window into the band grids, row by row
-/// (a short chunk fills what it holds).
-fn scatter<T: Copy>(
-    vals: &[T],
-    conv: impl Fn(T) -> f32,
-    g: &ChunkGeom,
-    (x0, y0): (usize, usize),
+/// Where one decoded chunk goes: the window's band grids, each input pixel as is (`k` = 1)
+/// or summed into its `k x k` block.
+struct Put<'a> {
+    g: &'a ChunkGeom,
+    win: (usize, usize),
+    /// Window size in input pixels.
+    size: (usize, usize),
     first_band: usize,
-    bands: &mut [Grid<f32>],
-) {
-    let (w, h) = (bands[0].width, bands[0].height);
-    let (xa, xb) = (g.cx.max(x0), (g.cx + g.dw).min(x0 + w));
-    let (ya, yb) = (g.cy.max(y0), (g.cy + g.dh).min(y0 + h));
-    if xa >= xb {
-        return;
-    }
-    let nb = g.stride.min(bands.len().saturating_sub(first_band));
-    for y in ya..yb {
-        let start = ((y - g.cy) * g.dw + (xa - g.cx)) * g.stride;
-        let src = vals.get(start..).unwrap_or(&[]);
-        let row = (y - y0) * w;
-        for b in 0..nb {
-            let dst = &mut bands[first_band + b].data[row + xa - x0..row + xb - x0];
-            for (d, &v) in dst.iter_mut().zip(src.iter().skip(b).step_by(g.stride)) {
-                *d = conv(v);
+    k: usize,
+}
+
+impl Put<'_> {
+    /// Copies (or sums) the chunk's samples that fall inside the window, row by row (a short
+    /// chunk fills what it holds).
+    fn run<T: Copy>(&self, vals: &[T], conv: impl Fn(T) -> f32, bands: &mut [Grid<f32>]) {
+        let (g, (x0, y0), k) = (self.g, self.win, self.k);
+        let (w, h) = self.size;
+        let (xa, xb) = (g.cx.max(x0), (g.cx + g.dw).min(x0 + w));
+        let (ya, yb) = (g.cy.max(y0), (g.cy + g.dh).min(y0 + h));
+        if xa >= xb {
+            return;
+        }
+        let nb = g.stride.min(bands.len().saturating_sub(self.first_band));
+        for y in ya..yb {
+            let start = ((y - g.cy) * g.dw + (xa - g.cx)) * g.stride;
+            let src = vals.get(start..).unwrap_or(&[]);
+            for b in 0..nb {
+                let band = &mut bands[self.first_band + b];
+                if k == 1 {
+                    let row = (y - y0) * band.width;
+                    let samples = src.iter().skip(b).step_by(g.stride).map(|&v| conv(v));
+                    for (d, v) in band.data[row + xa - x0..row + xb - x0].iter_mut().zip(samples) {
+                        *d = v;
+                    }
+                } else {
+                    let cols = Cols { src, stride: g.stride, band: b, x0: xa - x0, x1: xb - x0 };
+                    bin_row(&cols, &conv, (y - y0) / k, k, band);
+                }
             }
         }
+    }
+}
+
+/// The samples of one band along one decoded row, window columns `x0..x1`.
+struct Cols<'a, T> {
+    src: &'a [T],
+    stride: usize,
+    band: usize,
+    x0: usize,
+    x1: usize,
+}
+
+/// Adds the samples of `c` into block row `by` of `band` (`k` columns per block).
+fn bin_row<T: Copy>(c: &Cols<T>, conv: &impl Fn(T) -> f32, by: usize, k: usize, band: &mut Grid<f32>) {
+    let ow = band.width;
+    if by >= band.height {
+        return;
+    }
+    let row = &mut band.data[by * ow..(by + 1) * ow];
+    let mut x = c.x0;
+    while x < c.x1 {
+        let bx = x / k;
+        let end = ((bx + 1) * k).min(c.x1);
+        let mut acc = 0.0f32;
+        for xx in x..end {
+            if let Some(&v) = c.src.get((xx - c.x0) * c.stride + c.band) {
+                acc += conv(v);
+            }
+        }
+        if let Some(d) = row.get_mut(bx) {
+            *d += acc;
+        }
+        x = end;
     }
 }
 

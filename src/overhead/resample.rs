@@ -148,6 +148,26 @@ mod tests {
     }
 
     #[test]
+    fn averaging_while_decoding_equals_averaging_after() {
+        let (w, h) = (37, 29);
+        let px: Vec<[u8; 3]> =
+            (0..w * h).map(|i| [(i * 7 % 251) as u8, (i * 13 % 253) as u8, (i % 256) as u8]).collect();
+        let georef = GeoRef::new(GeoTransform::north_up(500.0, 900.0, 0.1, 0.1), Crs::from_epsg(32617).unwrap(), w, h);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.tif");
+        crate::io::geotiff_write::write_rgb8(&path, &Grid::from_vec(w, h, px), &georef).unwrap();
+        let mut tif = crate::io::geotiff::GeoTiff::open(&path).unwrap();
+        for (x0, y0, ww, wh, k) in [(0, 0, 37, 29, 3), (6, 3, 20, 17, 3), (4, 2, 40, 40, 2), (0, 0, 5, 5, 4)] {
+            let binned = tif.read_window_binned(x0, y0, ww, wh, k).unwrap();
+            let after = downsample(&tif.read_window(x0, y0, ww, wh).unwrap(), k);
+            for b in 0..3 {
+                assert_eq!(binned.bands[b], after.bands[b], "window {x0},{y0} {ww}x{wh} k={k} band {b}");
+            }
+            assert_eq!(binned.georef, after.georef);
+        }
+    }
+
+    #[test]
     fn no_data_pixels_are_left_out() {
         let mut r = raster(4, 2, |x, _| if x == 0 { f32::NAN } else { 3.0 }, SampleKind::F32);
         r.bands[0].data[1] = 5.0;

@@ -33,7 +33,9 @@ pub struct TiledOutput {
     pub ms: f64,
 }
 
-/// Runs the overhead pipeline over `path` in tiles of `tile_px` (0 = one tile).
+/// Runs the overhead pipeline over `path` in tile cores of `tile_px` input pixels (rounded up
+/// to whole working-resolution blocks; 0 = one tile). Smaller working tiles stay in cache:
+/// bigger ones were slower in the watershed.
 pub fn run_tiled(path: &Path, p: &CrownParams, tile_px: usize, progress: bool) -> Result<TiledOutput> {
     let t0 = Instant::now();
     let mut tif = GeoTiff::open(path)?;
@@ -46,21 +48,25 @@ pub fn run_tiled(path: &Path, p: &CrownParams, tile_px: usize, progress: bool) -
     let cores = cores(w, h, tile);
     let mut crowns = Vec::new();
     let mut params = p.clone();
-    for (k, &(x0, y0, cw, ch)) in cores.iter().enumerate() {
+    // RGB windows are averaged to the working resolution while they are decoded.
+    let bin = if p.source != Source::Chm && tif.samples >= 3 && tif.can_bin() { k } else { 1 };
+    for (n, &(x0, y0, cw, ch)) in cores.iter().enumerate() {
         let (wx, wy) = (x0.saturating_sub(ov), y0.saturating_sub(ov));
-        let win = tif.read_window(wx, wy, cw + (x0 - wx) + ov, ch + (y0 - wy) + ov)?;
-        if k == 0 {
+        let (ww, wh) = (cw + (x0 - wx) + ov, ch + (y0 - wy) + ov);
+        let win = if bin > 1 { tif.read_window_binned(wx, wy, ww, wh, bin)? } else { tif.read_window(wx, wy, ww, wh)? };
+        if n == 0 {
             params.source = resolve_source(&win, p.source);
         }
         let stages = run(&win, &params)?;
+        let b = bin as f64;
         crowns.extend(stages.crowns.into_iter().filter_map(|mut c| {
-            c.centroid_px = (c.centroid_px.0 + wx as f64, c.centroid_px.1 + wy as f64);
+            c.centroid_px = (c.centroid_px.0 * b + wx as f64, c.centroid_px.1 * b + wy as f64);
             let (cx, cy) = c.centroid_px;
             let inside = cx >= x0 as f64 && cx < (x0 + cw) as f64 && cy >= y0 as f64 && cy < (y0 + ch) as f64;
             inside.then_some(c)
         }));
         if progress && cores.len() > 1 {
-            eprint!("\rcrowns: tile {}/{} ({} regions)", k + 1, cores.len(), crowns.len());
+            eprint!("\rcrowns: tile {}/{} ({} regions)", n + 1, cores.len(), crowns.len());
             let _ = std::io::stderr().flush();
         }
     }
