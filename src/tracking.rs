@@ -6,7 +6,8 @@
 //! 3. Forward extended Kalman filter over `(easting, northing, heading)`: start at the
 //!    first node with a fix (state and covariance of that fix); predict with odometry
 //!    (noise grows with the distance moved); update with each fix using the fix's own
-//!    covariance, unless its Mahalanobis distance squared exceeds `gate_chi2` (gated).
+//!    covariance plus floors (`fix_sigma_floor_m`, `fix_heading_floor_deg`), unless its
+//!    Mahalanobis distance squared exceeds `gate_chi2` (gated).
 //! 4. Rauch-Tung-Striebel smoother backwards over the filtered states. The smoother uses
 //!    future fixes too, so it has no lag: the along-track error has zero mean (the thesis's
 //!    DKF lagged, section 6.5).
@@ -51,6 +52,14 @@ pub struct TrackParams {
     pub gate_chi2: f64,
     /// A fix belongs to the node nearest in time within this, seconds (default 0.5).
     pub time_tolerance_s: f64,
+    /// Added in quadrature to each fix's position sigma, metres (default 0.5): a fix's
+    /// covariance comes from its residuals and misses the map's own local error.
+    pub fix_sigma_floor_m: f64,
+    /// Added in quadrature to each fix's heading sigma, degrees (default 1).
+    pub fix_heading_floor_deg: f64,
+    /// Online tracking only: after this many fixes gated in a row, restart the filter at
+    /// the latest fix (the filter, not the matcher, is then the one that is lost; default 5).
+    pub reset_after_gated: usize,
 }
 
 impl Default for TrackParams {
@@ -62,6 +71,9 @@ impl Default for TrackParams {
             odo_heading_floor_deg: 0.1,
             gate_chi2: 16.27,
             time_tolerance_s: 0.5,
+            fix_sigma_floor_m: 0.5,
+            fix_heading_floor_deg: 1.0,
+            reset_after_gated: 5,
         }
     }
 }
@@ -201,9 +213,16 @@ fn point(t: f64, x: &V3, p: &M3, fix: FixUse) -> TrackPoint {
     }
 }
 
+/// A fix's covariance (radians) with the floors of `p` added.
+fn fix_cov(f: &TimedFix, p: &TrackParams) -> M3 {
+    let (s, h) = (p.fix_sigma_floor_m.powi(2), p.fix_heading_floor_deg.to_radians().powi(2));
+    cov_scale(&to_m3(&f.covariance), 1.0 / DEG) + M3::from_diagonal(&V3::new(s, s, h))
+}
+
 /// One Kalman update with a fix; `None` if gated or singular.
-fn update(x: &V3, p: &M3, f: &TimedFix, gate: f64) -> Option<(V3, M3)> {
-    let r = cov_scale(&to_m3(&f.covariance), 1.0 / DEG);
+fn update(x: &V3, p: &M3, f: &TimedFix, tp: &TrackParams) -> Option<(V3, M3)> {
+    let r = fix_cov(f, tp);
+    let gate = tp.gate_chi2;
     let z = V3::new(f.easting, f.northing, f.heading_deg.to_radians());
     let y = V3::new(z[0] - x[0], z[1] - x[1], wrap_angle(z[2] - x[2]));
     let s_inv = (p + r).try_inverse()?;
@@ -214,6 +233,51 @@ fn update(x: &V3, p: &M3, f: &TimedFix, gate: f64) -> Option<(V3, M3)> {
     let nx = x + k * y;
     let np = (M3::identity() - k) * p;
     Some((V3::new(nx[0], nx[1], wrap_angle(nx[2])), 0.5 * (np + np.transpose())))
+}
+
+/// The online extended Kalman filter of step 3, over (easting, northing, heading) in the map
+/// frame: what a robot runs live (and [`track`] runs before smoothing).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Filter {
+    x: V3,
+    p: M3,
+}
+
+impl Filter {
+    /// Starts at a fix (or any pose with a covariance in m², m·deg, deg²), with the floors of `p`.
+    pub fn from_fix(f: &TimedFix, p: &TrackParams) -> Filter {
+        Filter { x: V3::new(f.easting, f.northing, wrap_angle(f.heading_deg.to_radians())), p: fix_cov(f, p) }
+    }
+    /// Predicts one odometry step; returns the motion Jacobian (for the smoother).
+    pub fn predict(&mut self, o: &Odometry, p: &TrackParams) -> Matrix3<f64> {
+        let (nx, f) = motion(&self.x, o);
+        self.p = f * self.p * f.transpose() + process_noise(o, p);
+        self.x = nx;
+        f
+    }
+    /// Updates with a fix unless it fails the chi-square gate; says which.
+    pub fn update(&mut self, f: &TimedFix, p: &TrackParams) -> FixUse {
+        match update(&self.x, &self.p, f, p) {
+            Some((x, p)) => {
+                (self.x, self.p) = (x, p);
+                FixUse::Used
+            }
+            None => FixUse::Gated,
+        }
+    }
+    /// The state as a track node at time `t`.
+    pub fn point(&self, t: f64, fix: FixUse) -> TrackPoint {
+        point(t, &self.x, &self.p, fix)
+    }
+    /// 1-sigma position uncertainty (square root of the larger eigenvalue), metres.
+    pub fn sigma_m(&self) -> f64 {
+        let (a, b, c) = (self.p[(0, 0)], self.p[(0, 1)], self.p[(1, 1)]);
+        (0.5 * (a + c) + (0.25 * (a - c).powi(2) + b * b).sqrt()).max(0.0).sqrt()
+    }
+    /// 1-sigma heading uncertainty, degrees.
+    pub fn heading_sigma_deg(&self) -> f64 {
+        self.p[(2, 2)].max(0.0).sqrt() * DEG
+    }
 }
 
 /// Runs steps 1-4 of the module docs. Odometry must be sorted by time.
@@ -231,36 +295,20 @@ pub fn track(odom: &[Odometry], fixes: &[TimedFix], p: &TrackParams) -> Result<T
     let Some(start) = at.iter().position(|f| f.is_some()) else {
         return Ok(Track { filtered: vec![], smoothed: vec![], used: 0, gated: 0, unattached });
     };
-    let f0 = at[start].expect("start has a fix");
-    let mut x = V3::new(f0.easting, f0.northing, f0.heading_deg.to_radians());
-    let mut pm = cov_scale(&to_m3(&f0.covariance), 1.0 / DEG);
-    let (mut xs_f, mut ps_f, mut xs_p, mut ps_p, mut fs) = (vec![x], vec![pm], vec![x], vec![pm], vec![M3::identity()]);
+    let mut filt = Filter::from_fix(&at[start].expect("start has a fix"), p);
+    let (mut xs_f, mut ps_f) = (vec![filt.x], vec![filt.p]);
+    let (mut xs_p, mut ps_p, mut fs) = (vec![filt.x], vec![filt.p], vec![M3::identity()]);
     let mut uses = vec![FixUse::Used];
-    let (mut used, mut gated) = (1, 0);
     for k in start + 1..odom.len() {
-        let (nx, f) = motion(&x, &odom[k]);
-        let np = f * pm * f.transpose() + process_noise(&odom[k], p);
-        xs_p.push(nx);
-        ps_p.push(np);
-        fs.push(f);
-        (x, pm) = (nx, np);
-        let mut u = FixUse::None;
-        if let Some(fx) = &at[k] {
-            match update(&x, &pm, fx, p.gate_chi2) {
-                Some((ux, up)) => {
-                    (x, pm, u) = (ux, up, FixUse::Used);
-                    used += 1;
-                }
-                None => {
-                    u = FixUse::Gated;
-                    gated += 1;
-                }
-            }
-        }
-        xs_f.push(x);
-        ps_f.push(pm);
-        uses.push(u);
+        fs.push(filt.predict(&odom[k], p));
+        xs_p.push(filt.x);
+        ps_p.push(filt.p);
+        uses.push(at[k].as_ref().map_or(FixUse::None, |fx| filt.update(fx, p)));
+        xs_f.push(filt.x);
+        ps_f.push(filt.p);
     }
+    let used = uses.iter().filter(|u| **u == FixUse::Used).count();
+    let gated = uses.iter().filter(|u| **u == FixUse::Gated).count();
     let (xs_s, ps_s) = smooth(&xs_f, &ps_f, &xs_p, &ps_p, &fs);
     let ts: Vec<f64> = odom[start..].iter().map(|o| o.t).collect();
     let mk = |xs: &[V3], ps: &[M3]| -> Vec<TrackPoint> {

@@ -25,11 +25,8 @@ fn err(f: &Fix, s: &synth::Scan) -> f64 {
 fn prior_near(s: &synth::Scan, max_off: f64, rng: &mut ChaCha8Rng) -> Prior {
     let a = rng.gen::<f64>() * std::f64::consts::TAU;
     let r = max_off * rng.gen::<f64>();
-    Prior {
-        easting: s.pose.e + r * a.cos(),
-        northing: s.pose.n + r * a.sin(),
-        heading_deg: Some(s.pose.theta.to_degrees() + rng.gen_range(-20.0..20.0)),
-    }
+    let heading = s.pose.theta.to_degrees() + rng.gen_range(-20.0..20.0);
+    Prior::new(s.pose.e + r * a.cos(), s.pose.n + r * a.sin(), Some(heading))
 }
 
 struct Tally {

@@ -33,7 +33,7 @@ fn mls_stems_localize_against_drone_ortho_crowns() {
             .collect(),
     };
     let loc = Localizer::new(&map, &MatchParams::default());
-    let prior = Prior { easting: e0 + 4.0, northing: n0 - 3.0, heading_deg: Some(25.0) };
+    let prior = Prior::new(e0 + 4.0, n0 - 3.0, Some(25.0));
     for mode in [Mode::Consensus, Mode::Thesis] {
         let fix = loc.localize_with(&robot, Some(&prior), mode);
         let err = (fix.easting - e0).hypot(fix.northing - n0);

@@ -98,7 +98,7 @@ fn thesis_vs_peer(a: &BenchArgs) -> Result<()> {
         let map = read_constellation(&dir.join("MAP.csv"))?;
         let stems = read_stems(&dir.join("LOCAL.csv"))?;
         let p = MatchParams { mode: Mode::Thesis, ..MatchParams::default() };
-        let prior = Prior { easting: pr[0], northing: pr[1], heading_deg: Some(0.0) };
+        let prior = Prior::new(pr[0], pr[1], Some(0.0));
         let f = Localizer::new(&map, &p).localize(&stems, Some(&prior));
         ms.push(t0.elapsed().as_secs_f64() * 1e3);
         fix = Some(f);
@@ -174,7 +174,7 @@ fn world_benches(a: &BenchArgs) {
         let e = (f.easting - pose.e).hypot(f.northing - pose.n);
         g_ok += usize::from(f.status == Status::Fix && e < 2.0);
         g_wrong += usize::from(f.status == Status::Fix && e >= 2.0);
-        let prior = Prior { easting: pose.e + 8.0, northing: pose.n - 5.0, heading_deg: None };
+        let prior = Prior::new(pose.e + 8.0, pose.n - 5.0, None);
         let f = loc.localize(&s.stems, Some(&prior));
         c_ms.push(f.ms);
         c_ok += usize::from(f.status == Status::Fix && (f.easting - pose.e).hypot(f.northing - pose.n) < 1.0);

@@ -3,9 +3,10 @@
 //! 1. Generate the default synthetic world (orthophoto with a 2.1 m georeferencing error,
 //!    CHM, truth, one path) into a temporary folder.
 //! 2. Detect the crowns of the orthophoto -> the constellation map S.
-//! 3. Along the path: ray-cast a LiDAR scan per pose, detect the stems, localize with the
-//!    thesis matcher and with the consensus matcher.
-//! 4. Print the Table-9 summary of both, side by side.
+//! 3. Along the path: ray-cast a LiDAR scan per pose (an Ouster OS1-64 on a 1 m mast),
+//!    detect the stems once (replayed for every matcher), localize with the thesis
+//!    matcher, with the consensus matcher, and with consensus inside the Kalman filter (track).
+//! 4. Print the Table-9 summary of each, and dead reckoning's for reference.
 
 use std::path::PathBuf;
 
@@ -13,9 +14,13 @@ use clap::Args;
 
 use canopus::eval::metrics::table9;
 use canopus::sim::output::{synthesize, SynthParams};
+use canopus::sim::scan::ScanPattern;
 use canopus::{Error, Result};
 
-use super::simulate::{load, simulate, write_outputs, DetectorKind, LocalizerKind, Mode, SimSetup, SimulateParams};
+use super::simulate::{
+    load, make_detector, simulate_with, write_outputs, DetectorKind, LocalizerKind, Mode, SimSetup, SimulateParams,
+};
+use canopus::sim::replay::Replay;
 
 /// Arguments of `canopus demo`.
 #[derive(Debug, Args)]
@@ -26,6 +31,9 @@ pub struct DemoArgs {
     /// World seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Poses along the path, 0.5 m apart.
+    #[arg(long, default_value_t = 200)]
+    pub poses: usize,
 }
 
 /// Runs the demo and prints its tables.
@@ -38,6 +46,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let mut sp = SynthParams::default();
     sp.world.seed = a.seed;
     sp.scans = false;
+    sp.path.poses = a.poses;
     let (world, paths, _) = synthesize(&world_dir, &sp)?;
     let poses: usize = paths.iter().map(|p| p.poses.len()).sum();
     println!(
@@ -47,16 +56,31 @@ pub fn run(a: DemoArgs) -> Result<()> {
         world.georef_error.rms(world.size_m()),
         world_dir.display()
     );
-    let p = SimulateParams::default();
-    let map = super::simulate::load_map(&setup(&world_dir, LocalizerKind::Consensus), &p)?;
+    let mut p = SimulateParams::default();
+    p.run.scan.pattern = ScanPattern::Os1_64;
+    let map = super::simulate::load_map(&setup(&world_dir, LocalizerKind::Consensus, Mode::Local), &p)?;
     println!("crowns: {} trees in the constellation map from ortho.tif", map.trees.len());
-    for kind in [LocalizerKind::Thesis, LocalizerKind::Consensus] {
-        let s = setup(&world_dir, kind);
-        let (results, summary) = simulate(&s, &load(&s)?, &p)?;
-        write_outputs(&dir.join(format!("{kind:?}").to_lowercase()), &results, &summary)?;
-        println!("\n{kind:?} matcher (stems from ray-cast VLP-16 scans):");
+    let runs = [
+        (LocalizerKind::Thesis, Mode::Local, "thesis matcher (35 m box, grid of ICP starts)"),
+        (LocalizerKind::Consensus, Mode::Local, "consensus matcher (odometry prior and its sigma)"),
+        (LocalizerKind::Consensus, Mode::Track, "track: consensus inside the Kalman filter"),
+        (LocalizerKind::Odometry, Mode::Local, "dead reckoning only (no map), for reference"),
+    ];
+    let first = setup(&world_dir, LocalizerKind::Consensus, Mode::Local);
+    let loaded = load(&first)?;
+    let lidar = make_detector(DetectorKind::Lidar, &loaded, &p)?;
+    let replay = Replay::new(lidar.as_ref());
+    for (i, (kind, mode, what)) in runs.into_iter().enumerate() {
+        if i > 0 {
+            replay.replay();
+        }
+        let (results, summary) = simulate_with(&setup(&world_dir, kind, mode), &loaded, &p, &replay)?;
+        let name = if mode == Mode::Track { "track".to_string() } else { format!("{kind:?}").to_lowercase() };
+        write_outputs(&dir.join(name), &results, &summary)?;
+        println!("\n{what}; stems from ray-cast OS1-64 scans:");
         print!("{}", table9(&summary));
     }
+    println!("\n(stems are detected once and replayed: after the first table, median_ms is matching time only)");
     if keep {
         println!("\nwrote {}", dir.display());
     } else {
@@ -65,11 +89,11 @@ pub fn run(a: DemoArgs) -> Result<()> {
     Ok(())
 }
 
-fn setup(world: &std::path::Path, localizer: LocalizerKind) -> SimSetup {
+fn setup(world: &std::path::Path, localizer: LocalizerKind, mode: Mode) -> SimSetup {
     SimSetup {
         world: Some(world.to_path_buf()),
         path: None,
-        mode: Mode::Local,
+        mode,
         detector: DetectorKind::Lidar,
         localizer,
         map: None,

@@ -20,6 +20,10 @@ pub struct LocalizeArgs {
     /// Prior pose E,N[,HEADING] (metres, metres, degrees counter-clockwise from east).
     #[arg(long, allow_hyphen_values = true)]
     pub prior: Option<String>,
+    /// 1-sigma uncertainty of the prior, SIGMA_M[,HEADING_SIGMA_DEG]: consensus then searches
+    /// +- `consensus.sigma_box_k` sigmas (never more than the box) instead of the whole box.
+    #[arg(long)]
+    pub prior_sigma: Option<String>,
     /// Side of the search box around the prior, metres (default from params: 35).
     #[arg(long = "box")]
     pub box_m: Option<f64>,
@@ -69,10 +73,12 @@ pub fn run(a: LocalizeArgs) -> Result<()> {
         };
     }
     p.validate()?;
+    let sigma = a.prior_sigma.as_deref().map(parse_sigma).transpose()?;
     let prior = match &a.prior {
         Some(s) => Some(s.parse::<Prior>().map_err(|m| Error::param(None, m))?),
         None => None,
-    };
+    }
+    .map(|p| sigma.map_or(p, |(s, h)| p.with_sigma(Some(s), h)));
     if prior.is_none() && !a.global {
         return Err(Error::param(
             None,
@@ -85,4 +91,16 @@ pub fn run(a: LocalizeArgs) -> Result<()> {
         if a.global { loc.localize_with(&stems, None, Mode::Global) } else { loc.localize(&stems, prior.as_ref()) };
     println!("{}", fix.to_json());
     Ok(())
+}
+
+/// Parses `SIGMA_M[,HEADING_SIGMA_DEG]` (positive numbers).
+fn parse_sigma(s: &str) -> Result<(f64, Option<f64>)> {
+    let bad =
+        || Error::param(None, format!("--prior-sigma '{s}': expected SIGMA_M[,HEADING_SIGMA_DEG], positive numbers"));
+    let v: Vec<f64> =
+        s.split(',').map(|x| x.trim().parse::<f64>()).collect::<std::result::Result<_, _>>().map_err(|_| bad())?;
+    if v.is_empty() || v.len() > 2 || v.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
+        return Err(bad());
+    }
+    Ok((v[0], v.get(1).copied()))
 }

@@ -31,7 +31,8 @@ pub struct SimSetup {
     /// Path CSV (easting,northing[,heading_deg][,path]); default: the world's path.csv.
     #[arg(long)]
     pub path: Option<PathBuf>,
-    /// Localization mode: local (with the odometry prior), global (no prior), track.
+    /// Localization mode: local (the odometry prior), global (no prior), track (the matcher
+    /// inside an online Kalman filter whose prediction is the prior).
     #[arg(long, value_enum, default_value_t = Mode::Local)]
     pub mode: Mode,
     /// Stem detector.
@@ -148,6 +149,8 @@ pub struct SimulateParams {
     pub crowns: canopus::overhead::CrownParams,
     /// Matcher parameters.
     pub matching: canopus::matching::MatchParams,
+    /// Kalman filter parameters (`--mode track`).
+    pub track: canopus::tracking::TrackParams,
 }
 
 /// A loaded world, its paths and (optionally) a big cloud.
@@ -206,9 +209,14 @@ pub fn load_map(s: &SimSetup, p: &SimulateParams) -> Result<canopus::Constellati
 pub fn make_localizer(s: &SimSetup, p: &SimulateParams) -> Result<Box<dyn PoseLocalizer>> {
     use canopus::matching::Mode as M;
     use canopus::sim::matcher::MatcherLocalizer;
+    use canopus::sim::tracker::TrackingLocalizer;
     let matcher = |mode: M| -> Result<Box<dyn PoseLocalizer>> {
         let mode = if s.mode == Mode::Global { M::Global } else { mode };
-        Ok(Box::new(MatcherLocalizer::new(&load_map(s, p)?, &p.matching, mode)))
+        let m = MatcherLocalizer::new(&load_map(s, p)?, &p.matching, mode);
+        Ok(match s.mode {
+            Mode::Track => Box::new(TrackingLocalizer::new(m, p.track.clone())),
+            _ => Box::new(m),
+        })
     };
     match s.localizer {
         LocalizerKind::Consensus => matcher(M::Consensus),
@@ -223,7 +231,16 @@ pub fn make_localizer(s: &SimSetup, p: &SimulateParams) -> Result<Box<dyn PoseLo
 
 /// Runs every path once with `p`; returns the per-pose results and the summary.
 pub fn simulate(s: &SimSetup, l: &Loaded, p: &SimulateParams) -> Result<(Vec<PoseResult>, Summary)> {
-    let detector = make_detector(s.detector, l, p)?;
+    simulate_with(s, l, p, make_detector(s.detector, l, p)?.as_ref())
+}
+
+/// [`simulate`] with a given stem detector.
+pub fn simulate_with(
+    s: &SimSetup,
+    l: &Loaded,
+    p: &SimulateParams,
+    detector: &dyn StemDetector,
+) -> Result<(Vec<PoseResult>, Summary)> {
     let mut localizer = make_localizer(s, p)?;
     let mut rp: RunParams = p.run.clone();
     if s.mode == Mode::Global {
@@ -236,15 +253,7 @@ pub fn simulate(s: &SimSetup, l: &Loaded, p: &SimulateParams) -> Result<(Vec<Pos
     };
     let mut results = Vec::new();
     for (i, path) in l.paths.iter().enumerate() {
-        results.extend(run_path(
-            l.world.as_ref(),
-            source.as_ref(),
-            path,
-            i,
-            detector.as_ref(),
-            localizer.as_mut(),
-            &rp,
-        )?);
+        results.extend(run_path(l.world.as_ref(), source.as_ref(), path, i, detector, localizer.as_mut(), &rp)?);
     }
     let run = serde_json::json!({
         "mode": s.mode, "detector": detector.name(), "localizer": localizer.name(),

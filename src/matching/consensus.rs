@@ -41,6 +41,13 @@ pub struct ConsensusParams {
     pub max_false_alarm: f64,
     /// Distinct candidate solutions refined by least squares (default 12).
     pub refine_candidates: usize,
+    /// With a prior of known sigma, search +- this many sigmas around it (position and
+    /// heading), never more than `search_box_m` / `max_heading_dev_deg` (default 3).
+    pub sigma_box_k: f64,
+    /// Smallest half side of a sigma-sized search box, metres (default 3).
+    pub min_half_box_m: f64,
+    /// Smallest half width of a sigma-sized heading window, degrees (default 5).
+    pub min_heading_dev_deg: f64,
 }
 
 impl Default for ConsensusParams {
@@ -51,6 +58,9 @@ impl Default for ConsensusParams {
             min_inliers: 4,
             max_false_alarm: 0.01,
             refine_candidates: 12,
+            sigma_box_k: 3.0,
+            min_half_box_m: 3.0,
+            min_heading_dev_deg: 5.0,
         }
     }
 }
@@ -241,10 +251,20 @@ pub fn consensus(index: &TreeIndex, stems: &[[f64; 2]], region: &Region, p: &Con
     Outcome { selection, hypotheses: hypotheses.max(1) }
 }
 
-/// Heading window of a prior heading (degrees) under `p`, in radians.
-pub fn heading_window(prior_heading_deg: Option<f64>, p: &ConsensusParams) -> Option<(f64, f64)> {
-    let h = prior_heading_deg?;
-    (p.max_heading_dev_deg < 180.0).then(|| (h.to_radians(), p.max_heading_dev_deg.to_radians().max(0.0)))
+/// The search region of a prior: a box of `search_box_m`, or of `sigma_box_k` sigmas when the
+/// prior's sigma is known and smaller; the heading window likewise.
+pub fn region(prior: &super::Prior, search_box_m: f64, p: &ConsensusParams) -> Region {
+    let full = search_box_m / 2.0;
+    let half_m = match prior.sigma_m.filter(|s| s.is_finite() && *s > 0.0) {
+        Some(s) => (p.sigma_box_k * s).max(p.min_half_box_m).min(full),
+        None => full,
+    };
+    let dev_deg = match prior.heading_sigma_deg.filter(|s| s.is_finite() && *s > 0.0) {
+        Some(s) => (p.sigma_box_k * s).max(p.min_heading_dev_deg).min(p.max_heading_dev_deg),
+        None => p.max_heading_dev_deg,
+    };
+    let heading = prior.heading_deg.filter(|_| dev_deg < 180.0).map(|h| (h.to_radians(), dev_deg.to_radians()));
+    Region { centre: [prior.easting, prior.northing], half_m, heading }
 }
 
 #[cfg(test)]

@@ -116,6 +116,8 @@ impl MatchParams {
             ("thesis.step_m", self.thesis.step_m),
             ("thesis.heading_step_deg", self.thesis.heading_step_deg),
             ("consensus.gate_m", self.consensus.gate_m),
+            ("consensus.sigma_box_k", self.consensus.sigma_box_k),
+            ("consensus.min_half_box_m", self.consensus.min_half_box_m),
             ("global.gate_m", self.global.gate_m),
             ("global.index.max_side_m", self.global.index.max_side_m),
             ("global.index.quantum_m", self.global.index.quantum_m),
@@ -146,6 +148,24 @@ pub struct Prior {
     pub northing: f64,
     /// Heading, degrees counter-clockwise from east.
     pub heading_deg: Option<f64>,
+    /// 1-sigma uncertainty of the position relative to the map, metres, if known: consensus
+    /// mode then searches a box of `consensus.sigma_box_k` sigmas instead of `search_box_m`.
+    #[serde(default)]
+    pub sigma_m: Option<f64>,
+    /// 1-sigma uncertainty of the heading, degrees, if known: narrows consensus's heading window.
+    #[serde(default)]
+    pub heading_sigma_deg: Option<f64>,
+}
+
+impl Prior {
+    /// A prior position (and heading) of unknown uncertainty.
+    pub fn new(easting: f64, northing: f64, heading_deg: Option<f64>) -> Prior {
+        Prior { easting, northing, heading_deg, sigma_m: None, heading_sigma_deg: None }
+    }
+    /// The same prior with 1-sigma uncertainties (metres, degrees).
+    pub fn with_sigma(self, sigma_m: Option<f64>, heading_sigma_deg: Option<f64>) -> Prior {
+        Prior { sigma_m, heading_sigma_deg, ..self }
+    }
 }
 
 impl std::str::FromStr for Prior {
@@ -162,11 +182,8 @@ impl std::str::FromStr for Prior {
         if !(2..=3).contains(&parts.len()) {
             return Err(format!("--prior '{s}': expected E,N or E,N,HEADING (metres, metres, degrees)"));
         }
-        Ok(Prior {
-            easting: num(0, "easting")?,
-            northing: num(1, "northing")?,
-            heading_deg: if parts.len() == 3 { Some(num(2, "heading")?) } else { None },
-        })
+        let heading = if parts.len() == 3 { Some(num(2, "heading")?) } else { None };
+        Ok(Prior::new(num(0, "easting")?, num(1, "northing")?, heading))
     }
 }
 
@@ -430,11 +447,7 @@ impl Localizer {
 
     fn consensus_fix(&self, scan: &Scan, prior: &Prior) -> Fix {
         let p = &self.params.consensus;
-        let region = consensus::Region {
-            centre: [prior.easting, prior.northing],
-            half_m: self.params.search_box_m / 2.0,
-            heading: consensus::heading_window(prior.heading_deg, p),
-        };
+        let region = consensus::region(prior, self.params.search_box_m, p);
         let out = consensus::consensus(&self.trees, &scan.pts, &region, p);
         let hyps = consensus::effective_hypotheses(&region, &scan.pts, p.gate_m);
         let limits = (p.gate_m, p.min_inliers, p.max_false_alarm, 0);
@@ -551,7 +564,7 @@ mod tests {
     }
 
     fn prior_of(t: &Pose2, de: f64, dn: f64) -> Prior {
-        Prior { easting: t.e + de, northing: t.n + dn, heading_deg: Some(t.theta.to_degrees() + 15.0) }
+        Prior::new(t.e + de, t.n + dn, Some(t.theta.to_degrees() + 15.0))
     }
 
     #[test]
@@ -612,7 +625,7 @@ mod tests {
             stems: (0..12).map(|k| Stem::at((k as f64 * 7.3) % 20.0 - 10.0, (k as f64 * 3.1) % 17.0 - 8.0)).collect(),
         };
         let loc = Localizer::new(&map, &MatchParams::default());
-        let c = loc.localize(&stems, Some(&Prior { easting: 400_030.0, northing: 3_000_030.0, heading_deg: None }));
+        let c = loc.localize(&stems, Some(&Prior::new(400_030.0, 3_000_030.0, None)));
         assert_eq!(c.status, Status::NoFix, "{c:?}");
         assert_eq!(loc.localize(&stems, None).status, Status::NoFix);
     }
@@ -623,7 +636,7 @@ mod tests {
         let loc = Localizer::new(&map, &MatchParams::default());
         let line = StemMap { stems: (0..8).map(|k| Stem::at(k as f64 * 2.0, 0.0)).collect() };
         let dup = StemMap { stems: vec![Stem::at(3.0, 4.0); 10] };
-        let prior = Prior { easting: 400_030.0, northing: 3_000_030.0, heading_deg: Some(0.0) };
+        let prior = Prior::new(400_030.0, 3_000_030.0, Some(0.0));
         for stems in [&line, &dup] {
             for mode in [Mode::Thesis, Mode::Consensus, Mode::Global] {
                 let f = loc.localize_with(stems, Some(&prior), mode);
@@ -676,7 +689,7 @@ mod tests {
             let stems = scan_of(&map, &truth, 13.0);
             prop_assume!(stems.stems.len() >= 6);
             let loc = Localizer::new(&map, &MatchParams::default());
-            let prior = Prior { easting: truth.e + de, northing: truth.n + dn, heading_deg: None };
+            let prior = Prior::new(truth.e + de, truth.n + dn, None);
             let c = loc.localize_with(&stems, Some(&prior), Mode::Consensus);
             prop_assert_eq!(c.status, Status::Fix);
             prop_assert!(c.pose().distance(&truth) < 1e-6);

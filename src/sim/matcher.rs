@@ -1,8 +1,8 @@
 //! The real matcher ([`crate::matching::Localizer`]) as a simulator localizer.
 
-use crate::map::Constellation;
+use crate::map::{Constellation, StemMap};
 use crate::matching::{Fix, Localizer, MatchParams, Mode, Prior, Status};
-use crate::sim::run::{LocalizeInput, PoseEstimate, PoseLocalizer};
+use crate::sim::run::{LocalizeInput, PoseEstimate, PoseLocalizer, PriorPose};
 
 /// Localizes every pose against one constellation map with a fixed mode.
 pub struct MatcherLocalizer {
@@ -15,14 +15,26 @@ impl MatcherLocalizer {
     pub fn new(map: &Constellation, params: &MatchParams, mode: Mode) -> MatcherLocalizer {
         MatcherLocalizer { localizer: Localizer::new(map, params), mode }
     }
+    /// The full fix for `stems` (global mode without a prior).
+    pub fn fix(&self, stems: &StemMap, prior: Option<&PriorPose>) -> Fix {
+        let prior = prior.map(to_prior);
+        let mode = if prior.is_none() { Mode::Global } else { self.mode };
+        self.localizer.localize_with(stems, prior.as_ref(), mode)
+    }
+    /// The matcher's mode with a prior.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+}
+
+/// The matcher's prior: position, heading and their sigmas.
+pub fn to_prior(p: &PriorPose) -> Prior {
+    Prior::new(p.easting, p.northing, Some(p.heading_deg)).with_sigma(Some(p.sigma_m), Some(p.heading_sigma_deg))
 }
 
 impl PoseLocalizer for MatcherLocalizer {
     fn localize(&mut self, input: &LocalizeInput) -> PoseEstimate {
-        let prior =
-            input.prior.map(|p| Prior { easting: p.easting, northing: p.northing, heading_deg: Some(p.heading_deg) });
-        let mode = if prior.is_none() { Mode::Global } else { self.mode };
-        to_estimate(&self.localizer.localize_with(input.stems, prior.as_ref(), mode))
+        to_estimate(&self.fix(input.stems, input.prior.as_ref()))
     }
     fn name(&self) -> String {
         format!("{:?}", self.mode).to_lowercase()

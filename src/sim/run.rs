@@ -26,6 +26,11 @@ use super::species::BREAST_HEIGHT_M;
 use super::world::World;
 use crate::error::Result;
 use crate::eval::metrics::{PoseResult, Status};
+
+/// Smallest prior position sigma, metres.
+const MIN_PRIOR_SIGMA_M: f64 = 1.0;
+/// Smallest prior heading sigma, degrees.
+const MIN_HEADING_SIGMA_DEG: f64 = 2.0;
 use crate::io::cloud::Cloud;
 use crate::map::{Stem, StemMap};
 
@@ -62,8 +67,10 @@ pub struct PriorPose {
     pub easting: f64,
     pub northing: f64,
     pub heading_deg: f64,
-    /// 1-sigma position uncertainty, metres.
+    /// 1-sigma position uncertainty relative to the map, metres.
     pub sigma_m: f64,
+    /// 1-sigma heading uncertainty, degrees.
+    pub heading_sigma_deg: f64,
 }
 
 /// What a localizer gets for one pose.
@@ -117,14 +124,43 @@ pub enum PriorMode {
 }
 
 /// Parameters of the per-pose loop.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RunParams {
     pub scan: ScanParams,
     pub odometry: OdometryParams,
     pub prior: PriorMode,
-    /// Prior 1-sigma reported to the localizer, metres (default 0 = 2 % of distance travelled, at least 1 m).
+    /// Prior 1-sigma reported to the localizer, metres (default 0 = from the odometry model and
+    /// `map_sigma_m`, see [`prior_sigma`]).
     pub prior_sigma_m: f64,
+    /// Expected georeferencing error of the map, 1 sigma, metres (default 2, the thesis's image
+    /// had 2.1 m): the odometry prior is in the true frame, fixes are in the map's.
+    pub map_sigma_m: f64,
+}
+
+impl Default for RunParams {
+    fn default() -> Self {
+        RunParams {
+            scan: ScanParams::default(),
+            odometry: OdometryParams::default(),
+            prior: PriorMode::default(),
+            prior_sigma_m: 0.0,
+            map_sigma_m: 2.0,
+        }
+    }
+}
+
+/// The 1-sigma (position m, heading deg) of a dead-reckoned prior after `travelled_m`: the
+/// odometry model's translation and heading noise, the position drift that heading error
+/// causes, and the map's own error, in quadrature; `p.prior_sigma_m > 0` overrides the position.
+pub fn prior_sigma(travelled_m: f64, p: &RunParams) -> (f64, f64) {
+    let o = &p.odometry;
+    let d = travelled_m.max(0.0);
+    let heading_deg = (o.heading_bias_deg_per_m * d + o.heading_noise_deg_per_m * d.sqrt()).max(MIN_HEADING_SIGMA_DEG);
+    let lateral = 0.5 * d * heading_deg.to_radians();
+    let odo = (o.trans_noise_frac * d).hypot(lateral);
+    let pos = if p.prior_sigma_m > 0.0 { p.prior_sigma_m } else { odo.hypot(p.map_sigma_m).max(MIN_PRIOR_SIGMA_M) };
+    (pos, heading_deg)
 }
 
 /// Stage 1: where robot-frame scans come from.
@@ -203,10 +239,16 @@ pub fn run_path(
         };
         let stems = detector.detect(&input);
         let stems_ms = t0.elapsed().as_secs_f64() * 1e3;
-        let sigma = if p.prior_sigma_m > 0.0 { p.prior_sigma_m } else { (0.02 * travelled).max(1.0) };
+        let (sigma_m, heading_sigma_deg) = prior_sigma(travelled, p);
         let prior = (p.prior == PriorMode::Odometry).then(|| {
             let r = reckoned[k];
-            PriorPose { easting: r.easting, northing: r.northing, heading_deg: r.heading_deg, sigma_m: sigma }
+            PriorPose {
+                easting: r.easting,
+                northing: r.northing,
+                heading_deg: r.heading_deg,
+                sigma_m,
+                heading_sigma_deg,
+            }
         });
         let t1 = Instant::now();
         let est = localizer.localize(&LocalizeInput { pose_index: k, stems: &stems, prior, odometry: steps[k] });
