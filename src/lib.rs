@@ -31,3 +31,5 @@ pub mod tracking;
 
 pub use error::{Error, Result};
 pub use map::{Constellation, MapTree, Stem, StemMap};
+#[cfg(feature = "gui")]
+pub mod app;

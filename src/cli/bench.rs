@@ -30,6 +30,9 @@ pub enum BenchWhat {
     Matching(super::bench_matching::BenchArgs),
     /// World generation, orthophoto + CHM rendering, ray casting.
     Synth(super::bench_synth::BenchSynthArgs),
+    /// The inspection tool, headless: slider-to-view latency, frame time while panning.
+    #[cfg(feature = "gui")]
+    Gui(super::bench_gui::BenchGuiArgs),
 }
 
 /// Arguments of `canopus bench crowns`.
@@ -63,6 +66,8 @@ pub fn run(a: BenchArgs) -> Result<()> {
         BenchWhat::Stems(a) => super::bench_stems::run(a),
         BenchWhat::Matching(a) => super::bench_matching::run(a),
         BenchWhat::Synth(a) => super::bench_synth::run(a),
+        #[cfg(feature = "gui")]
+        BenchWhat::Gui(a) => super::bench_gui::run(a),
     }
 }
 

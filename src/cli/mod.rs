@@ -5,6 +5,8 @@ use clap::{Parser, Subcommand};
 use canopus::Result;
 
 mod bench;
+#[cfg(feature = "gui")]
+mod bench_gui;
 mod bench_matching;
 mod bench_stems;
 mod bench_synth;
@@ -13,6 +15,8 @@ mod demo;
 mod doe;
 mod eval;
 mod ground;
+#[cfg(feature = "gui")]
+mod gui;
 mod index;
 mod localize;
 mod params;
@@ -61,6 +65,9 @@ pub enum Command {
     Doe(doe::DoeArgs),
     /// The main job on generated default data: world, crowns, scans, stems, fixes, Table 9.
     Demo(demo::DemoArgs),
+    /// The inspection tool: every stage shown and tuned live, hand labels, export.
+    #[cfg(feature = "gui")]
+    Gui(gui::GuiArgs),
 }
 
 /// Runs the chosen subcommand.
@@ -80,5 +87,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Simulate(a) => simulate::run(a),
         Command::Doe(a) => doe::run(a),
         Command::Demo(a) => demo::run(a),
+        #[cfg(feature = "gui")]
+        Command::Gui(a) => gui::run(a),
     }
 }

@@ -23,6 +23,7 @@ pub mod distance;
 pub mod green;
 pub mod merge;
 pub mod render;
+pub mod resume;
 pub mod tiles;
 pub mod watershed;
 

@@ -1,0 +1,73 @@
+//! Export for the field: the constellation map (CSV / GeoJSON / GeoPackage, the CLI's writers),
+//! the parameters as one preset file, and the global pattern index for the robot.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::lidar::StemParams;
+use crate::map::Constellation;
+use crate::matching::{GlobalIndex, MatchParams};
+use crate::overhead::CrownParams;
+use crate::{Error, Result};
+
+use super::state::AppState;
+
+/// Every parameter the app tunes, as one preset file (`--params P.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct GuiPreset {
+    pub crowns: CrownParams,
+    pub stems: StemParams,
+    pub matching: MatchParams,
+}
+
+impl GuiPreset {
+    /// The preset of the current state.
+    pub fn of(st: &AppState) -> GuiPreset {
+        GuiPreset { crowns: st.crowns.clone(), stems: st.stems.clone(), matching: st.matching.clone() }
+    }
+    /// Copies the preset into the state.
+    pub fn apply(self, st: &mut AppState) {
+        st.crowns = self.crowns;
+        st.stems = self.stems;
+        st.matching = self.matching;
+    }
+}
+
+/// Reads a preset: a [`GuiPreset`], or a bare `CrownParams` file (as in assets/presets).
+pub fn read_preset(path: &Path) -> Result<GuiPreset> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    if let Ok(p) = crate::params::from_json::<GuiPreset>(&text) {
+        return Ok(p);
+    }
+    let crowns = crate::params::from_json::<CrownParams>(&text)
+        .map_err(|msg| Error::param(Some(path), format!("neither a GUI preset nor CrownParams: {msg}")))?;
+    Ok(GuiPreset { crowns, ..GuiPreset::default() })
+}
+
+/// Writes the preset of the state (atomic).
+pub fn write_preset(path: &Path, st: &AppState) -> Result<()> {
+    crate::io::maps::write_atomic(path, crate::params::to_json(&GuiPreset::of(st)).as_bytes())
+}
+
+/// Writes the map in the format of the extension (.csv, .geojson, .gpkg), as `canopus crowns`.
+pub fn write_map(path: &Path, map: &Constellation) -> Result<()> {
+    crate::io::maps::write_constellation(path, map)
+}
+
+/// Builds and saves the global index of `map` (as `canopus index`).
+pub fn write_index(path: &Path, map: &Constellation, p: &MatchParams) -> Result<usize> {
+    let pts: Vec<[f64; 2]> = map
+        .trees
+        .iter()
+        .filter(|t| t.easting.is_finite() && t.northing.is_finite())
+        .map(|t| [t.easting, t.northing])
+        .collect();
+    if pts.is_empty() {
+        return Err(Error::param(None, format!("{}: the map has no trees to index", path.display())));
+    }
+    let idx = GlobalIndex::build(&pts, map.crs.map(|c| c.epsg()).unwrap_or(0), &p.global.index);
+    idx.save(path)?;
+    Ok(idx.quads.len())
+}

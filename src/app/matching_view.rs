@@ -1,0 +1,166 @@
+//! Matching view: the constellation map S and a stem map M, localized in thesis, consensus or
+//! global mode; matched pairs as lines, the fix with its covariance ellipse, the true pose.
+//!
+//! Inputs: the loaded (or computed) map and stems when both exist, else one pose of the
+//! demo/world path (truth-stem detector) against the map of the world's orthophoto.
+
+use std::sync::Arc;
+
+use egui::Color32;
+use egui_plot::{Line, MarkerShape, Plot, Points};
+
+use crate::map::{Constellation, StemMap};
+use crate::matching::{localize, Fix, MatchParams, Mode, Prior};
+use crate::sim::path::Pose;
+use crate::sim::run::{ScanInput, StemDetector, TruthStems, TruthStemsParams};
+
+use super::data::Data;
+use super::demo::DemoWorld;
+use super::state::AppState;
+
+/// Offset of the demo prior from the true pose (m, m, deg): what odometry drift might give.
+const DEMO_PRIOR_OFFSET: (f64, f64, f64) = (2.0, -1.5, 4.0);
+/// Covariance ellipse drawn at this many sigma.
+const ELLIPSE_SIGMA: f64 = 2.0;
+
+/// A finished localization with its inputs, for drawing.
+pub struct MatchOutcome {
+    pub fix: Fix,
+    pub map: Arc<Constellation>,
+    /// Stems in the robot frame.
+    pub stems: StemMap,
+    pub truth: Option<Pose>,
+    pub prior: Option<Prior>,
+    pub source: String,
+}
+
+/// Runs the localization the view asks for (called on a worker).
+pub fn run_match(
+    map: Arc<Constellation>,
+    stems: StemMap,
+    truth: Option<Pose>,
+    prior: Option<Prior>,
+    p: &MatchParams,
+    source: String,
+) -> MatchOutcome {
+    let prior = if p.mode == Mode::Global { None } else { prior };
+    let fix = localize(&map, &stems, prior.as_ref(), p);
+    MatchOutcome { fix, map, stems, truth, prior, source }
+}
+
+/// The stems the truth detector sees at pose `k` of the first path, with the true pose.
+pub fn demo_scan(w: &DemoWorld, k: usize) -> Option<(StemMap, Pose)> {
+    let path = w.paths.first()?;
+    let pose = *path.poses.get(k.min(path.poses.len().saturating_sub(1)))?;
+    let det = TruthStems::new(&w.world, TruthStemsParams::default());
+    let input = ScanInput { cloud: None, sensor_z_m: 0.0, pose_index: k, true_pose: pose };
+    Some((det.detect(&input), pose))
+}
+
+/// A prior near the true pose.
+pub fn demo_prior(t: &Pose) -> Prior {
+    let (dx, dy, dh) = DEMO_PRIOR_OFFSET;
+    Prior { easting: t.easting + dx, northing: t.northing + dy, heading_deg: Some(t.heading_deg + dh) }
+}
+
+/// Side panel: mode, pose, run button, fix summary, MatchParams sliders.
+pub fn side(ui: &mut egui::Ui, st: &mut AppState, data: &Data) -> bool {
+    ui.heading("Matching");
+    let mut run = false;
+    ui.horizontal(|ui| {
+        for (m, name) in [(Mode::Thesis, "thesis"), (Mode::Consensus, "consensus"), (Mode::Global, "global")] {
+            run |= ui.selectable_value(&mut st.matching.mode, m, name).changed();
+        }
+    });
+    if data.stem_map_for_matching().is_none() || data.constellation().is_none() {
+        let n = data.demo.as_ref().and_then(|d| d.paths.first()).map_or(1, |p| p.poses.len());
+        run |= ui.add(egui::Slider::new(&mut st.demo_pose, 0..=n.saturating_sub(1)).text("demo pose")).changed();
+    }
+    run |= ui.button("Localize").clicked();
+    if let Some(m) = &data.fix {
+        fix_summary(ui, m);
+    }
+    ui.separator();
+    ui.label("MatchParams");
+    run |= super::params_ui::params_ui(ui, "match_params", &mut st.matching);
+    run
+}
+
+fn fix_summary(ui: &mut egui::Ui, m: &MatchOutcome) {
+    let f = &m.fix;
+    ui.label(format!("{}: {:?} ({:?} mode, {:.0} ms)", m.source, f.status, f.mode, f.ms));
+    ui.label(format!("E {:.2}  N {:.2}  heading {:.1}°", f.easting, f.northing, f.heading_deg));
+    ui.label(format!("{} of {} stems matched, rmse {:.2} m, quality {:.2}", f.matched, f.n_stems, f.rmse_m, f.quality));
+    if let Some(t) = &m.truth {
+        ui.label(format!("error vs truth {:.2} m", (f.easting - t.easting).hypot(f.northing - t.northing)));
+    }
+}
+
+/// The plot of the last outcome.
+pub fn central(ui: &mut egui::Ui, data: &Data) {
+    let Some(m) = &data.fix else {
+        ui.centered_and_justified(|ui| ui.label("Computing the map and a stem scan…"));
+        return;
+    };
+    Plot::new("matching_plot").data_aspect(1.0).show(ui, |pui| {
+        let trees: Vec<[f64; 2]> = m.map.trees.iter().map(|t| [t.easting, t.northing]).collect();
+        pui.points(Points::new("map S (crowns)", trees).radius(2.5).color(Color32::from_rgb(60, 160, 60)).allow_hover(false));
+        let pose = pose_for_drawing(m);
+        let world: Vec<[f64; 2]> = m.stems.stems.iter().map(|s| to_world(pose, s.x, s.y)).collect();
+        for [si, ti] in &m.fix.inliers {
+            if let (Some(a), Some(t)) = (world.get(*si), m.map.trees.get(*ti)) {
+                pui.line(Line::new("matched pairs", vec![*a, [t.easting, t.northing]]).color(Color32::YELLOW).allow_hover(false));
+            }
+        }
+        pui.points(Points::new("stems M", world).radius(3.0).shape(MarkerShape::Diamond).color(Color32::from_rgb(255, 60, 200)).allow_hover(false));
+        draw_fix(pui, m);
+    });
+}
+
+/// Where the stems are drawn: at the fix, else at the prior, else at the truth.
+fn pose_for_drawing(m: &MatchOutcome) -> (f64, f64, f64) {
+    if m.fix.easting.is_finite() && m.fix.status == crate::matching::Status::Fix {
+        return (m.fix.easting, m.fix.northing, m.fix.heading_deg);
+    }
+    if let Some(p) = &m.prior {
+        return (p.easting, p.northing, p.heading_deg.unwrap_or(0.0));
+    }
+    m.truth.map_or((0.0, 0.0, 0.0), |t| (t.easting, t.northing, t.heading_deg))
+}
+
+fn to_world((e, n, h): (f64, f64, f64), x: f64, y: f64) -> [f64; 2] {
+    let (s, c) = h.to_radians().sin_cos();
+    [e + c * x - s * y, n + s * x + c * y]
+}
+
+fn draw_fix(pui: &mut egui_plot::PlotUi, m: &MatchOutcome) {
+    let f = &m.fix;
+    if let Some(t) = &m.truth {
+        let tip = to_world((t.easting, t.northing, t.heading_deg), 3.0, 0.0);
+        pui.line(Line::new("true pose", vec![[t.easting, t.northing], tip]).color(Color32::WHITE).width(2.0));
+        pui.points(Points::new("true pose", vec![[t.easting, t.northing]]).radius(5.0).color(Color32::WHITE));
+    }
+    if f.status != crate::matching::Status::Fix || !f.easting.is_finite() {
+        return;
+    }
+    pui.points(Points::new("fix", vec![[f.easting, f.northing]]).shape(MarkerShape::Plus).radius(8.0).color(Color32::RED));
+    pui.line(Line::new("fix 2σ", ellipse(f)).color(Color32::RED).width(2.0));
+}
+
+/// The 2-D position covariance ellipse at [`ELLIPSE_SIGMA`].
+fn ellipse(f: &Fix) -> Vec<[f64; 2]> {
+    let (a, b, d) = (f.covariance[0][0], f.covariance[0][1], f.covariance[1][1]);
+    let tr = (a + d) / 2.0;
+    let disc = (((a - d) / 2.0).powi(2) + b * b).sqrt();
+    let (l1, l2) = ((tr + disc).max(0.0), (tr - disc).max(0.0));
+    let theta = 0.5 * (2.0 * b).atan2(a - d);
+    let (s, c) = theta.sin_cos();
+    let (r1, r2) = (ELLIPSE_SIGMA * l1.sqrt(), ELLIPSE_SIGMA * l2.sqrt());
+    (0..=48)
+        .map(|k| {
+            let t = k as f64 / 48.0 * std::f64::consts::TAU;
+            let (x, y) = (r1 * t.cos(), r2 * t.sin());
+            [f.easting + c * x - s * y, f.northing + s * x + c * y]
+        })
+        .collect()
+}

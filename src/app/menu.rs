@@ -1,0 +1,124 @@
+//! Menu bar, view tabs, status bar, keyboard shortcuts and drag-and-drop.
+
+use super::data::open_by_extension;
+use super::state::View;
+use super::CanopusApp;
+
+/// The top bar: File / Edit / Export menus, the view tabs, the label-mode switch.
+pub fn top_bar(app: &mut CanopusApp, ui: &mut egui::Ui) {
+    egui::Panel::top("menu").show(ui, |ui| {
+        egui::MenuBar::new().ui(ui, |ui| {
+            ui.menu_button("File", |ui| file_menu(app, ui));
+            ui.menu_button("Edit", |ui| edit_menu(app, ui));
+            ui.menu_button("Export", |ui| export_menu(app, ui));
+            ui.separator();
+            for v in View::ALL {
+                ui.selectable_value(&mut app.state.view, v, v.title());
+            }
+            ui.separator();
+            ui.toggle_value(&mut app.state.label_mode, "Label mode")
+                .on_hover_text("click: add or select, drag: move, right click: delete, Del: delete selected");
+            if ui.button("Save labels").clicked() {
+                app.save_labels();
+            }
+        });
+    });
+}
+
+fn file_menu(app: &mut CanopusApp, ui: &mut egui::Ui) {
+    #[cfg(not(target_arch = "wasm32"))]
+    super::native::open_menu(app, ui);
+    if ui.button("Reload labels").clicked() {
+        if let Some(p) = app.state.files.labels.clone() {
+            app.reload_labels(p);
+        }
+    }
+    // RERUN: the integrator wires "Send to Rerun" here (crate::viz::rerun, feature "rerun"):
+    // log app.data.crowns / stems / fix / sim as the CLI does.
+    ui.add_enabled(false, egui::Button::new("Send to Rerun"));
+}
+
+fn edit_menu(app: &mut CanopusApp, ui: &mut egui::Ui) {
+    if ui.add_enabled(app.labels.can_undo(), egui::Button::new("Undo (Ctrl+Z)")).clicked() {
+        app.labels.undo();
+    }
+    if ui.add_enabled(app.labels.can_redo(), egui::Button::new("Redo (Ctrl+Y)")).clicked() {
+        app.labels.redo();
+    }
+    if let Some(i) = app.labels.selected {
+        if let Some(l) = app.labels.items.get(i).copied() {
+            let mut r = l.radius_m;
+            if ui.add(egui::DragValue::new(&mut r).speed(0.01).range(0.01..=50.0).suffix(" m").prefix("radius ")).changed() {
+                app.labels.edit()[i].radius_m = r;
+            }
+        }
+        if ui.button("Delete selected label").clicked() {
+            app.labels.delete(i);
+        }
+    }
+}
+
+fn export_menu(app: &mut CanopusApp, ui: &mut egui::Ui) {
+    #[cfg(not(target_arch = "wasm32"))]
+    super::native::export_menu(app, ui);
+    #[cfg(target_arch = "wasm32")]
+    ui.label("export writes files: native only for now");
+}
+
+/// Bottom bar: running jobs (progress, cancel), pointer coordinates, the last message.
+pub fn status_bar(app: &mut CanopusApp, ui: &mut egui::Ui) {
+    egui::Panel::bottom("status").show(ui, |ui| {
+        ui.horizontal(|ui| {
+            let running: Vec<(String, f32)> = app.data.jobs.running().iter().map(|(n, f)| (n.to_string(), *f)).collect();
+            for (name, f) in &running {
+                ui.add(egui::ProgressBar::new(*f).desired_width(80.0).text(name.as_str()).animate(true));
+            }
+            if !running.is_empty() && ui.button("Cancel").clicked() {
+                app.data.jobs.cancel_all();
+            }
+            pointer_readout(app, ui);
+            if let Some(m) = app.data.log.last() {
+                ui.colored_label(egui::Color32::LIGHT_RED, m);
+            }
+        });
+    });
+}
+
+fn pointer_readout(app: &CanopusApp, ui: &mut egui::Ui) {
+    let (p, crs) = match app.state.view {
+        View::Overhead => (app.overhead.pointer, app.data.raster.as_ref().map(|r| r.georef.map_crs.epsg())),
+        View::Lidar => (app.lidar.pointer, app.data.cloud.as_ref().and_then(|c| c.crs.map(|c| c.epsg()))),
+        _ => (None, None),
+    };
+    if let Some((x, y)) = p {
+        let crs = crs.map_or("local frame".to_string(), |e| format!("EPSG:{e}"));
+        ui.monospace(format!("E {x:.2}  N {y:.2}  ({crs})"));
+    }
+}
+
+/// Keyboard shortcuts and dropped files.
+pub fn handle_input(app: &mut CanopusApp, ctx: &egui::Context) {
+    let (undo, redo, del, dropped) = ctx.input(|i| {
+        let cmd = i.modifiers.command;
+        (
+            cmd && !i.modifiers.shift && i.key_pressed(egui::Key::Z),
+            cmd && (i.key_pressed(egui::Key::Y) || (i.modifiers.shift && i.key_pressed(egui::Key::Z))),
+            i.key_pressed(egui::Key::Delete),
+            i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).filter(|p| !p.as_os_str().is_empty()).collect::<Vec<_>>(),
+        )
+    });
+    if undo {
+        app.labels.undo();
+    }
+    if redo {
+        app.labels.redo();
+    }
+    if let (true, Some(i)) = (del && !ctx.egui_wants_keyboard_input(), app.labels.selected) {
+        app.labels.delete(i);
+    }
+    for p in dropped {
+        if let Err(e) = open_by_extension(&mut app.data, &mut app.state, ctx, p) {
+            app.data.log.push(e);
+        }
+    }
+}

@@ -1,0 +1,180 @@
+//! Overhead view: the orthophoto or any stage grid, crowns (valid green, rejected red with the
+//! reason), centroids, hand-labelled crowns, the CrownParams sliders and a click inspector.
+
+use egui::Color32;
+use egui_plot::{Line, MarkerShape, Plot, PlotImage, PlotPoint, Points};
+
+use crate::io::geotiff::Raster;
+use crate::overhead::{Crown, CrownStages, Verdict};
+
+use super::data::Data;
+use super::images::{grey_image, labels_image, mask_image, raster_image, scalar_image, TextureCache};
+use super::labels::{Label, LabelKind, Labels, CROWN_RADIUS_M};
+use super::plot_util::{circle, pick_and_drag, score_line, PickResult};
+use super::state::{AppState, OverheadLayer};
+
+/// Distance within which a predicted crown counts as a labelled one (m).
+pub const CROWN_MATCH_M: f64 = 2.0;
+/// Rejected crowns are drawn in this colour.
+const REJECTED: Color32 = Color32::from_rgb(230, 40, 40);
+const VALID: Color32 = Color32::from_rgb(40, 220, 60);
+const LABEL: Color32 = Color32::from_rgb(0, 200, 255);
+
+/// Caches and transient UI state of the view.
+#[derive(Default)]
+pub struct OverheadView {
+    tex: TextureCache,
+    /// Label of the crown last clicked.
+    pub inspected: Option<u32>,
+    drag: Option<usize>,
+    /// World coordinate under the pointer.
+    pub pointer: Option<(f64, f64)>,
+    /// Screen rectangle of the plot at the last frame.
+    pub plot_rect: Option<egui::Rect>,
+}
+
+impl OverheadView {
+    /// The side panel with layers and parameters.
+    pub fn side(&mut self, ui: &mut egui::Ui, st: &mut AppState, data: &Data, labels: &Labels) {
+        ui.heading("Overhead");
+        egui::ComboBox::from_label("layer").selected_text(st.layer.title()).show_ui(ui, |ui| {
+            for l in OverheadLayer::ALL {
+                ui.selectable_value(&mut st.layer, l, l.title());
+            }
+        });
+        ui.horizontal_wrapped(|ui| {
+            ui.checkbox(&mut st.overlays.valid, "valid");
+            ui.checkbox(&mut st.overlays.rejected, "rejected");
+            ui.checkbox(&mut st.overlays.centroids, "centroids");
+            ui.checkbox(&mut st.overlays.labels, "labels");
+        });
+        if let Some(c) = &data.crowns {
+            let n_valid = c.stages.constellation.trees.len();
+            ui.label(format!("crowns: {n_valid} valid of {} regions ({:.0} ms)", c.stages.crowns.len(), c.ms));
+            let pred: Vec<(f64, f64)> = c.stages.constellation.trees.iter().map(|t| (t.easting, t.northing)).collect();
+            ui.label(score_line(&pred, &labels.points(LabelKind::Crown), CROWN_MATCH_M));
+        }
+        self.inspector(ui, data);
+        ui.separator();
+        ui.label("CrownParams");
+        super::params_ui::params_ui(ui, "crown_params", &mut st.crowns);
+    }
+
+    fn inspector(&self, ui: &mut egui::Ui, data: &Data) {
+        let Some(c) = data.crowns.as_ref().zip(self.inspected).and_then(|(c, l)| crown_by_label(&c.stages, l)) else {
+            return;
+        };
+        ui.group(|ui| {
+            ui.label(format!("crown #{}: {}", c.label, verdict_text(c.verdict)));
+            ui.label(format!("diameter {:.2} m, eccentricity {:.2}, area {:.1} m²", c.diameter_m, c.eccentricity, c.area_m2));
+            ui.label(format!("E {:.2}  N {:.2}", c.easting, c.northing));
+        });
+    }
+
+    /// The plot.
+    pub fn central(&mut self, ui: &mut egui::Ui, st: &AppState, data: &Data, labels: &mut Labels) {
+        let Some(raster) = data.raster.clone() else {
+            ui.centered_and_justified(|ui| ui.label("Open an orthophoto or CHM (File menu, drag and drop, or --ortho)."));
+            return;
+        };
+        let stages = data.crowns.as_ref().map(|c| c.stages.clone());
+        let key = (data.generation, st.layer as u32);
+        let tex = self.tex.get(ui.ctx(), "overhead", key, || layer_image(&raster, stages.as_deref(), st.layer)).cloned();
+        let (centre, size) = image_placement(&raster);
+        let label_mode = st.label_mode;
+        let resp = Plot::new("overhead_plot").data_aspect(1.0).allow_drag(!label_mode).show(ui, |pui| {
+            if let Some(t) = &tex {
+                pui.image(PlotImage::new("image", t.id(), centre, size));
+            }
+            if let Some(s) = &stages {
+                draw_crowns(pui, s, st);
+            }
+            if st.overlays.labels {
+                draw_labels(pui, labels, LabelKind::Crown);
+            }
+            pui.pointer_coordinate()
+        });
+        self.pointer = resp.inner.map(|p| (p.x, p.y));
+        self.plot_rect = Some(resp.response.rect);
+        let pick = pick_and_drag(&resp.response, self.pointer, label_mode, labels, LabelKind::Crown, &mut self.drag, CROWN_RADIUS_M);
+        match pick {
+            PickResult::Add(x, y) => labels.add(Label { kind: LabelKind::Crown, x, y, radius_m: CROWN_RADIUS_M }),
+            PickResult::Inspect(x, y) => self.inspected = label_at(&raster, stages.as_deref(), x, y),
+            PickResult::None => {}
+        }
+    }
+}
+
+/// Centre and size (metres) of the raster in map coordinates (north-up).
+fn image_placement(r: &Raster) -> (PlotPoint, egui::Vec2) {
+    let g = &r.georef;
+    let (x0, y0) = g.to_map(0.0, 0.0);
+    let (x1, y1) = g.to_map(r.width() as f64, r.height() as f64);
+    let centre = PlotPoint::new((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+    (centre, egui::vec2((x1 - x0).abs() as f32, (y1 - y0).abs() as f32))
+}
+
+/// The image of the chosen layer (falls back to the raster while stages are missing).
+fn layer_image(r: &Raster, s: Option<&CrownStages>, layer: OverheadLayer) -> Option<egui::ColorImage> {
+    let Some(s) = s else { return Some(raster_image(r)) };
+    Some(match layer {
+        OverheadLayer::Image => raster_image(r),
+        OverheadLayer::GreenMask => mask_image(&s.mask),
+        OverheadLayer::Grey => grey_image(&s.grey),
+        OverheadLayer::Blurred => grey_image(&s.blurred),
+        OverheadLayer::Binary => mask_image(&s.binary),
+        OverheadLayer::Cleaned => mask_image(&s.cleaned),
+        OverheadLayer::Distance => s.distance.as_ref().map_or_else(|| grey_image(&s.blurred), scalar_image),
+        OverheadLayer::Watershed => labels_image(&s.labels),
+    })
+}
+
+fn draw_crowns(pui: &mut egui_plot::PlotUi, s: &CrownStages, st: &AppState) {
+    for c in &s.crowns {
+        let valid = c.verdict == Verdict::Valid;
+        if (valid && !st.overlays.valid) || (!valid && !st.overlays.rejected) {
+            continue;
+        }
+        let (name, colour) = if valid { ("valid crowns", VALID) } else { ("rejected crowns", REJECTED) };
+        pui.line(Line::new(name, circle(c.easting, c.northing, c.diameter_m / 2.0)).color(colour).allow_hover(false));
+    }
+    if st.overlays.centroids {
+        let pts: Vec<[f64; 2]> = s.crowns.iter().map(|c| [c.easting, c.northing]).collect();
+        pui.points(Points::new("centroids", pts).shape(MarkerShape::Plus).radius(4.0).color(Color32::WHITE).allow_hover(false));
+    }
+}
+
+/// Draws the labels of `kind` as cyan circles (the selected one thicker).
+pub fn draw_labels(pui: &mut egui_plot::PlotUi, labels: &Labels, kind: LabelKind) {
+    for (i, l) in labels.items.iter().enumerate().filter(|(_, l)| l.kind == kind) {
+        let w = if labels.selected == Some(i) { 3.0 } else { 1.5 };
+        pui.line(Line::new("labels", circle(l.x, l.y, l.radius_m)).color(LABEL).width(w).allow_hover(false));
+    }
+    let pts: Vec<[f64; 2]> = labels.items.iter().filter(|l| l.kind == kind).map(|l| [l.x, l.y]).collect();
+    pui.points(Points::new("labels", pts).shape(MarkerShape::Cross).radius(5.0).color(LABEL).allow_hover(false));
+}
+
+/// The watershed label under a map coordinate.
+fn label_at(r: &Raster, s: Option<&CrownStages>, x: f64, y: f64) -> Option<u32> {
+    let s = s?;
+    let (c, row) = r.georef.from_map(x, y)?;
+    if c < 0.0 || row < 0.0 || c as usize >= s.labels.width || row as usize >= s.labels.height {
+        return None;
+    }
+    Some(*s.labels.get(c as usize, row as usize)).filter(|l| *l > 0)
+}
+
+/// The crown with watershed label `l`.
+pub fn crown_by_label(s: &CrownStages, l: u32) -> Option<&Crown> {
+    s.crowns.iter().find(|c| c.label == l)
+}
+
+/// The classifier verdict in words (the rejection reason).
+pub fn verdict_text(v: Verdict) -> &'static str {
+    match v {
+        Verdict::Valid => "valid",
+        Verdict::TooSmall => "rejected: too small",
+        Verdict::TooLarge => "rejected: too large",
+        Verdict::TooEccentric => "rejected: too eccentric",
+    }
+}

@@ -1,0 +1,149 @@
+//! `canopus bench gui`: the inspection tool driven headless (an `egui::Context` fed synthetic
+//! input; layout + tessellation, no GPU), printing two figures:
+//!
+//! 1. slider-to-updated-view latency on an orthophoto: the green threshold is changed as the
+//!    slider does, then frames run until the crowns of the new value are drawn (wall time);
+//! 2. frame time while panning a big cloud in the LiDAR view (pointer drags over the plot).
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use clap::Args;
+
+use canopus::app::state::{AppState, Files, View};
+use canopus::app::{CanopusApp, Launch};
+use canopus::{Error, Result};
+
+/// Window size of the headless frames.
+const SIZE: [f32; 2] = [1280.0, 800.0];
+/// Longest wait for a stage run.
+const WAIT: Duration = Duration::from_secs(600);
+
+/// Arguments of `canopus bench gui`.
+#[derive(Debug, Args)]
+pub struct BenchGuiArgs {
+    /// Orthophoto for the slider latency.
+    #[arg(long, default_value = "../shared/data/DeepForest/OSBS_029.tif")]
+    pub ortho: PathBuf,
+    /// Cloud for the panning frame time (400 754 points).
+    #[arg(long, default_value = "../shared/data/spanner/TLS_Clip.laz")]
+    pub cloud: PathBuf,
+    /// Slider moves to time.
+    #[arg(long, default_value_t = 10)]
+    pub moves: usize,
+    /// Pan frames to time.
+    #[arg(long, default_value_t = 200)]
+    pub frames: usize,
+}
+
+/// A headless driver: one context, one app, frames on demand.
+struct Driver {
+    ctx: egui::Context,
+    app: CanopusApp,
+    t: f64,
+}
+
+impl Driver {
+    fn new(files: Files, view: View) -> Driver {
+        let app = CanopusApp::new(AppState::default(), &Launch { files, view: Some(view), screenshot: None });
+        Driver { ctx: egui::Context::default(), app, t: 0.0 }
+    }
+    /// One frame with `events`; returns its wall time (ui + tessellation) in ms.
+    fn frame(&mut self, events: Vec<egui::Event>) -> f64 {
+        self.t += 1.0 / 60.0;
+        let raw = egui::RawInput {
+            screen_rect: Some(egui::Rect::from_min_size(egui::Pos2::ZERO, SIZE.into())),
+            time: Some(self.t),
+            events,
+            ..Default::default()
+        };
+        let t0 = Instant::now();
+        let app = &mut self.app;
+        let out = self.ctx.run_ui(raw, |ui| app.ui(ui));
+        let _ = self.ctx.tessellate(out.shapes, out.pixels_per_point);
+        t0.elapsed().as_secs_f64() * 1e3
+    }
+    fn settle(&mut self) -> Result<()> {
+        let t0 = Instant::now();
+        self.frame(vec![]);
+        while self.app.busy() {
+            if t0.elapsed() > WAIT {
+                return Err(Error::Invalid(format!("bench gui: still busy after {WAIT:?}")));
+            }
+            std::thread::sleep(Duration::from_millis(1));
+            self.frame(vec![]);
+        }
+        match self.app.data.log.first() {
+            Some(e) => Err(Error::Invalid(e.clone())),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Runs both measurements and prints them.
+pub fn run(a: BenchGuiArgs) -> Result<()> {
+    let lat = slider_latency(&a)?;
+    println!(
+        "slider -> updated overhead view, {} ({} moves of the green threshold): median {:.1} ms, max {:.1} ms (goal < 100 ms)",
+        a.ortho.display(),
+        lat.len(),
+        median(&lat),
+        lat.iter().copied().fold(0.0, f64::max)
+    );
+    let (n, ft) = pan_frames(&a)?;
+    println!(
+        "panning the LiDAR top-down view, {} ({n} points, {} frames): median {:.2} ms, p95 {:.2} ms, max {:.2} ms (goal < 33 ms)",
+        a.cloud.display(),
+        ft.len(),
+        median(&ft),
+        percentile(&ft, 95.0),
+        ft.iter().copied().fold(0.0, f64::max)
+    );
+    Ok(())
+}
+
+/// Wall time from a changed threshold to the first frame that shows crowns of that value.
+fn slider_latency(a: &BenchGuiArgs) -> Result<Vec<f64>> {
+    let mut d = Driver::new(Files { ortho: Some(a.ortho.clone()), ..Files::default() }, View::Overhead);
+    d.settle()?;
+    let mut out = Vec::new();
+    for k in 0..a.moves {
+        let t0 = Instant::now();
+        d.app.state.crowns.green.threshold = 10.0 + (k % 5) as f32 * 3.0 + 0.5;
+        d.settle()?;
+        out.push(t0.elapsed().as_secs_f64() * 1e3);
+    }
+    Ok(out)
+}
+
+/// Frame times while dragging across the top-down plot.
+fn pan_frames(a: &BenchGuiArgs) -> Result<(usize, Vec<f64>)> {
+    let mut d = Driver::new(Files { cloud: Some(a.cloud.clone()), ..Files::default() }, View::Lidar);
+    d.settle()?;
+    let n = d.app.data.cloud.as_ref().map_or(0, |c| c.xyz.len());
+    let start = egui::pos2(600.0, 400.0);
+    d.frame(vec![egui::Event::PointerMoved(start)]);
+    d.frame(vec![button(start, true)]);
+    let mut times = Vec::with_capacity(a.frames);
+    for k in 0..a.frames {
+        let dx = 150.0 * ((k as f32) / 20.0).sin();
+        let p = egui::pos2(start.x + dx, start.y + dx * 0.5);
+        times.push(d.frame(vec![egui::Event::PointerMoved(p)]));
+    }
+    d.frame(vec![button(start, false)]);
+    Ok((n, times))
+}
+
+fn button(pos: egui::Pos2, pressed: bool) -> egui::Event {
+    egui::Event::PointerButton { pos, button: egui::PointerButton::Primary, pressed, modifiers: egui::Modifiers::NONE }
+}
+
+fn median(v: &[f64]) -> f64 {
+    percentile(v, 50.0)
+}
+
+fn percentile(v: &[f64], q: f64) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    s.get(((s.len().saturating_sub(1)) as f64 * q / 100.0).round() as usize).copied().unwrap_or(f64::NAN)
+}

@@ -1,0 +1,109 @@
+//! The inspection tool driven through its UI with egui_kittest (headless, no GPU):
+//! the green-threshold slider changes the crown count on OSBS_029; a label added by a click is
+//! saved and found again after reopening; a loaded cloud gets its stems drawn.
+#![cfg(feature = "gui")]
+
+mod common;
+
+use std::time::{Duration, Instant};
+
+use canopus::app::state::{AppState, Files, View};
+use canopus::app::{CanopusApp, Launch};
+use egui::accesskit::Role;
+use egui_kittest::kittest::Queryable;
+use egui_kittest::Harness;
+
+/// Longest wait for the app's jobs (dev profile, shared machine).
+const WAIT: Duration = Duration::from_secs(300);
+
+fn harness(files: Files, view: View) -> Harness<'static, CanopusApp> {
+    let app = CanopusApp::new(AppState::default(), &Launch { files, view: Some(view), screenshot: None });
+    Harness::builder().with_size(egui::vec2(1280.0, 800.0)).build_ui_state(|ui, app: &mut CanopusApp| app.ui(ui), app)
+}
+
+/// Steps the UI until the shown view has finished computing.
+fn settle(h: &mut Harness<'static, CanopusApp>) {
+    let t0 = Instant::now();
+    h.step();
+    while h.state().busy() {
+        assert!(t0.elapsed() < WAIT, "the app was still busy after {WAIT:?}: {:?}", h.state().data.log);
+        std::thread::sleep(Duration::from_millis(20));
+        h.step();
+    }
+    h.run_steps(3);
+    assert!(h.state().data.log.is_empty(), "errors: {:?}", h.state().data.log);
+}
+
+fn valid_crowns(h: &Harness<'static, CanopusApp>) -> usize {
+    h.state().data.crowns.as_ref().expect("crowns computed").stages.constellation.trees.len()
+}
+
+#[test]
+fn green_threshold_slider_changes_the_crown_count() {
+    let Some(tif) = common::data_file("DeepForest/OSBS_029.tif") else { return };
+    let mut h = harness(Files { ortho: Some(tif), ..Files::default() }, View::Overhead);
+    settle(&mut h);
+    let before = valid_crowns(&h);
+    assert!(before > 0, "no crown on OSBS_029 with the defaults");
+    h.get_by_label_contains(&format!("crowns: {before} valid"));
+    // Raise the threshold far: less vegetation, fewer crowns.
+    h.get_by_role_and_label(Role::Slider, "threshold").set_value_accesskit(60.0);
+    settle(&mut h);
+    assert_eq!(h.state().state.crowns.green.threshold, 60.0, "the slider did not reach the params");
+    let after = valid_crowns(&h);
+    assert_ne!(before, after, "moving the green threshold from 13 to 60 left {before} crowns");
+    h.get_by_label_contains(&format!("crowns: {after} valid"));
+}
+
+/// Clicks at `pos` (press and release without movement).
+fn click_at(h: &mut Harness<'static, CanopusApp>, pos: egui::Pos2) {
+    h.hover_at(pos);
+    h.step();
+    for pressed in [true, false] {
+        h.event(egui::Event::PointerButton {
+            pos,
+            button: egui::PointerButton::Primary,
+            pressed,
+            modifiers: egui::Modifiers::NONE,
+        });
+        h.step();
+    }
+}
+
+#[test]
+fn a_label_added_by_click_is_saved_and_found_after_reopening() {
+    let Some(tif) = common::data_file("DeepForest/OSBS_029.tif") else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("labels.csv");
+    let files = Files { ortho: Some(tif), labels: Some(csv.clone()), ..Files::default() };
+    let mut h = harness(files.clone(), View::Overhead);
+    settle(&mut h);
+    h.get_by_label("Label mode").click();
+    h.run_steps(2);
+    assert!(h.state().state.label_mode);
+    let rect = h.state().overhead.plot_rect.expect("the overhead plot was drawn");
+    click_at(&mut h, rect.center());
+    h.run_steps(2);
+    let added = *h.state().labels.items.first().expect("the click added no label");
+    h.get_by_label("Save labels").click();
+    h.run_steps(2);
+    assert!(csv.is_file() && csv.with_extension("geojson").is_file(), "save wrote no CSV + GeoJSON");
+
+    let mut h2 = harness(files, View::Overhead);
+    settle(&mut h2);
+    let found = &h2.state().labels.items;
+    assert_eq!(found.len(), 1, "reopened labels: {found:?}");
+    assert!((found[0].x - added.x).abs() < 1e-3 && (found[0].y - added.y).abs() < 1e-3, "{found:?} vs {added:?}");
+    h2.get_by_label_contains("vs 1 labels: precision");
+}
+
+#[test]
+fn a_loaded_cloud_gets_its_stems_drawn() {
+    let Some(laz) = common::data_file("TreeLS/pine_plot.laz") else { return };
+    let mut h = harness(Files { cloud: Some(laz), ..Files::default() }, View::Lidar);
+    settle(&mut h);
+    let n = h.state().data.stems.as_ref().expect("stems computed").stages.stems.stems.len();
+    assert!(n > 0, "no stem found in pine_plot.laz");
+    h.get_by_label_contains(&format!("stems: {n} ("));
+    assert!(h.state().lidar.drawn_stems == n, "the top-down plot drew {} of {n} stems", h.state().lidar.drawn_stems);
+}
