@@ -82,11 +82,15 @@ fn every_view_screenshots_under_xvfb() {
     let Some((display, _xvfb)) = display() else { return };
     let dir = tempfile::tempdir().unwrap();
     let keep = std::env::var_os("CANOPUS_SCREENSHOT_DIR").map(PathBuf::from);
+    // The thesis matcher: its fix shows matched pairs and the covariance ellipse.
+    let thesis = dir.path().join("thesis.json");
+    std::fs::write(&thesis, r#"{"matching": {"mode": "thesis"}}"#).unwrap();
     for view in ["overhead", "lidar", "matching", "simulation"] {
         let out = dir.path().join(format!("{view}.png"));
         let files = match view {
             "overhead" => vec![("--ortho", tif.clone())],
             "lidar" => vec![("--ortho", tif.clone()), ("--cloud", laz.clone())],
+            "matching" => vec![("--params", thesis.clone())],
             _ => vec![],
         };
         shoot(&display, view, &files, &out);

@@ -24,6 +24,8 @@ const MAX_SLICE_POINTS: usize = 20_000;
 pub const STEM_MATCH_M: f64 = 0.5;
 /// Pick radius for stem labels (m).
 const STEM_PICK_M: f64 = 0.5;
+/// Candidate circles larger than this (m) are not drawn (they would dwarf the slice).
+const MAX_DRAWN_RADIUS_M: f64 = 2.0;
 const STEM: Color32 = Color32::from_rgb(255, 60, 200);
 
 /// A rasterised top-down view and where it sits (absolute coordinates).
@@ -182,7 +184,7 @@ fn reason_legend(ui: &mut egui::Ui) {
     ];
     ui.horizontal_wrapped(|ui| {
         for (r, text) in rows {
-            ui.colored_label(reason_colour(r), format!("● {text}"));
+            ui.colored_label(reason_colour(r), text);
         }
     });
 }
@@ -210,7 +212,7 @@ fn slice_plot(ui: &mut egui::Ui, cloud: &Cloud, s: Option<&StemStages>, show_poi
             pui.points(Points::new("slice points", pts).radius(1.0).color(Color32::LIGHT_GRAY).allow_hover(false));
         }
         for c in &s.candidates {
-            let Some(f) = c.circle else { continue };
+            let Some(f) = c.circle.filter(|f| f.r <= MAX_DRAWN_RADIUS_M) else { continue };
             let name = if c.reason.is_none() { "fitted stems" } else { "rejected candidates" };
             let line = Line::new(name, circle(o[0] + f.cx, o[1] + f.cy, f.r)).color(reason_colour(c.reason)).width(1.5);
             pui.line(line.allow_hover(false));

@@ -102,7 +102,7 @@ pub fn central(ui: &mut egui::Ui, data: &Data) {
         ui.centered_and_justified(|ui| ui.label("Computing the map and a stem scan…"));
         return;
     };
-    Plot::new("matching_plot").data_aspect(1.0).show(ui, |pui| {
+    Plot::new("matching_plot").data_aspect(1.0).legend(egui_plot::Legend::default()).show(ui, |pui| {
         let trees: Vec<[f64; 2]> = m.map.trees.iter().map(|t| [t.easting, t.northing]).collect();
         pui.points(Points::new("map S (crowns)", trees).radius(2.5).color(Color32::from_rgb(60, 160, 60)).allow_hover(false));
         let pose = pose_for_drawing(m);
@@ -125,7 +125,20 @@ fn pose_for_drawing(m: &MatchOutcome) -> (f64, f64, f64) {
     if let Some(p) = &m.prior {
         return (p.easting, p.northing, p.heading_deg.unwrap_or(0.0));
     }
-    m.truth.map_or((0.0, 0.0, 0.0), |t| (t.easting, t.northing, t.heading_deg))
+    if let Some(t) = m.truth {
+        return (t.easting, t.northing, t.heading_deg);
+    }
+    map_centre(&m.map)
+}
+
+/// The centre of the map's bounding box (where unlocated stems are drawn).
+fn map_centre(map: &Constellation) -> (f64, f64, f64) {
+    let (e, n): (Vec<f64>, Vec<f64>) = map.trees.iter().map(|t| (t.easting, t.northing)).unzip();
+    let mid = |v: &[f64]| {
+        let (lo, hi) = v.iter().fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(*x), b.max(*x)));
+        if lo <= hi { (lo + hi) / 2.0 } else { 0.0 }
+    };
+    (mid(&e), mid(&n), 0.0)
 }
 
 fn to_world((e, n, h): (f64, f64, f64), x: f64, y: f64) -> [f64; 2] {
