@@ -47,11 +47,11 @@ fn green_threshold_slider_changes_the_crown_count() {
     assert!(before > 0, "no crown on OSBS_029 with the defaults");
     h.get_by_label_contains(&format!("crowns: {before} valid"));
     // Raise the threshold far: less vegetation, fewer crowns.
-    h.get_by_role_and_label(Role::Slider, "threshold").set_value_accesskit(60.0);
+    h.get_by_role_and_label(Role::Slider, "threshold").set_value_accesskit(45.0);
     settle(&mut h);
-    assert_eq!(h.state().state.crowns.green.threshold, 60.0, "the slider did not reach the params");
+    assert_eq!(h.state().state.crowns.green.threshold, 45.0, "the slider did not reach the params");
     let after = valid_crowns(&h);
-    assert_ne!(before, after, "moving the green threshold from 13 to 60 left {before} crowns");
+    assert_ne!(before, after, "moving the green threshold from 13 to 45 left {before} crowns");
     h.get_by_label_contains(&format!("crowns: {after} valid"));
 }
 

@@ -130,7 +130,7 @@ pub fn save(csv: &Path, labels: &[Label], epsg: Option<u32>) -> Result<()> {
     write_atomic(&geojson_path(csv), geojson_text(labels, epsg).as_bytes())
 }
 
-fn csv_text(labels: &[Label]) -> String {
+pub fn csv_text(labels: &[Label]) -> String {
     let mut s = String::from("kind,x,y,radius_m\n");
     for l in labels {
         let kind = if l.kind == LabelKind::Stem { "stem" } else { "crown" };
@@ -139,7 +139,7 @@ fn csv_text(labels: &[Label]) -> String {
     s
 }
 
-fn geojson_text(labels: &[Label], epsg: Option<u32>) -> String {
+pub fn geojson_text(labels: &[Label], epsg: Option<u32>) -> String {
     let features: Vec<serde_json::Value> = labels
         .iter()
         .map(|l| {
@@ -160,6 +160,11 @@ fn geojson_text(labels: &[Label], epsg: Option<u32>) -> String {
 /// Reads a label CSV written by [`save`].
 pub fn load(csv: &Path) -> Result<Vec<Label>> {
     let text = std::fs::read_to_string(csv).map_err(|e| Error::io(csv, e))?;
+    parse(csv, &text)
+}
+
+/// Parses label CSV text (`csv` names it in errors); also used for files dropped in a browser.
+pub fn parse(csv: &Path, text: &str) -> Result<Vec<Label>> {
     let mut lines = text.lines();
     match lines.next() {
         Some(h) if h.trim() == "kind,x,y,radius_m" => {}

@@ -110,7 +110,7 @@ impl LidarView {
         let dtm = st.overlays.dtm.then(|| self.dtm_texture(ui.ctx(), generation, cloud, s)).flatten();
         let label_mode = st.label_mode;
         let place = self.place;
-        let resp = Plot::new("lidar_topdown").data_aspect(1.0).allow_drag(!label_mode).show(ui, |pui| {
+        let resp = Plot::new("lidar_topdown").data_aspect(1.0).legend(egui_plot::Legend::default()).allow_drag(!label_mode).show(ui, |pui| {
             if let (Some(t), Some((x0, y0, cell))) = (&tex, place) {
                 let sz = t.size();
                 let (w, h) = (sz[0] as f64 * cell, sz[1] as f64 * cell);

@@ -2,7 +2,7 @@
 //! reason), centroids, hand-labelled crowns, the CrownParams sliders and a click inspector.
 
 use egui::Color32;
-use egui_plot::{Line, MarkerShape, Plot, PlotImage, PlotPoint, Points};
+use egui_plot::{Line, MarkerShape, Plot, PlotImage, PlotPoint, Points, Text};
 
 use crate::io::geotiff::Raster;
 use crate::overhead::{Crown, CrownStages, Verdict};
@@ -82,7 +82,7 @@ impl OverheadView {
         let tex = self.tex.get(ui.ctx(), "overhead", key, || layer_image(&raster, stages.as_deref(), st.layer)).cloned();
         let (centre, size) = image_placement(&raster);
         let label_mode = st.label_mode;
-        let resp = Plot::new("overhead_plot").data_aspect(1.0).allow_drag(!label_mode).show(ui, |pui| {
+        let resp = Plot::new("overhead_plot").data_aspect(1.0).legend(egui_plot::Legend::default()).allow_drag(!label_mode).show(ui, |pui| {
             if let Some(t) = &tex {
                 pui.image(PlotImage::new("image", t.id(), centre, size));
             }
@@ -137,6 +137,11 @@ fn draw_crowns(pui: &mut egui_plot::PlotUi, s: &CrownStages, st: &AppState) {
         }
         let (name, colour) = if valid { ("valid crowns", VALID) } else { ("rejected crowns", REJECTED) };
         pui.line(Line::new(name, circle(c.easting, c.northing, c.diameter_m / 2.0)).color(colour).allow_hover(false));
+        if !valid {
+            let reason = verdict_text(c.verdict).trim_start_matches("rejected: ");
+            let text = egui::RichText::new(reason).color(REJECTED).small();
+            pui.text(Text::new("rejected crowns", PlotPoint::new(c.easting, c.northing + c.diameter_m / 2.0), text));
+        }
     }
     if st.overlays.centroids {
         let pts: Vec<[f64; 2]> = s.crowns.iter().map(|c| [c.easting, c.northing]).collect();

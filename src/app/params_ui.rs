@@ -156,5 +156,5 @@ fn string_ui(ui: &mut egui::Ui, key: &str, s: &mut String, d: &Value) -> bool {
 
 /// A small "reset to default" button, enabled when the value differs; shows the default.
 fn reset_button(ui: &mut egui::Ui, differs: bool, default: &str) -> bool {
-    ui.add_enabled(differs, egui::Button::new("🔄").small()).on_hover_text(format!("reset to default {default}")).clicked()
+    ui.add_enabled(differs, egui::Button::new("reset").small()).on_hover_text(format!("reset to default {default}")).clicked()
 }
