@@ -75,7 +75,8 @@ fn shoot(display: &str, view: &str, files: &[(&str, PathBuf)], out: &Path) {
 
 #[test]
 fn every_view_screenshots_under_xvfb() {
-    let (Some(tif), Some(laz)) = (common::data_file("DeepForest/OSBS_029.tif"), common::data_file("TreeLS/pine_plot.laz"))
+    let (Some(tif), Some(laz)) =
+        (common::data_file("DeepForest/OSBS_029.tif"), common::data_file("TreeLS/pine_plot.laz"))
     else {
         return;
     };

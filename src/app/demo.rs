@@ -63,5 +63,11 @@ pub fn read(dir: &Path, _crowns: &CrownParams) -> Result<DemoWorld> {
 /// An 8-bit RGB raster from a rendered image.
 fn rgb_raster(img: &Grid<[u8; 3]>, georef: crate::geo::GeoRef) -> Raster {
     let band = |b: usize| img.map(|p| p[b] as f32);
-    Raster { bands: vec![band(0), band(1), band(2)], kind: SampleKind::U8, nodata: None, georef, path: "demo-ortho".into() }
+    Raster {
+        bands: vec![band(0), band(1), band(2)],
+        kind: SampleKind::U8,
+        nodata: None,
+        georef,
+        path: "demo-ortho".into(),
+    }
 }

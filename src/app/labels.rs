@@ -152,7 +152,8 @@ pub fn geojson_text(labels: &[Label], epsg: Option<u32>) -> String {
         .collect();
     let mut fc = serde_json::json!({ "type": "FeatureCollection", "features": features });
     if let Some(e) = epsg {
-        fc["crs"] = serde_json::json!({ "type": "name", "properties": { "name": format!("urn:ogc:def:crs:EPSG::{e}") } });
+        fc["crs"] =
+            serde_json::json!({ "type": "name", "properties": { "name": format!("urn:ogc:def:crs:EPSG::{e}") } });
     }
     serde_json::to_string_pretty(&fc).unwrap_or_default()
 }
@@ -184,6 +185,8 @@ fn parse_row(csv: &Path, line: usize, row: &str) -> Result<Label> {
         "crown" => LabelKind::Crown,
         k => return Err(bad(&format!("kind '{k}' is not stem or crown"))),
     };
-    let num = |s: &str, name: &str| s.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| bad(&format!("{name} '{s}' is not a number")));
+    let num = |s: &str, name: &str| {
+        s.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| bad(&format!("{name} '{s}' is not a number")))
+    };
     Ok(Label { kind, x: num(f[1], "x")?, y: num(f[2], "y")?, radius_m: num(f[3], "radius_m")? })
 }

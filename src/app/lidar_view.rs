@@ -95,7 +95,15 @@ impl LidarView {
         });
     }
 
-    fn topdown(&mut self, ui: &mut egui::Ui, st: &AppState, generation: u64, cloud: &Cloud, s: Option<&StemStages>, labels: &mut Labels) {
+    fn topdown(
+        &mut self,
+        ui: &mut egui::Ui,
+        st: &AppState,
+        generation: u64,
+        cloud: &Cloud,
+        s: Option<&StemStages>,
+        labels: &mut Labels,
+    ) {
         let key = (generation, st.colour as u32);
         let mut place = self.place;
         let tex = self
@@ -110,24 +118,41 @@ impl LidarView {
         let dtm = st.overlays.dtm.then(|| self.dtm_texture(ui.ctx(), generation, cloud, s)).flatten();
         let label_mode = st.label_mode;
         let place = self.place;
-        let resp = Plot::new("lidar_topdown").data_aspect(1.0).legend(egui_plot::Legend::default()).allow_drag(!label_mode).show(ui, |pui| {
-            if let (Some(t), Some((x0, y0, cell))) = (&tex, place) {
-                let sz = t.size();
-                let (w, h) = (sz[0] as f64 * cell, sz[1] as f64 * cell);
-                pui.image(PlotImage::new("cloud", t.id(), PlotPoint::new(x0 + w / 2.0, y0 + h / 2.0), [w as f32, h as f32]));
-            }
-            if let Some((t, c, size)) = &dtm {
-                pui.image(PlotImage::new("DTM", t.id(), *c, *size));
-            }
-            let drawn = s.map_or(0, |s| draw_stems(pui, s));
-            if st.overlays.labels {
-                draw_labels(pui, labels, LabelKind::Stem);
-            }
-            (pui.pointer_coordinate(), drawn)
-        });
+        let resp = Plot::new("lidar_topdown")
+            .data_aspect(1.0)
+            .legend(egui_plot::Legend::default())
+            .allow_drag(!label_mode)
+            .show(ui, |pui| {
+                if let (Some(t), Some((x0, y0, cell))) = (&tex, place) {
+                    let sz = t.size();
+                    let (w, h) = (sz[0] as f64 * cell, sz[1] as f64 * cell);
+                    pui.image(PlotImage::new(
+                        "cloud",
+                        t.id(),
+                        PlotPoint::new(x0 + w / 2.0, y0 + h / 2.0),
+                        [w as f32, h as f32],
+                    ));
+                }
+                if let Some((t, c, size)) = &dtm {
+                    pui.image(PlotImage::new("DTM", t.id(), *c, *size));
+                }
+                let drawn = s.map_or(0, |s| draw_stems(pui, s));
+                if st.overlays.labels {
+                    draw_labels(pui, labels, LabelKind::Stem);
+                }
+                (pui.pointer_coordinate(), drawn)
+            });
         self.pointer = resp.inner.0.map(|p| (p.x, p.y));
         self.drawn_stems = resp.inner.1;
-        let pick = pick_and_drag(&resp.response, self.pointer, label_mode, labels, LabelKind::Stem, &mut self.drag, STEM_PICK_M);
+        let pick = pick_and_drag(
+            &resp.response,
+            self.pointer,
+            label_mode,
+            labels,
+            LabelKind::Stem,
+            &mut self.drag,
+            STEM_PICK_M,
+        );
         if let PickResult::Add(x, y) = pick {
             labels.add(Label { kind: LabelKind::Stem, x, y, radius_m: STEM_RADIUS_M });
         }
@@ -192,7 +217,9 @@ fn reason_legend(ui: &mut egui::Ui) {
 /// Draws the accepted stems; returns how many.
 fn draw_stems(pui: &mut egui_plot::PlotUi, s: &StemStages) -> usize {
     for st in &s.stems.stems {
-        pui.line(Line::new("stems", circle(st.x, st.y, st.radius_m.max(0.05))).color(STEM).width(2.0).allow_hover(false));
+        pui.line(
+            Line::new("stems", circle(st.x, st.y, st.radius_m.max(0.05))).color(STEM).width(2.0).allow_hover(false),
+        );
     }
     let pts: Vec<[f64; 2]> = s.stems.stems.iter().map(|s| [s.x, s.y]).collect();
     let n = pts.len();
@@ -222,10 +249,7 @@ fn slice_plot(ui: &mut egui::Ui, cloud: &Cloud, s: Option<&StemStages>, show_poi
 
 /// Rasterises the cloud from above: per cell the highest point, coloured as asked.
 pub fn topdown(cloud: &Cloud, s: Option<&StemStages>, by: ColourBy) -> TopDown {
-    let (xr, yr) = (
-        finite_range(cloud.xyz.iter().map(|p| p[0])),
-        finite_range(cloud.xyz.iter().map(|p| p[1])),
-    );
+    let (xr, yr) = (finite_range(cloud.xyz.iter().map(|p| p[0])), finite_range(cloud.xyz.iter().map(|p| p[1])));
     let extent = ((xr.1 - xr.0).max(yr.1 - yr.0) as f64).max(0.1);
     let cell = (extent / TOPDOWN_PX as f64).max(0.02);
     let nx = (((xr.1 - xr.0) as f64 / cell) as usize + 1).min(4 * TOPDOWN_PX);
@@ -246,12 +270,7 @@ pub fn topdown(cloud: &Cloud, s: Option<&StemStages>, by: ColourBy) -> TopDown {
         .map(|&(_, k)| if k == usize::MAX { Color32::from_gray(20) } else { colour_of(by, value[k], lo, hi) })
         .collect();
     let o = cloud.origin;
-    TopDown {
-        image: ColorImage::new([nx, ny], px),
-        x0: o[0] + xr.0 as f64,
-        y0: o[1] + yr.0 as f64,
-        cell_m: cell,
-    }
+    TopDown { image: ColorImage::new([nx, ny], px), x0: o[0] + xr.0 as f64, y0: o[1] + yr.0 as f64, cell_m: cell }
 }
 
 /// Per point: height, class, or height above ground (height when there is no DTM).

@@ -104,15 +104,27 @@ pub fn central(ui: &mut egui::Ui, data: &Data) {
     };
     Plot::new("matching_plot").data_aspect(1.0).legend(egui_plot::Legend::default()).show(ui, |pui| {
         let trees: Vec<[f64; 2]> = m.map.trees.iter().map(|t| [t.easting, t.northing]).collect();
-        pui.points(Points::new("map S (crowns)", trees).radius(2.5).color(Color32::from_rgb(60, 160, 60)).allow_hover(false));
+        pui.points(
+            Points::new("map S (crowns)", trees).radius(2.5).color(Color32::from_rgb(60, 160, 60)).allow_hover(false),
+        );
         let pose = pose_for_drawing(m);
         let world: Vec<[f64; 2]> = m.stems.stems.iter().map(|s| to_world(pose, s.x, s.y)).collect();
         for [si, ti] in &m.fix.inliers {
             if let (Some(a), Some(t)) = (world.get(*si), m.map.trees.get(*ti)) {
-                pui.line(Line::new("matched pairs", vec![*a, [t.easting, t.northing]]).color(Color32::YELLOW).allow_hover(false));
+                pui.line(
+                    Line::new("matched pairs", vec![*a, [t.easting, t.northing]])
+                        .color(Color32::YELLOW)
+                        .allow_hover(false),
+                );
             }
         }
-        pui.points(Points::new("stems M", world).radius(3.0).shape(MarkerShape::Diamond).color(Color32::from_rgb(255, 60, 200)).allow_hover(false));
+        pui.points(
+            Points::new("stems M", world)
+                .radius(3.0)
+                .shape(MarkerShape::Diamond)
+                .color(Color32::from_rgb(255, 60, 200))
+                .allow_hover(false),
+        );
         draw_fix(pui, m);
     });
 }
@@ -136,7 +148,11 @@ fn map_centre(map: &Constellation) -> (f64, f64, f64) {
     let (e, n): (Vec<f64>, Vec<f64>) = map.trees.iter().map(|t| (t.easting, t.northing)).unzip();
     let mid = |v: &[f64]| {
         let (lo, hi) = v.iter().fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(*x), b.max(*x)));
-        if lo <= hi { (lo + hi) / 2.0 } else { 0.0 }
+        if lo <= hi {
+            (lo + hi) / 2.0
+        } else {
+            0.0
+        }
     };
     (mid(&e), mid(&n), 0.0)
 }
@@ -156,7 +172,9 @@ fn draw_fix(pui: &mut egui_plot::PlotUi, m: &MatchOutcome) {
     if f.status != crate::matching::Status::Fix || !f.easting.is_finite() {
         return;
     }
-    pui.points(Points::new("fix", vec![[f.easting, f.northing]]).shape(MarkerShape::Plus).radius(8.0).color(Color32::RED));
+    pui.points(
+        Points::new("fix", vec![[f.easting, f.northing]]).shape(MarkerShape::Plus).radius(8.0).color(Color32::RED),
+    );
     pui.line(Line::new("fix 2σ", ellipse(f)).color(Color32::RED).width(2.0));
 }
 

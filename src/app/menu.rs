@@ -48,7 +48,10 @@ fn edit_menu(app: &mut CanopusApp, ui: &mut egui::Ui) {
     if let Some(i) = app.labels.selected {
         if let Some(l) = app.labels.items.get(i).copied() {
             let mut r = l.radius_m;
-            if ui.add(egui::DragValue::new(&mut r).speed(0.01).range(0.01..=50.0).suffix(" m").prefix("radius ")).changed() {
+            if ui
+                .add(egui::DragValue::new(&mut r).speed(0.01).range(0.01..=50.0).suffix(" m").prefix("radius "))
+                .changed()
+            {
                 app.labels.edit()[i].radius_m = r;
             }
         }
@@ -69,7 +72,8 @@ fn export_menu(app: &mut CanopusApp, ui: &mut egui::Ui) {
 pub fn status_bar(app: &mut CanopusApp, ui: &mut egui::Ui) {
     egui::Panel::bottom("status").show(ui, |ui| {
         ui.horizontal(|ui| {
-            let running: Vec<(String, f32)> = app.data.jobs.running().iter().map(|(n, f)| (n.to_string(), *f)).collect();
+            let running: Vec<(String, f32)> =
+                app.data.jobs.running().iter().map(|(n, f)| (n.to_string(), *f)).collect();
             for (name, f) in &running {
                 ui.add(egui::ProgressBar::new(*f).desired_width(80.0).text(name.as_str()).animate(true));
             }
@@ -104,7 +108,12 @@ pub fn handle_input(app: &mut CanopusApp, ctx: &egui::Context) {
             cmd && !i.modifiers.shift && i.key_pressed(egui::Key::Z),
             cmd && (i.key_pressed(egui::Key::Y) || (i.modifiers.shift && i.key_pressed(egui::Key::Z))),
             i.key_pressed(egui::Key::Delete),
-            i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).filter(|p| !p.as_os_str().is_empty()).collect::<Vec<_>>(),
+            i.raw
+                .dropped_files
+                .iter()
+                .map(|f| f.path().to_path_buf())
+                .filter(|p| !p.as_os_str().is_empty())
+                .collect::<Vec<_>>(),
         )
     });
     if undo {

@@ -18,14 +18,14 @@ pub mod labels;
 pub mod lidar_view;
 pub mod matching_view;
 pub mod menu;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod native;
 pub mod overhead_view;
 pub mod params_ui;
 pub mod plot_util;
 pub mod screenshot;
 pub mod sim_view;
 pub mod state;
-#[cfg(not(target_arch = "wasm32"))]
-pub mod native;
 
 use std::path::PathBuf;
 use std::sync::Arc;

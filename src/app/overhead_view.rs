@@ -66,7 +66,10 @@ impl OverheadView {
         };
         ui.group(|ui| {
             ui.label(format!("crown #{}: {}", c.label, verdict_text(c.verdict)));
-            ui.label(format!("diameter {:.2} m, eccentricity {:.2}, area {:.1} m²", c.diameter_m, c.eccentricity, c.area_m2));
+            ui.label(format!(
+                "diameter {:.2} m, eccentricity {:.2}, area {:.1} m²",
+                c.diameter_m, c.eccentricity, c.area_m2
+            ));
             ui.label(format!("E {:.2}  N {:.2}", c.easting, c.northing));
         });
     }
@@ -74,29 +77,44 @@ impl OverheadView {
     /// The plot.
     pub fn central(&mut self, ui: &mut egui::Ui, st: &AppState, data: &Data, labels: &mut Labels) {
         let Some(raster) = data.raster.clone() else {
-            ui.centered_and_justified(|ui| ui.label("Open an orthophoto or CHM (File menu, drag and drop, or --ortho)."));
+            ui.centered_and_justified(|ui| {
+                ui.label("Open an orthophoto or CHM (File menu, drag and drop, or --ortho).")
+            });
             return;
         };
         let stages = data.crowns.as_ref().map(|c| c.stages.clone());
         let key = (data.generation, st.layer as u32);
-        let tex = self.tex.get(ui.ctx(), "overhead", key, || layer_image(&raster, stages.as_deref(), st.layer)).cloned();
+        let tex =
+            self.tex.get(ui.ctx(), "overhead", key, || layer_image(&raster, stages.as_deref(), st.layer)).cloned();
         let (centre, size) = image_placement(&raster);
         let label_mode = st.label_mode;
-        let resp = Plot::new("overhead_plot").data_aspect(1.0).legend(egui_plot::Legend::default()).allow_drag(!label_mode).show(ui, |pui| {
-            if let Some(t) = &tex {
-                pui.image(PlotImage::new("image", t.id(), centre, size));
-            }
-            if let Some(s) = &stages {
-                draw_crowns(pui, s, st);
-            }
-            if st.overlays.labels {
-                draw_labels(pui, labels, LabelKind::Crown);
-            }
-            pui.pointer_coordinate()
-        });
+        let resp = Plot::new("overhead_plot")
+            .data_aspect(1.0)
+            .legend(egui_plot::Legend::default())
+            .allow_drag(!label_mode)
+            .show(ui, |pui| {
+                if let Some(t) = &tex {
+                    pui.image(PlotImage::new("image", t.id(), centre, size));
+                }
+                if let Some(s) = &stages {
+                    draw_crowns(pui, s, st);
+                }
+                if st.overlays.labels {
+                    draw_labels(pui, labels, LabelKind::Crown);
+                }
+                pui.pointer_coordinate()
+            });
         self.pointer = resp.inner.map(|p| (p.x, p.y));
         self.plot_rect = Some(resp.response.rect);
-        let pick = pick_and_drag(&resp.response, self.pointer, label_mode, labels, LabelKind::Crown, &mut self.drag, CROWN_RADIUS_M);
+        let pick = pick_and_drag(
+            &resp.response,
+            self.pointer,
+            label_mode,
+            labels,
+            LabelKind::Crown,
+            &mut self.drag,
+            CROWN_RADIUS_M,
+        );
         match pick {
             PickResult::Add(x, y) => labels.add(Label { kind: LabelKind::Crown, x, y, radius_m: CROWN_RADIUS_M }),
             PickResult::Inspect(x, y) => self.inspected = label_at(&raster, stages.as_deref(), x, y),
@@ -145,7 +163,9 @@ fn draw_crowns(pui: &mut egui_plot::PlotUi, s: &CrownStages, st: &AppState) {
     }
     if st.overlays.centroids {
         let pts: Vec<[f64; 2]> = s.crowns.iter().map(|c| [c.easting, c.northing]).collect();
-        pui.points(Points::new("centroids", pts).shape(MarkerShape::Plus).radius(4.0).color(Color32::WHITE).allow_hover(false));
+        pui.points(
+            Points::new("centroids", pts).shape(MarkerShape::Plus).radius(4.0).color(Color32::WHITE).allow_hover(false),
+        );
     }
 }
 

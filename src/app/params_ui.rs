@@ -51,9 +51,12 @@ fn object_ui(ui: &mut egui::Ui, path: &str, v: &mut Value, d: &Value) -> bool {
 
 fn field_ui(ui: &mut egui::Ui, key: &str, full: &str, v: &mut Value, d: &Value) -> bool {
     match v {
-        Value::Object(_) => {
-            egui::CollapsingHeader::new(key).id_salt(full).default_open(true).show(ui, |ui| object_ui(ui, full, v, d)).body_returned.unwrap_or(false)
-        }
+        Value::Object(_) => egui::CollapsingHeader::new(key)
+            .id_salt(full)
+            .default_open(true)
+            .show(ui, |ui| object_ui(ui, full, v, d))
+            .body_returned
+            .unwrap_or(false),
         Value::Number(_) => number_ui(ui, key, v, d),
         Value::Bool(b) => bool_ui(ui, key, b, d),
         Value::String(s) => string_ui(ui, key, s, d),
@@ -156,5 +159,7 @@ fn string_ui(ui: &mut egui::Ui, key: &str, s: &mut String, d: &Value) -> bool {
 
 /// A small "reset to default" button, enabled when the value differs; shows the default.
 fn reset_button(ui: &mut egui::Ui, differs: bool, default: &str) -> bool {
-    ui.add_enabled(differs, egui::Button::new("reset").small()).on_hover_text(format!("reset to default {default}")).clicked()
+    ui.add_enabled(differs, egui::Button::new("reset").small())
+        .on_hover_text(format!("reset to default {default}"))
+        .clicked()
 }

@@ -36,7 +36,8 @@ pub fn simulate(w: Arc<DemoWorld>, p: &MatchParams, progress: &Progress) -> crat
         results.extend(run_path(Some(&w.world), None, path, i, &det, &mut loc, &rp)?);
         progress.set((i + 1) as f64 / w.paths.len() as f64);
     }
-    let run = serde_json::json!({ "detector": "truth", "localizer": format!("{mode:?}").to_lowercase(), "world": w.origin });
+    let run =
+        serde_json::json!({ "detector": "truth", "localizer": format!("{mode:?}").to_lowercase(), "world": w.origin });
     let summary = summarise(&results, run);
     Ok(SimOutcome { results, summary, world: w })
 }
@@ -45,7 +46,13 @@ pub fn simulate(w: Arc<DemoWorld>, p: &MatchParams, progress: &Progress) -> crat
 pub fn side(ui: &mut egui::Ui, data: &Data) -> bool {
     ui.heading("Simulation");
     if let Some(w) = &data.demo {
-        ui.label(format!("{}: {} trees, {} paths, map {} crowns", w.origin, w.world.trees.len(), w.paths.len(), w.map.trees.len()));
+        ui.label(format!(
+            "{}: {} trees, {} paths, map {} crowns",
+            w.origin,
+            w.world.trees.len(),
+            w.paths.len(),
+            w.map.trees.len()
+        ));
     }
     ui.label("detector: truth stems; localizer: the matcher (mode from the Matching tab)");
     let run = ui.button("Run simulation").clicked();

@@ -59,8 +59,11 @@ impl Driver {
         };
         let t0 = Instant::now();
         let app = &mut self.app;
-        let out = self.ctx.run_ui(raw, |ui| app.ui(ui));
-        let _ = self.ctx.tessellate(out.shapes, out.pixels_per_point);
+        let mut out = self.ctx.run_ui(raw, |ui| app.ui(ui));
+        let shapes = std::mem::take(&mut out.shapes);
+        let _ = self.ctx.tessellate(shapes, out.pixels_per_point);
+        // No renderer here: texture uploads are dropped (their cost is not in the figure).
+        out.textures_delta.clear();
         t0.elapsed().as_secs_f64() * 1e3
     }
     fn settle(&mut self) -> Result<()> {
@@ -82,14 +85,17 @@ impl Driver {
 
 /// Runs both measurements and prints them.
 pub fn run(a: BenchGuiArgs) -> Result<()> {
-    let lat = slider_latency(&a)?;
-    println!(
-        "slider -> updated overhead view, {} ({} moves of the green threshold): median {:.1} ms, max {:.1} ms (goal < 100 ms)",
-        a.ortho.display(),
-        lat.len(),
-        median(&lat),
-        lat.iter().copied().fold(0.0, f64::max)
-    );
+    for stage in [SliderStage::Green, SliderStage::Classify] {
+        let lat = slider_latency(&a, stage)?;
+        println!(
+            "slider -> updated overhead view, {} ({} moves of {}): median {:.1} ms, max {:.1} ms (goal < 100 ms)",
+            a.ortho.display(),
+            lat.len(),
+            stage.name(),
+            median(&lat),
+            lat.iter().copied().fold(0.0, f64::max)
+        );
+    }
     let (n, ft) = pan_frames(&a)?;
     println!(
         "panning the LiDAR top-down view, {} ({n} points, {} frames): median {:.2} ms, p95 {:.2} ms, max {:.2} ms (goal < 33 ms)",
@@ -102,14 +108,37 @@ pub fn run(a: BenchGuiArgs) -> Result<()> {
     Ok(())
 }
 
-/// Wall time from a changed threshold to the first frame that shows crowns of that value.
-fn slider_latency(a: &BenchGuiArgs) -> Result<Vec<f64>> {
+/// Which slider moves: the first stage (all stages after it re-run) or the last one.
+#[derive(Clone, Copy)]
+enum SliderStage {
+    Green,
+    Classify,
+}
+
+impl SliderStage {
+    fn name(self) -> &'static str {
+        match self {
+            SliderStage::Green => "green.threshold (re-runs every stage after the green index)",
+            SliderStage::Classify => "classify.max_eccentricity (re-runs the classifier only)",
+        }
+    }
+    fn set(self, app: &mut CanopusApp, k: usize) {
+        let c = &mut app.state.crowns;
+        match self {
+            SliderStage::Green => c.green.threshold = 10.0 + (k % 5) as f32 * 3.0 + 0.5,
+            SliderStage::Classify => c.classify.max_eccentricity = 0.6 + (k % 5) as f64 * 0.07,
+        }
+    }
+}
+
+/// Wall time from a changed slider value to the first frame that shows crowns of that value.
+fn slider_latency(a: &BenchGuiArgs, stage: SliderStage) -> Result<Vec<f64>> {
     let mut d = Driver::new(Files { ortho: Some(a.ortho.clone()), ..Files::default() }, View::Overhead);
     d.settle()?;
     let mut out = Vec::new();
     for k in 0..a.moves {
         let t0 = Instant::now();
-        d.app.state.crowns.green.threshold = 10.0 + (k % 5) as f32 * 3.0 + 0.5;
+        stage.set(&mut d.app, k);
         d.settle()?;
         out.push(t0.elapsed().as_secs_f64() * 1e3);
     }
