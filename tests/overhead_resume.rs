@@ -6,6 +6,9 @@ mod common;
 use canopus::overhead::resume::{first_changed, resume, Stage};
 use canopus::overhead::{run, CrownParams, CrownStages};
 
+/// A change of one parameter.
+type Edit = Box<dyn Fn(&mut CrownParams)>;
+
 fn same(a: &CrownStages, b: &CrownStages) {
     assert_eq!(a.mask, b.mask);
     assert_eq!(a.cleaned, b.cleaned);
@@ -21,7 +24,7 @@ fn resume_equals_a_full_run_for_a_change_at_every_stage() {
     let r = canopus::io::geotiff::read_raster(&tif).unwrap();
     let base = CrownParams::default();
     let prev = run(&r, &base).unwrap();
-    let edits: Vec<(Stage, Box<dyn Fn(&mut CrownParams)>)> = vec![
+    let edits: Vec<(Stage, Edit)> = vec![
         (Stage::Green, Box::new(|p| p.green.threshold += 8.0)),
         (Stage::Blur, Box::new(|p| p.blur.sigma_m *= 2.0)),
         (Stage::Binary, Box::new(|p| p.binary.level += 0.1)),
