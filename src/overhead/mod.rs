@@ -27,6 +27,7 @@ pub mod green;
 pub mod merge;
 pub mod render;
 pub mod resample;
+pub mod resume;
 pub mod tiles;
 pub mod watershed;
 
