@@ -60,7 +60,7 @@ pub fn demo_scan(w: &DemoWorld, k: usize) -> Option<(StemMap, Pose)> {
 /// A prior near the true pose.
 pub fn demo_prior(t: &Pose) -> Prior {
     let (dx, dy, dh) = DEMO_PRIOR_OFFSET;
-    Prior { easting: t.easting + dx, northing: t.northing + dy, heading_deg: Some(t.heading_deg + dh) }
+    Prior::new(t.easting + dx, t.northing + dy, Some(t.heading_deg + dh))
 }
 
 /// Side panel: mode, pose, run button, fix summary, MatchParams sliders.
