@@ -58,16 +58,8 @@ pub fn write_map(path: &Path, map: &Constellation) -> Result<()> {
 
 /// Builds and saves the global index of `map` (as `canopus index`).
 pub fn write_index(path: &Path, map: &Constellation, p: &MatchParams) -> Result<usize> {
-    let pts: Vec<[f64; 2]> = map
-        .trees
-        .iter()
-        .filter(|t| t.easting.is_finite() && t.northing.is_finite())
-        .map(|t| [t.easting, t.northing])
-        .collect();
-    if pts.is_empty() {
-        return Err(Error::param(None, format!("{}: the map has no trees to index", path.display())));
-    }
-    let idx = GlobalIndex::build(&pts, map.crs.map(|c| c.epsg()).unwrap_or(0), &p.global.index);
+    let idx = GlobalIndex::from_map(map, &p.global.index)
+        .ok_or_else(|| Error::param(None, format!("{}: the map has no trees to index", path.display())))?;
     idx.save(path)?;
     Ok(idx.quads.len())
 }

@@ -27,17 +27,9 @@ pub fn run(a: IndexArgs) -> Result<()> {
     let p: MatchParams = canopus::params::load(a.params.as_deref())?;
     p.validate()?;
     let map = read_constellation(&a.map)?;
-    let pts: Vec<[f64; 2]> = map
-        .trees
-        .iter()
-        .filter(|t| t.easting.is_finite() && t.northing.is_finite())
-        .map(|t| [t.easting, t.northing])
-        .collect();
-    if pts.is_empty() {
-        return Err(Error::format(&a.map, "the map has no trees"));
-    }
     let t0 = Instant::now();
-    let idx = GlobalIndex::build(&pts, map.crs.map(|c| c.epsg()).unwrap_or(0), &p.global.index);
+    let idx =
+        GlobalIndex::from_map(&map, &p.global.index).ok_or_else(|| Error::format(&a.map, "the map has no trees"))?;
     let ms = t0.elapsed().as_secs_f64() * 1e3;
     idx.save(&a.output)?;
     eprintln!(

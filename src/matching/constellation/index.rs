@@ -86,6 +86,17 @@ fn in_box(k: &Key, lo: &Key, hi: &Key) -> bool {
 }
 
 impl GlobalIndex {
+    /// Builds the index over the finite trees of a map; `None` when it has none.
+    pub fn from_map(map: &crate::map::Constellation, params: &IndexParams) -> Option<GlobalIndex> {
+        let pts: Vec<[f64; 2]> = map
+            .trees
+            .iter()
+            .filter(|t| t.easting.is_finite() && t.northing.is_finite())
+            .map(|t| [t.easting, t.northing])
+            .collect();
+        (!pts.is_empty()).then(|| GlobalIndex::build(&pts, map.crs.map(|c| c.epsg()).unwrap_or(0), params))
+    }
+
     /// Builds the index over `trees` (see the module docs).
     pub fn build(trees: &[[f64; 2]], epsg: u32, params: &IndexParams) -> GlobalIndex {
         let kd = TreeIndex::new(trees.to_vec());
