@@ -32,3 +32,5 @@ pub mod viz;
 
 pub use error::{Error, Result};
 pub use map::{Constellation, MapTree, Stem, StemMap};
+#[cfg(feature = "gui")]
+pub mod app;

@@ -34,7 +34,8 @@ pub struct SimSetup {
     /// Path CSV (easting,northing[,heading_deg][,path]); default: the world's path.csv.
     #[arg(long)]
     pub path: Option<PathBuf>,
-    /// Localization mode: local (with the odometry prior), global (no prior), track.
+    /// Localization mode: local (the odometry prior), global (no prior), track (the matcher
+    /// inside an online Kalman filter whose prediction is the prior).
     #[arg(long, value_enum, default_value_t = Mode::Local)]
     pub mode: Mode,
     /// Stem detector.
@@ -159,6 +160,8 @@ pub struct SimulateParams {
     pub crowns: canopus::overhead::CrownParams,
     /// Matcher parameters.
     pub matching: canopus::matching::MatchParams,
+    /// Kalman filter parameters (`--mode track`).
+    pub track: canopus::tracking::TrackParams,
 }
 
 /// A loaded world, its paths and (optionally) a big cloud.
@@ -232,6 +235,7 @@ pub fn make_localizer_with(
 ) -> Result<Box<dyn PoseLocalizer>> {
     use canopus::matching::Mode as M;
     use canopus::sim::matcher::MatcherLocalizer;
+    use canopus::sim::tracker::TrackingLocalizer;
     let matcher = |mode: M| -> Result<Box<dyn PoseLocalizer>> {
         let mode = if s.mode == Mode::Global { M::Global } else { mode };
         let loaded;
@@ -242,7 +246,11 @@ pub fn make_localizer_with(
                 &loaded
             }
         };
-        Ok(Box::new(MatcherLocalizer::new(map, &p.matching, mode)))
+        let m = MatcherLocalizer::new(map, &p.matching, mode);
+        Ok(match s.mode {
+            Mode::Track => Box::new(TrackingLocalizer::new(m, p.track.clone())),
+            _ => Box::new(m),
+        })
     };
     match s.localizer {
         LocalizerKind::Consensus => matcher(M::Consensus),
@@ -257,17 +265,27 @@ pub fn make_localizer_with(
 
 /// Runs every path once with `p`; returns the per-pose results and the summary.
 pub fn simulate(s: &SimSetup, l: &Loaded, p: &SimulateParams) -> Result<(Vec<PoseResult>, Summary)> {
-    simulate_observed(s, l, p, None)
+    simulate_observed(s, l, p, make_detector(s.detector, l, p)?.as_ref(), None)
 }
 
-/// [`simulate`] that also logs the map, every pose and the results to a Rerun recorder.
+/// [`simulate`] with a given stem detector.
+pub fn simulate_with(
+    s: &SimSetup,
+    l: &Loaded,
+    p: &SimulateParams,
+    detector: &dyn StemDetector,
+) -> Result<(Vec<PoseResult>, Summary)> {
+    simulate_observed(s, l, p, detector, None)
+}
+
+/// [`simulate_with`] that also logs the map, every pose and the results to a Rerun recorder.
 pub fn simulate_observed(
     s: &SimSetup,
     l: &Loaded,
     p: &SimulateParams,
+    detector: &dyn StemDetector,
     mut rec: Option<&mut Recorder>,
 ) -> Result<(Vec<PoseResult>, Summary)> {
-    let detector = make_detector(s.detector, l, p)?;
     let map = if uses_map(s) { Some(load_map(s, p)?) } else { None };
     if let Some(r) = rec.as_deref_mut() {
         log_inputs(r, s, p, map.as_ref())?;
@@ -286,7 +304,7 @@ pub fn simulate_observed(
     for (i, path) in l.paths.iter().enumerate() {
         let obs = rec.as_deref_mut().map(|r| r as &mut dyn PoseObserver);
         let (w, src) = (l.world.as_ref(), source.as_ref());
-        results.extend(run_path_observed(w, src, path, i, detector.as_ref(), localizer.as_mut(), &rp, obs)?);
+        results.extend(run_path_observed(w, src, path, i, detector, localizer.as_mut(), &rp, obs)?);
     }
     let run = serde_json::json!({
         "mode": s.mode, "detector": detector.name(), "localizer": localizer.name(),
