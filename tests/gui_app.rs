@@ -107,3 +107,29 @@ fn a_loaded_cloud_gets_its_stems_drawn() {
     h.get_by_label_contains(&format!("stems: {n} ("));
     assert!(h.state().lidar.drawn_stems == n, "the top-down plot drew {} of {n} stems", h.state().lidar.drawn_stems);
 }
+
+/// "Save Rerun recording" writes what the app shows: the ortho and its crown stages, the cloud
+/// and its stems; the pinned viewer CLI reads the entities back.
+#[cfg(feature = "rerun")]
+#[test]
+fn the_app_records_its_stages_for_rerun() {
+    let (Some(tif), Some(laz)) = (common::data_file("DeepForest/OSBS_029.tif"), common::data_file("TreeLS/pine_plot.laz"))
+    else {
+        return;
+    };
+    let mut h = harness(Files { ortho: Some(tif), cloud: Some(laz), ..Files::default() }, View::Overhead);
+    settle(&mut h);
+    h.state_mut().state.view = View::Lidar;
+    settle(&mut h);
+    let dir = tempfile::tempdir().unwrap();
+    let rrd = dir.path().join("app.rrd");
+    let sent = canopus::app::rerun_send::save_recording(&h.state().data, &rrd).expect("recording written");
+    assert_eq!(sent, ["ortho", "crowns", "stems"], "what the app sent");
+    let Some(rerun) = common::tool("rerun") else { return };
+    let out = std::process::Command::new(rerun).args(["rrd", "print"]).arg(&rrd).output().unwrap();
+    assert!(out.status.success(), "rerun rrd print: {}", String::from_utf8_lossy(&out.stderr));
+    let print = String::from_utf8_lossy(&out.stdout);
+    for entity in ["/world/ortho", "/world/constellation", "/overhead/binary", "/overhead/crowns", "/robot/scan", "/robot/stems"] {
+        assert!(print.contains(&format!(" - {entity} - ")), "{entity} not in the app's recording:\n{print}");
+    }
+}

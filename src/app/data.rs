@@ -50,6 +50,8 @@ pub struct Data {
     pub generation: u64,
     /// Messages for the status bar (errors name the file).
     pub log: Vec<String>,
+    /// The last success message for the status bar (e.g. what was sent to Rerun).
+    pub notice: Option<String>,
     pub jobs: Jobs,
 }
 

@@ -33,9 +33,24 @@ fn file_menu(app: &mut CanopusApp, ui: &mut egui::Ui) {
             app.reload_labels(p);
         }
     }
-    // RERUN: the integrator wires "Send to Rerun" here (crate::viz::rerun, feature "rerun"):
-    // log app.data.crowns / stems / fix / sim as the CLI does.
-    ui.add_enabled(false, egui::Button::new("Send to Rerun"));
+    rerun_items(app, ui);
+}
+
+/// "Send to Rerun" (spawn or reach a viewer) and "Save Rerun recording": the CLI's recorder.
+fn rerun_items(app: &mut CanopusApp, ui: &mut egui::Ui) {
+    let hint = if crate::viz::RERUN_ENABLED { "needs the `rerun` viewer on PATH" } else { "built without Rerun" };
+    let send = ui.add_enabled(crate::viz::RERUN_ENABLED, egui::Button::new("Send to Rerun"));
+    if send.on_hover_text(hint).clicked() {
+        let r = super::rerun_send::send_to_viewer(&app.data);
+        super::rerun_send::report(&mut app.data, "sent to Rerun", r);
+    }
+    #[cfg(not(target_arch = "wasm32"))]
+    if ui.add_enabled(crate::viz::RERUN_ENABLED, egui::Button::new("Save Rerun recording…")).clicked() {
+        if let Some(p) = rfd::FileDialog::new().set_file_name("canopus.rrd").add_filter("rrd", &["rrd"]).save_file() {
+            let r = super::rerun_send::save_recording(&app.data, &p);
+            super::rerun_send::report(&mut app.data, &format!("recorded {}", p.display()), r);
+        }
+    }
 }
 
 fn edit_menu(app: &mut CanopusApp, ui: &mut egui::Ui) {
@@ -83,6 +98,8 @@ pub fn status_bar(app: &mut CanopusApp, ui: &mut egui::Ui) {
             pointer_readout(app, ui);
             if let Some(m) = app.data.log.last() {
                 ui.colored_label(egui::Color32::LIGHT_RED, m);
+            } else if let Some(m) = &app.data.notice {
+                ui.label(m);
             }
         });
     });

@@ -23,6 +23,7 @@ pub mod native;
 pub mod overhead_view;
 pub mod params_ui;
 pub mod plot_util;
+pub mod rerun_send;
 pub mod screenshot;
 pub mod sim_view;
 pub mod state;

@@ -19,7 +19,7 @@ use canopus::{Error, Result};
 
 use super::rerun_args::{finish, RerunArgs};
 use super::simulate::{
-    load, make_detector, simulate_observed, write_outputs, DetectorKind, LocalizerKind, Mode, SimSetup,
+    load, make_detector, simulate_logged, write_outputs, DetectorKind, LocalizerKind, Mode, SimSetup,
     SimulateParams,
 };
 use canopus::sim::replay::Replay;
@@ -81,7 +81,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
             replay.replay();
         }
         let r = if mode == Mode::Track { rec.as_mut() } else { None };
-        let (results, summary) = simulate_observed(&setup(&world_dir, kind, mode), &loaded, &p, &replay, r)?;
+        let (results, summary) = simulate_logged(&setup(&world_dir, kind, mode), &loaded, &p, &replay, r)?;
         let name = if mode == Mode::Track { "track".to_string() } else { format!("{kind:?}").to_lowercase() };
         write_outputs(&dir.join(name), &results, &summary)?;
         println!("\n{what}; stems from ray-cast OS1-64 scans:");

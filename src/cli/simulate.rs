@@ -265,7 +265,17 @@ pub fn make_localizer_with(
 
 /// Runs every path once with `p`; returns the per-pose results and the summary.
 pub fn simulate(s: &SimSetup, l: &Loaded, p: &SimulateParams) -> Result<(Vec<PoseResult>, Summary)> {
-    simulate_observed(s, l, p, make_detector(s.detector, l, p)?.as_ref(), None)
+    simulate_observed(s, l, p, None)
+}
+
+/// [`simulate`] that also logs the map, every pose and the results to a Rerun recorder.
+pub fn simulate_observed(
+    s: &SimSetup,
+    l: &Loaded,
+    p: &SimulateParams,
+    rec: Option<&mut Recorder>,
+) -> Result<(Vec<PoseResult>, Summary)> {
+    simulate_logged(s, l, p, make_detector(s.detector, l, p)?.as_ref(), rec)
 }
 
 /// [`simulate`] with a given stem detector.
@@ -275,11 +285,11 @@ pub fn simulate_with(
     p: &SimulateParams,
     detector: &dyn StemDetector,
 ) -> Result<(Vec<PoseResult>, Summary)> {
-    simulate_observed(s, l, p, detector, None)
+    simulate_logged(s, l, p, detector, None)
 }
 
-/// [`simulate_with`] that also logs the map, every pose and the results to a Rerun recorder.
-pub fn simulate_observed(
+/// [`simulate_with`] and, with `rec`, a Rerun log of the map, every pose and the results.
+pub fn simulate_logged(
     s: &SimSetup,
     l: &Loaded,
     p: &SimulateParams,

@@ -28,12 +28,14 @@ pub struct TrackingLocalizer {
     /// Restarts after `reset_after_gated` gated fixes in a row.
     pub restarts: usize,
     gated_in_row: usize,
+    /// The matcher's fix of the last pose (for the Rerun log).
+    last: Option<Fix>,
 }
 
 impl TrackingLocalizer {
     /// Wraps `matcher` (its mode is used with the filter's prior).
     pub fn new(matcher: MatcherLocalizer, params: TrackParams) -> TrackingLocalizer {
-        TrackingLocalizer { matcher, params, filter: None, used: 0, gated: 0, restarts: 0, gated_in_row: 0 }
+        TrackingLocalizer { matcher, params, filter: None, used: 0, gated: 0, restarts: 0, gated_in_row: 0, last: None }
     }
 
     /// Step 1: the filter's prior for this pose, starting the filter if needed.
@@ -110,8 +112,11 @@ impl PoseLocalizer for TrackingLocalizer {
         let prior = self.predict(input);
         let fix = self.matcher.fix(input.stems, prior.as_ref());
         let used = self.correct(&fix);
+        let (matched, ms) = (fix.matched, fix.ms);
+        let status = fix.status;
+        self.last = Some(fix);
         let Some(f) = &self.filter else {
-            return PoseEstimate { n_matched: fix.matched, ms: fix.ms, ..PoseEstimate::without(fix.status) };
+            return PoseEstimate { n_matched: matched, ms, ..PoseEstimate::without(status) };
         };
         let pt = f.point(0.0, FixUse::None);
         PoseEstimate {
@@ -119,9 +124,12 @@ impl PoseLocalizer for TrackingLocalizer {
             easting: pt.easting,
             northing: pt.northing,
             heading_deg: pt.heading_deg,
-            n_matched: if used { fix.matched } else { 0 },
-            ms: fix.ms,
+            n_matched: if used { matched } else { 0 },
+            ms,
         }
+    }
+    fn last_fix(&self) -> Option<&Fix> {
+        self.last.as_ref()
     }
     fn start_path(&mut self, _path: &RobotPath) {
         self.filter = None;
