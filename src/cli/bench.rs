@@ -151,7 +151,7 @@ fn bench_crowns(a: BenchCrownsArgs) -> Result<()> {
 
 /// Where `setup.sh` puts the peers' venv: beside the script, `$PEERS_VENV`, or the temporary
 /// folder's `canopus-peers-venv` (when the peers folder is read-only).
-fn peer_python(peers: &Path) -> PathBuf {
+pub(crate) fn peer_python(peers: &Path) -> PathBuf {
     let candidates = [
         Some(peers.join(".venv")),
         std::env::var_os("PEERS_VENV").map(PathBuf::from),

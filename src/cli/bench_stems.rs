@@ -31,9 +31,14 @@ pub struct BenchStemsArgs {
     /// Tile spacing, metres.
     #[arg(long, default_value_t = 30.0)]
     pub offset_m: f64,
-    /// Folder of the Python peers (with .venv).
+    /// Folder of the Python peers (its venv: `.venv` beside the scripts, `$PEERS_VENV`, or the
+    /// temporary folder's `canopus-peers-venv`, as `setup.sh` makes it).
     #[arg(long, default_value = "../shared/peers")]
     pub peers: PathBuf,
+    /// Keep the tiled LAS at this path, and reuse it when it already exists (repeated runs skip
+    /// the 10 s write).
+    #[arg(long)]
+    pub las: Option<PathBuf>,
 }
 
 /// Peak resident memory of this process (VmHWM), MB; `None` off Linux.
@@ -172,7 +177,7 @@ fn processes(las: &Path, dir: &Path, peers: &Path) -> Result<()> {
     let ours_csv = dir.join("ours.csv");
     let ours = run_process(&exe, &["stems".as_ref(), las.as_os_str(), "-o".as_ref(), ours_csv.as_os_str()])?;
     println!("process canopus stems: wall {:.3} s, cpu {:.3} s, peak {:.0} MB", ours.wall, ours.cpu, ours.peak_mb);
-    let python = peers.join(".venv/bin/python");
+    let python = super::bench::peer_python(peers);
     let script = peers.join("stems_slice_fit.py");
     if !python.is_file() || !script.is_file() {
         println!("peer: {} not found (run ../shared/peers/setup.sh); skipped", python.display());
@@ -213,8 +218,10 @@ pub fn run(a: BenchStemsArgs) -> Result<()> {
 }
 
 fn big(cloud: &Cloud, a: &BenchStemsArgs, dir: &Path, opts: &ReadOptions) -> Result<()> {
-    let las = dir.join("tiled.las");
-    {
+    let las = a.las.clone().unwrap_or_else(|| dir.join("tiled.las"));
+    if las.is_file() && a.las.is_some() {
+        println!("reusing {}", las.display());
+    } else {
         let tiled = tile(cloud, a.tiles, a.offset_m);
         let (w, t_w) = timed(|| write_cloud(&las, &tiled));
         w?;

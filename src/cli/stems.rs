@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use clap::Args;
 
 use canopus::io::cloud::{read_cloud_with, ReadOptions};
-use canopus::lidar::{self, ground::GroundMethod, StemParams};
+use canopus::lidar::{self, cylinder::StemFit, ground::GroundMethod, StemParams};
 use canopus::{Error, Result};
 
 /// Arguments of `canopus stems`.
@@ -32,6 +32,19 @@ pub struct StemsArgs {
     /// Breast height above ground, metres (overrides the params file; thesis 2.0, forestry 1.3).
     #[arg(long)]
     pub breast_height: Option<f64>,
+    /// Stem model (overrides the params file): `cylinder` adds the columns lean_deg and
+    /// axis_azimuth_deg and puts x, y at the axis at breast height.
+    #[arg(long, value_enum)]
+    pub fit: Option<FitArg>,
+}
+
+/// Stem models selectable on the command line.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum FitArg {
+    /// A circle in the breast-height slice (default).
+    Circle,
+    /// A cylinder over a stack of slices (lean, axis at breast height).
+    Cylinder,
 }
 
 /// Ground filters selectable on the command line.
@@ -77,12 +90,28 @@ pub fn run(a: StemsArgs) -> Result<()> {
     if let Some(h) = a.breast_height {
         p.slice.breast_height_m = h;
     }
+    if let Some(f) = a.fit {
+        p.fit = match f {
+            FitArg::Circle => StemFit::Circle,
+            FitArg::Cylinder => StemFit::Cylinder,
+        };
+    }
     let cloud = read_cloud_with(&a.cloud, &ReadOptions { gps_time: false })?;
     let st = lidar::run(&cloud, &p).map_err(|e| match e {
         Error::Param { msg, .. } => Error::param(a.params.as_deref(), msg),
         other => other,
     })?;
-    canopus::io::maps::write_stems(&a.output, &st.stems)?;
+    if p.fit == StemFit::Cylinder {
+        canopus::io::maps::write_stems_with_lean(&a.output, &st.stems, &lidar::stem_leans(&st))?;
+        let fitted = st.cylinders.iter().filter(|c| c.reason.is_none()).count();
+        let mut why: BTreeMap<String, usize> = BTreeMap::new();
+        for r in st.cylinders.iter().filter_map(|c| c.reason) {
+            *why.entry(format!("{r:?}")).or_default() += 1;
+        }
+        println!("cylinders: {fitted} of {} stems, no cylinder: {why:?}", st.cylinders.len());
+    } else {
+        canopus::io::maps::write_stems(&a.output, &st.stems)?;
+    }
     if let Some(path) = &a.candidates {
         write_candidates(path, &cloud.origin, &st.candidates)?;
     }

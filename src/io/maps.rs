@@ -120,6 +120,20 @@ pub fn write_stems(path: &Path, map: &StemMap) -> Result<()> {
     write_atomic(path, s.as_bytes())
 }
 
+/// Writes a stem map CSV with [`STEM_CSV_HEADER`] then `lean_deg,axis_azimuth_deg` (the
+/// cylinder fit's lean; empty fields for a stem without one); `lean` is per stem.
+pub fn write_stems_with_lean(path: &Path, map: &StemMap, lean: &[Option<(f64, f64)>]) -> Result<()> {
+    let mut s = format!("{STEM_CSV_HEADER},lean_deg,axis_azimuth_deg\n");
+    for (i, st) in map.stems.iter().enumerate() {
+        let extra = lean.get(i).copied().flatten().map_or(",".to_string(), |(l, a)| format!("{l:.2},{a:.1}"));
+        s.push_str(&format!(
+            "{:.4},{:.4},{:.4},{:.4},{},{:.3},{extra}\n",
+            st.x, st.y, st.radius_m, st.rmse_m, st.n_points, st.z_m
+        ));
+    }
+    write_atomic(path, s.as_bytes())
+}
+
 /// Writes `bytes` to `path` through a temporary file in the same folder and a rename, so a
 /// crash never leaves a half-written file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {

@@ -43,6 +43,13 @@ pub struct Circle {
     pub n: usize,
 }
 
+/// `sqrt(dx^2 + dy^2)`: the coordinates here are metres, far from overflow, so libm's `hypot`
+/// (several times slower, guarding against overflow) is not needed.
+#[inline]
+pub fn dist(dx: f64, dy: f64) -> f64 {
+    (dx * dx + dy * dy).sqrt()
+}
+
 fn centroid(pts: &[[f64; 2]]) -> (f64, f64) {
     let n = pts.len() as f64;
     let (sx, sy) = pts.iter().fold((0.0, 0.0), |(a, b), p| (a + p[0], b + p[1]));
@@ -51,7 +58,7 @@ fn centroid(pts: &[[f64; 2]]) -> (f64, f64) {
 
 /// RMS of the geometric residuals of `pts` to a circle.
 pub fn rms_residual(pts: &[[f64; 2]], cx: f64, cy: f64, r: f64) -> f64 {
-    let s: f64 = pts.iter().map(|p| ((p[0] - cx).hypot(p[1] - cy) - r).powi(2)).sum();
+    let s: f64 = pts.iter().map(|p| (dist(p[0] - cx, p[1] - cy) - r).powi(2)).sum();
     (s / pts.len().max(1) as f64).sqrt()
 }
 
@@ -132,7 +139,7 @@ fn normal_equations(pts: &[[f64; 2]], a: f64, b: f64, r: f64) -> (Matrix3<f64>, 
     let mut cost = 0.0;
     for p in pts {
         let (dx, dy) = (p[0] - a, p[1] - b);
-        let d = dx.hypot(dy).max(1e-12);
+        let d = dist(dx, dy).max(1e-12);
         let res = d - r;
         let j = Vector3::new(-dx / d, -dy / d, -1.0);
         jtj += j * j.transpose();
@@ -214,7 +221,7 @@ fn circumcircle(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> Option<(f64, f64, f64)
     let (b2, c2) = (bx * bx + by * by, cx * cx + cy * cy);
     let ux = (cy * b2 - by * c2) / d;
     let uy = (bx * c2 - cx * b2) / d;
-    Some((a[0] + ux, a[1] + uy, ux.hypot(uy)))
+    Some((a[0] + ux, a[1] + uy, dist(ux, uy)))
 }
 
 /// Points within `band` of the circle, compared on squared distances (no square roots).
@@ -229,7 +236,7 @@ fn count_in_band(pts: &[[f64; 2]], cx: f64, cy: f64, r: f64, band: f64) -> usize
 }
 
 fn inliers(pts: &[[f64; 2]], cx: f64, cy: f64, r: f64, band: f64) -> Vec<[f64; 2]> {
-    pts.iter().filter(|p| ((p[0] - cx).hypot(p[1] - cy) - r).abs() <= band).copied().collect()
+    pts.iter().filter(|p| (dist(p[0] - cx, p[1] - cy) - r).abs() <= band).copied().collect()
 }
 
 /// RANSAC start, then Taubin + LM on the inliers, twice; returns the fit and its inliers.

@@ -59,8 +59,10 @@ impl Grid {
         let inv = (1.0 / self.cell_m) as f32;
         let fx = (x - self.x0 as f32) * inv;
         let fy = (y - self.y0 as f32) * inv;
-        let ix = (fx.max(0.0) as usize).min(self.nx - 1);
-        let iy = (fy.max(0.0) as usize).min(self.ny - 1);
+        // `as i32` truncates towards zero and saturates (NaN -> 0), then the clamp: the same
+        // cell as clamping in f32 first, with a cheaper conversion than to usize
+        let ix = (fx as i32).clamp(0, self.nx as i32 - 1) as usize;
+        let iy = (fy as i32).clamp(0, self.ny as i32 - 1) as usize;
         iy * self.nx + ix
     }
     /// Centre (x, y) of cell `(ix, iy)`.
@@ -74,10 +76,50 @@ impl Grid {
 }
 
 /// The xy bounding box `(xmin, ymin, xmax, ymax)` of points, or `None` when there are none.
+///
+/// Four points per step with independent running extrema (no loop-carried chain of `min`s);
+/// the coordinates are finite (readers drop NaN/inf points).
 pub fn bbox(xyz: &[[f32; 3]]) -> Option<(f32, f32, f32, f32)> {
     let first = xyz.first()?;
-    let init = (first[0], first[1], first[0], first[1]);
-    Some(xyz.iter().fold(init, |(a, b, c, d), p| (a.min(p[0]), b.min(p[1]), c.max(p[0]), d.max(p[1]))))
+    let mut lo = [[first[0], first[1]]; BBOX_LANES];
+    let mut hi = lo;
+    let chunks = xyz.chunks_exact(BBOX_LANES);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for k in 0..BBOX_LANES {
+            for d in 0..2 {
+                let v = c[k][d];
+                lo[k][d] = if v < lo[k][d] { v } else { lo[k][d] };
+                hi[k][d] = if v > hi[k][d] { v } else { hi[k][d] };
+            }
+        }
+    }
+    for p in rest {
+        for d in 0..2 {
+            lo[0][d] = lo[0][d].min(p[d]);
+            hi[0][d] = hi[0][d].max(p[d]);
+        }
+    }
+    let (mut a, mut b) = (lo[0], hi[0]);
+    for k in 1..BBOX_LANES {
+        for d in 0..2 {
+            a[d] = a[d].min(lo[k][d]);
+            b[d] = b[d].max(hi[k][d]);
+        }
+    }
+    Some((a[0], a[1], b[0], b[1]))
+}
+
+/// Points per step of [`bbox`].
+const BBOX_LANES: usize = 4;
+
+/// One cell while the grid is built: the three columns side by side, so a point touches one
+/// cache line.
+#[derive(Clone, Copy)]
+struct CellAcc {
+    min_z: f32,
+    min_idx: u32,
+    count: u32,
 }
 
 /// Builds the grid of lowest points with cells of `cell_m` metres.
@@ -90,25 +132,31 @@ pub fn lowest_points(xyz: &[[f32; 3]], cell_m: f64) -> Result<Grid> {
     };
     let nx = ((xmax - xmin) as f64 / cell_m).floor() as usize + 1;
     let ny = ((ymax - ymin) as f64 / cell_m).floor() as usize + 1;
-    if nx.saturating_mul(ny) > MAX_CELLS {
+    if nx.saturating_mul(ny) > MAX_CELLS || nx.max(ny) > i32::MAX as usize {
         return Err(Error::param(
             None,
             format!("a {cell_m} m grid over {:.0} x {:.0} m has more than {MAX_CELLS} cells", xmax - xmin, ymax - ymin),
         ));
     }
-    let mut g = Grid::new(xmin as f64, ymin as f64, cell_m, nx, ny);
+    let mut acc = vec![CellAcc { min_z: f32::INFINITY, min_idx: NO_POINT, count: 0 }; nx * ny];
     let (inv, x0, y0) = ((1.0 / cell_m) as f32, xmin, ymin);
-    let (mx, my) = (nx - 1, ny - 1);
+    let (mx, my) = (nx as i32 - 1, ny as i32 - 1);
     for (i, p) in xyz.iter().enumerate() {
-        let ix = (((p[0] - x0) * inv) as usize).min(mx);
-        let iy = (((p[1] - y0) * inv) as usize).min(my);
-        let c = iy * nx + ix;
-        g.count[c] += 1;
-        if p[2] < g.min_z[c] {
-            g.min_z[c] = p[2];
-            g.min_idx[c] = i as u32;
-        }
+        // the offsets are >= 0 (bounding box), so `as i32` only truncates
+        let ix = (((p[0] - x0) * inv) as i32).min(mx) as usize;
+        let iy = (((p[1] - y0) * inv) as i32).min(my) as usize;
+        let a = &mut acc[iy * nx + ix];
+        a.count += 1;
+        // branch-free: whether a point is a new minimum is unpredictable in scan order
+        let lower = p[2] < a.min_z;
+        a.min_z = if lower { p[2] } else { a.min_z };
+        a.min_idx = if lower { i as u32 } else { a.min_idx };
     }
+    let mut g = Grid::new(xmin as f64, ymin as f64, cell_m, 0, 0);
+    (g.nx, g.ny) = (nx, ny);
+    g.min_z = acc.iter().map(|a| a.min_z).collect();
+    g.min_idx = acc.iter().map(|a| a.min_idx).collect();
+    g.count = acc.iter().map(|a| a.count).collect();
     Ok(g)
 }
 

@@ -8,10 +8,13 @@
 //!    clustering into candidate stems ([`slice`]).
 //! 5. Circle fit per candidate: Taubin, then Levenberg-Marquardt ([`circle`]).
 //! 6. The four bad-fit rejections plus radius and point-count limits ([`reject`]).
-//! 7. Accepted circles -> [`StemMap`] in the robot frame; every intermediate is kept in
+//! 7. Optionally (`fit: cylinder`), a cylinder over a stack of slices per accepted circle:
+//!    lean, and the axis at breast height ([`cylinder`]).
+//! 8. Accepted circles (or cylinders) -> [`StemMap`] in the robot frame; every intermediate is kept in
 //!    [`StemStages`], rejected candidates with their reason.
 
 pub mod circle;
+pub mod cylinder;
 pub mod dtm;
 pub mod features;
 pub mod grid;
@@ -26,6 +29,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::io::cloud::Cloud;
 use crate::map::{Stem, StemMap};
+use cylinder::{CylinderParams, StemCylinder, StemFit};
 use ground::{ground_stages, GroundParams, GroundStages};
 use reject::{candidates, Candidate, RejectParams};
 use slice::{slice_and_cluster, Slice, SliceParams};
@@ -44,6 +48,10 @@ pub struct StemParams {
     pub slice: SliceParams,
     /// Bad-fit rejections.
     pub reject: RejectParams,
+    /// Stem model: `circle` (default) or `cylinder` (adds lean and the axis at breast height).
+    pub fit: StemFit,
+    /// Cylinder fit over a stack of slices (used with `fit: cylinder`).
+    pub cylinder: CylinderParams,
 }
 
 /// How the run ended (an expected outcome, not an error).
@@ -69,6 +77,9 @@ pub struct StemStages {
     pub slice: Slice,
     /// Every fitted cluster, accepted (`reason == None`) or rejected.
     pub candidates: Vec<Candidate>,
+    /// With `fit: cylinder`, one entry per accepted candidate (so per stem, same order): its
+    /// slice stack and cylinder, or why there is none (the stem then keeps its circle).
+    pub cylinders: Vec<StemCylinder>,
     /// The accepted stems, robot frame.
     pub stems: StemMap,
     /// Outcome.
@@ -94,6 +105,9 @@ pub fn validate(p: &StemParams) -> Result<()> {
     }
     if p.reject.max_radius_m < p.reject.min_radius_m {
         return Err(Error::param(None, "reject.max_radius_m must be >= min_radius_m"));
+    }
+    if p.fit == StemFit::Cylinder {
+        cylinder::validate(&p.cylinder).map_err(|m| Error::param(None, m))?;
     }
     Ok(())
 }
@@ -123,29 +137,53 @@ pub fn run_with_model(cloud: &Cloud, p: &StemParams, model: &SvmModel) -> Result
     st.slice = slice_and_cluster(&cloud.xyz, &st.ground.grid, dtm, &p.slice);
     // circle fits -> bad-fit rejections
     st.candidates = candidates(&st.slice, sensor.map(|s| [s[0], s[1]]), &p.reject);
+    // optionally: slice stack -> cylinder per accepted circle
+    if p.fit == StemFit::Cylinder {
+        let (bh, fit) = (p.slice.breast_height_m, &p.reject.fit);
+        st.cylinders = cylinder::cylinders(&cloud.xyz, &st.ground.grid, dtm, &st.candidates, bh, &p.cylinder, fit);
+    }
     // accepted fits -> stem map (robot frame)
-    st.stems = stem_map(&st.candidates, cloud, dtm, p.slice.breast_height_m);
+    st.stems = stem_map(&st.candidates, &st.cylinders, cloud, dtm, p.slice.breast_height_m);
     st.status = if st.stems.stems.is_empty() { StemStatus::NoStems } else { StemStatus::Ok };
     Ok(st)
 }
 
-/// The accepted candidates as stems in the cloud's frame.
-fn stem_map(cands: &[Candidate], cloud: &Cloud, dtm: &dtm::Dtm, breast_height_m: f64) -> StemMap {
+/// The accepted candidates as stems in the cloud's frame; a stem with a cylinder takes the
+/// axis at breast height and the cylinder's radius.
+fn stem_map(cands: &[Candidate], cyls: &[StemCylinder], cloud: &Cloud, dtm: &dtm::Dtm, bh: f64) -> StemMap {
     let o = cloud.origin;
+    let cyl_of = |i: usize| cyls.iter().find(|c| c.candidate == i && c.reason.is_none()).and_then(|c| c.cylinder);
     let stems = cands
         .iter()
-        .filter(|c| c.reason.is_none())
-        .filter_map(|c| c.circle)
-        .map(|f| Stem {
-            x: o[0] + f.cx,
-            y: o[1] + f.cy,
-            radius_m: f.r,
-            rmse_m: f.rmse,
-            n_points: f.n,
-            z_m: o[2] + dtm.height(f.cx as f32, f.cy as f32) as f64 + breast_height_m,
+        .enumerate()
+        .filter(|(_, c)| c.reason.is_none())
+        .filter_map(|(i, c)| c.circle.map(|f| (i, f)))
+        .map(|(i, f)| match cyl_of(i) {
+            Some(y) => {
+                Stem { x: o[0] + y.x, y: o[1] + y.y, radius_m: y.r, rmse_m: y.rmse, n_points: y.n, z_m: o[2] + y.z }
+            }
+            None => Stem {
+                x: o[0] + f.cx,
+                y: o[1] + f.cy,
+                radius_m: f.r,
+                rmse_m: f.rmse,
+                n_points: f.n,
+                z_m: o[2] + dtm.height(f.cx as f32, f.cy as f32) as f64 + bh,
+            },
         })
         .collect();
     StemMap { stems }
+}
+
+/// Lean and azimuth (degrees) of every stem of `st`, `None` where it has no cylinder.
+pub fn stem_leans(st: &StemStages) -> Vec<Option<(f64, f64)>> {
+    let accepted = st.candidates.iter().enumerate().filter(|(_, c)| c.reason.is_none() && c.circle.is_some());
+    accepted
+        .map(|(i, _)| {
+            let c = st.cylinders.iter().find(|c| c.candidate == i && c.reason.is_none())?.cylinder?;
+            Some((c.lean_deg, c.azimuth_deg))
+        })
+        .collect()
 }
 
 #[cfg(test)]

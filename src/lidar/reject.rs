@@ -16,7 +16,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::circle::{fit_circle_robust, Circle, RobustFit, MIN_FIT_POINTS};
+use super::circle::{dist, fit_circle_robust, Circle, RobustFit, MIN_FIT_POINTS};
 use super::slice::Slice;
 
 /// Bin width of the arc-coverage test, degrees.
@@ -230,7 +230,7 @@ pub fn judge(
     }
     if let (None, Some(f)) = (c.reason, c.circle) {
         let r_in = p.interior_radius_ratio * f.r;
-        let inside = all.iter().filter(|q| (q[0] - f.cx).hypot(q[1] - f.cy) < r_in).count();
+        let inside = all.iter().filter(|q| dist(q[0] - f.cx, q[1] - f.cy) < r_in).count();
         if inside as f64 > p.max_interior_fraction * all.len() as f64 {
             c.reason = Some(RejectReason::Interior);
         }

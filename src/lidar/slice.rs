@@ -93,26 +93,40 @@ fn dtm_bounds(grid: &Grid, dtm: &Dtm) -> Vec<(f32, f32)> {
     out
 }
 
+/// Points examined per block of [`collect`].
+const BLOCK: usize = 2048;
+
 /// Points of the outer window, and the per-column count of first-window points.
+///
+/// Per block of [`BLOCK`] points, a branch-free pass keeps the indices of the points whose z
+/// lies in their cell's [`dtm_bounds`] window (whether a point passes is unpredictable in scan
+/// order, so a branch there mispredicts often); only those get the exact bilinear height.
 fn collect(xyz: &[[f32; 3]], grid: &Grid, dtm: &Dtm, p: &SliceParams) -> (Vec<SlicePoint>, Vec<u32>) {
     let bh = p.breast_height_m as f32;
     let (inner, outer) = (p.inner_half_window_m as f32, p.outer_half_window_m.max(p.inner_half_window_m) as f32);
-    let bounds = dtm_bounds(grid, dtm);
+    let window: Vec<(f32, f32)> =
+        dtm_bounds(grid, dtm).iter().map(|&(lo, hi)| (lo + bh - outer, hi + bh + outer)).collect();
     let mut pts = Vec::new();
     let mut inner_count = vec![0u32; grid.len()];
-    for (i, q) in xyz.iter().enumerate() {
-        let c = grid.cell_of(q[0], q[1]);
-        let (lo, hi) = bounds[c];
-        if q[2] < lo + bh - outer || q[2] > hi + bh + outer {
-            continue;
+    let mut kept = [0u32; BLOCK];
+    for (b, block) in xyz.chunks(BLOCK).enumerate() {
+        let mut k = 0;
+        for (j, q) in block.iter().enumerate() {
+            let (lo, hi) = window[grid.cell_of(q[0], q[1])];
+            kept[k] = j as u32;
+            k += (q[2] >= lo && q[2] <= hi) as usize;
         }
-        let d = q[2] - dtm.height(q[0], q[1]) - bh;
-        if d.abs() <= outer {
-            let is_inner = d.abs() <= inner;
-            if is_inner {
-                inner_count[c] += 1;
+        for &j in &kept[..k] {
+            let i = b * BLOCK + j as usize;
+            let q = xyz[i];
+            let d = q[2] - dtm.height(q[0], q[1]) - bh;
+            if d.abs() <= outer {
+                let is_inner = d.abs() <= inner;
+                if is_inner {
+                    inner_count[grid.cell_of(q[0], q[1])] += 1;
+                }
+                pts.push(SlicePoint { x: q[0], y: q[1], hag: d + bh, index: i as u32, inner: is_inner });
             }
-            pts.push(SlicePoint { x: q[0], y: q[1], hag: d + bh, index: i as u32, inner: is_inner });
         }
     }
     (pts, inner_count)
