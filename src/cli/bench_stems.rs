@@ -94,6 +94,10 @@ fn stage_table(name: &str, cloud: &Cloud) -> Result<()> {
     let (cands, t_fit) = timed(|| reject::candidates(&sl, None, &p.reject));
     let (st, t_all) = timed(|| lidar::run(cloud, &p));
     let st = st?;
+    let bh = p.slice.breast_height_m;
+    let (cyl, t_cyl) =
+        timed(|| lidar::cylinder::cylinders(&cloud.xyz, &g, &d, &st.candidates, bh, &p.cylinder, &p.reject.fit));
+    let n_cyl = cyl.iter().filter(|c| c.reason.is_none()).count();
     println!(
         "{name}: {n} points, {} grid cells, {} slice points, {} candidates, {} stems",
         g.len(),
@@ -111,6 +115,7 @@ fn stage_table(name: &str, cloud: &Cloud) -> Result<()> {
     ] {
         println!("  {stage:<26} {}", t.line(n));
     }
+    println!("  with fit=cylinder, adds: {n_cyl} cylinders of {} stems in {}", cyl.len(), t_cyl.line(n));
     Ok(())
 }
 

@@ -618,6 +618,45 @@ mod tests {
     }
 
     #[test]
+    fn leaning_stem_through_the_whole_pipeline() {
+        use crate::io::cloud::Cloud;
+        use crate::lidar::{run, stem_leans, StemParams};
+        // flat ground on 10 x 10 m and one stem leaning 10 degrees towards +y, from 0.2 to 3.8 m
+        let mut pts: Vec<[f64; 3]> = Vec::new();
+        for i in 0..40 {
+            for j in 0..40 {
+                pts.push([i as f64 * 0.25, j as f64 * 0.25, 0.0]);
+            }
+        }
+        let (l, r) = (10f64.to_radians(), 0.18);
+        for k in 0..120 {
+            let s = 0.2 / l.cos() + k as f64 * 0.03;
+            for j in 0..60 {
+                let t = j as f64 * std::f64::consts::TAU / 60.0;
+                // axis (5, 5 + tan(l) (z - 2), z); e1 = x, e2 = (0, cos l, -sin l)
+                let (x, y, z) = (
+                    5.0 + r * t.cos(),
+                    5.0 - 2.0 * l.tan() + s * l.sin() + r * t.sin() * l.cos(),
+                    s * l.cos() - r * t.sin() * l.sin(),
+                );
+                if z > 0.1 {
+                    pts.push([x, y, z]);
+                }
+            }
+        }
+        let cloud = Cloud::from_world(&pts);
+        let p = StemParams { fit: StemFit::Cylinder, ..Default::default() };
+        let st = run(&cloud, &p).unwrap();
+        assert_eq!(st.stems.stems.len(), 1, "{:?}", st.candidates);
+        let (lean, az) = stem_leans(&st)[0].expect("a cylinder");
+        let s = &st.stems.stems[0];
+        assert!((lean - 10.0).abs() < 0.1 && (az - 90.0).abs() < 0.5, "lean {lean} az {az}");
+        assert!((s.radius_m - r).abs() < 1e-3 && (s.x - 5.0).abs() < 1e-3 && (s.y - 5.0).abs() < 1e-3, "{s:?}");
+        let circle = run(&cloud, &StemParams::default()).unwrap();
+        assert!(stem_leans(&circle)[0].is_none() && circle.cylinders.is_empty());
+    }
+
+    #[test]
     fn line_through_slice_centres() {
         let sc = |z: f64, x: f64, y: f64| SliceCircle { z, circle: seed(x, y, 0.1) };
         let l = line_through(&[sc(1.0, 0.0, 1.0), sc(2.0, 0.5, 1.0), sc(3.0, 1.0, 1.0)], 2.0).unwrap();

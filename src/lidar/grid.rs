@@ -77,41 +77,33 @@ impl Grid {
 
 /// The xy bounding box `(xmin, ymin, xmax, ymax)` of points, or `None` when there are none.
 ///
-/// Four points per step with independent running extrema (no loop-carried chain of `min`s);
-/// the coordinates are finite (readers drop NaN/inf points).
+/// The coordinates are read as one flat slice, [`BBOX_LANES`] points (x, y, z interleaved) at
+/// a time into as many running extrema, which the compiler keeps in vector registers; the z
+/// lanes are computed and ignored. The coordinates are finite (readers drop NaN/inf points).
 pub fn bbox(xyz: &[[f32; 3]]) -> Option<(f32, f32, f32, f32)> {
     let first = xyz.first()?;
-    let mut lo = [[first[0], first[1]]; BBOX_LANES];
-    let mut hi = lo;
-    let chunks = xyz.chunks_exact(BBOX_LANES);
+    const W: usize = 3 * BBOX_LANES;
+    let init: [f32; W] = std::array::from_fn(|j| first[j % 3]);
+    let (mut lo, mut hi) = (init, init);
+    let flat = xyz.as_flattened();
+    let chunks = flat.chunks_exact(W);
     let rest = chunks.remainder();
     for c in chunks {
-        for k in 0..BBOX_LANES {
-            for d in 0..2 {
-                let v = c[k][d];
-                lo[k][d] = if v < lo[k][d] { v } else { lo[k][d] };
-                hi[k][d] = if v > hi[k][d] { v } else { hi[k][d] };
-            }
+        for j in 0..W {
+            lo[j] = if c[j] < lo[j] { c[j] } else { lo[j] };
+            hi[j] = if c[j] > hi[j] { c[j] } else { hi[j] };
         }
     }
-    for p in rest {
-        for d in 0..2 {
-            lo[0][d] = lo[0][d].min(p[d]);
-            hi[0][d] = hi[0][d].max(p[d]);
-        }
+    for (j, &v) in rest.iter().enumerate() {
+        lo[j] = lo[j].min(v);
+        hi[j] = hi[j].max(v);
     }
-    let (mut a, mut b) = (lo[0], hi[0]);
-    for k in 1..BBOX_LANES {
-        for d in 0..2 {
-            a[d] = a[d].min(lo[k][d]);
-            b[d] = b[d].max(hi[k][d]);
-        }
-    }
-    Some((a[0], a[1], b[0], b[1]))
+    let ext = |d: usize, v: &[f32; W], pick: fn(f32, f32) -> f32| (d..W).step_by(3).map(|j| v[j]).fold(v[d], pick);
+    Some((ext(0, &lo, f32::min), ext(1, &lo, f32::min), ext(0, &hi, f32::max), ext(1, &hi, f32::max)))
 }
 
 /// Points per step of [`bbox`].
-const BBOX_LANES: usize = 4;
+const BBOX_LANES: usize = 8;
 
 /// One cell while the grid is built: the three columns side by side, so a point touches one
 /// cache line.
@@ -175,6 +167,18 @@ mod tests {
         assert_eq!(g.min_z[1], 9.0);
         assert_eq!(g.min_idx[8], 3);
         assert_eq!(g.n_occupied(), 3);
+    }
+
+    #[test]
+    fn bbox_of_any_length() {
+        for n in [1usize, 7, 8, 9, 31, 100] {
+            let pts: Vec<[f32; 3]> = (0..n).map(|i| [(i * 7 % 13) as f32, -((i * 5 % 11) as f32), 3.0]).collect();
+            let want = pts.iter().fold((f32::MAX, f32::MAX, f32::MIN, f32::MIN), |b, p| {
+                (b.0.min(p[0]), b.1.min(p[1]), b.2.max(p[0]), b.3.max(p[1]))
+            });
+            assert_eq!(bbox(&pts), Some(want), "{n}");
+        }
+        assert_eq!(bbox(&[]), None);
     }
 
     #[test]
