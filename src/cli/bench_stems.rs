@@ -95,8 +95,7 @@ fn stage_table(name: &str, cloud: &Cloud) -> Result<()> {
     let (st, t_all) = timed(|| lidar::run(cloud, &p));
     let st = st?;
     let bh = p.slice.breast_height_m;
-    let (cyl, t_cyl) =
-        timed(|| lidar::cylinder::cylinders(&cloud.xyz, &g, &d, &st.candidates, bh, &p.cylinder, &p.reject.fit));
+    let (cyl, t_cyl) = timed(|| lidar::cylinder::cylinders(&cloud.xyz, &g, &d, &st.candidates, bh, &p.cylinder));
     let n_cyl = cyl.iter().filter(|c| c.reason.is_none()).count();
     println!(
         "{name}: {n} points, {} grid cells, {} slice points, {} candidates, {} stems",

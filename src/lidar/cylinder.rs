@@ -6,7 +6,7 @@
 //!    ground grid tells which stems a point's cell can belong to).
 //! 2. They are cut into `slice_m` slices by height above ground. Starting at the slice of the
 //!    breast height and walking up, then down, each slice's points near the centre predicted
-//!    from the slices accepted so far get the robust circle fit; a slice is accepted when its
+//!    from the slices accepted so far get a circle fit refined on a narrowing band; a slice is accepted when its
 //!    fit has `min_slice_points`, a radius within `max_radius_ratio` of the breast-height
 //!    radius and a residual below `max_rmse_ratio * r`.
 //! 3. A line `x = a + b z`, `y = c + d z` through the accepted slice centres (least squares)
@@ -23,7 +23,7 @@
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
-use super::circle::{dist, fit_circle_robust, Circle, RobustFit};
+use super::circle::{dist, fit_circle, Circle};
 use super::dtm::Dtm;
 use super::grid::Grid;
 use super::reject::Candidate;
@@ -34,6 +34,8 @@ const LM_MAX_ITER: usize = 100;
 const LM_LAMBDA0: f64 = 1e-3;
 /// Relative decrease of the cost below which LM stops.
 const LM_TOL: f64 = 1e-14;
+/// Band refits of a slice circle (one wide, then at `inlier_band_m`).
+const REFINE_STEPS: usize = 3;
 /// Fewest slices a line (and so a lean) can be fitted through.
 pub const MIN_SLICES: usize = 2;
 
@@ -362,6 +364,25 @@ fn predict(seed: &Circle, z_bh: f64, slices: &[SliceCircle], z: f64) -> (f64, f6
     }
 }
 
+/// A slice's circle: the plain fit of the points near the predicted centre, then refits on
+/// the points within a band around the last fit, the band narrowing to `inlier_band_m`. (The
+/// breast-height circle already located the stem, so no RANSAC search is needed: that keeps
+/// the stage linear in the points.)
+fn refine_circle(xy: &[[f64; 2]], p: &CylinderParams) -> Option<Circle> {
+    let mut c = fit_circle(xy)?;
+    let min = p.min_slice_points.max(3);
+    for k in 0..REFINE_STEPS {
+        let band = if k == 0 { (0.5 * c.r).max(2.0 * p.inlier_band_m) } else { p.inlier_band_m };
+        let sel: Vec<[f64; 2]> =
+            xy.iter().copied().filter(|q| (dist(q[0] - c.cx, q[1] - c.cy) - c.r).abs() <= band).collect();
+        if sel.len() < min {
+            return None;
+        }
+        c = fit_circle(&sel)?;
+    }
+    Some(c)
+}
+
 /// Fits the circle of one slice near `(px, py)` and judges it; returns it with its inliers.
 fn slice_circle(
     pts: &[StackPoint],
@@ -369,14 +390,13 @@ fn slice_circle(
     centre: (f64, f64),
     search: f64,
     p: &CylinderParams,
-    fit: &RobustFit,
 ) -> Option<(SliceCircle, Vec<[f64; 3]>)> {
     let near: Vec<&StackPoint> = pts.iter().filter(|q| dist(q.x - centre.0, q.y - centre.1) <= search).collect();
     if near.len() < p.min_slice_points.max(3) {
         return None;
     }
     let xy: Vec<[f64; 2]> = near.iter().map(|q| [q.x, q.y]).collect();
-    let (c, _) = fit_circle_robust(&xy, fit)?;
+    let c = refine_circle(&xy, p)?;
     let ratio = c.r.max(seed.r) / c.r.min(seed.r).max(1e-12);
     if ratio > p.max_radius_ratio || c.rmse > p.max_rmse_ratio * c.r {
         return None;
@@ -406,7 +426,6 @@ pub fn fit_stack(
     bh: f64,
     pts: &[StackPoint],
     p: &CylinderParams,
-    fit: &RobustFit,
 ) -> StemCylinder {
     let mut out = StemCylinder { candidate, n_points: pts.len(), slices: Vec::new(), cylinder: None, reason: None };
     if pts.len() < p.min_points {
@@ -428,7 +447,7 @@ pub fn fit_stack(
         let centre = predict(seed, z_bh, &out.slices, zb);
         let dz = out.slices.iter().map(|s| (s.z - zb).abs()).fold((zb - z_bh).abs(), f64::min);
         let search = seed.r + p.search_margin_m + dz * tan_lean;
-        if let Some((sc, inl)) = slice_circle(&bins[b], seed, centre, search, p, fit) {
+        if let Some((sc, inl)) = slice_circle(&bins[b], seed, centre, search, p) {
             out.slices.push(sc);
             inliers.extend(inl);
         }
@@ -495,7 +514,6 @@ pub fn cylinders(
     cands: &[Candidate],
     bh: f64,
     p: &CylinderParams,
-    fit: &RobustFit,
 ) -> Vec<StemCylinder> {
     let accepted: Vec<(usize, Circle)> = cands
         .iter()
@@ -510,7 +528,7 @@ pub fn cylinders(
         .zip(&stacks)
         .map(|(&(i, seed), pts)| {
             let z_bh = dtm.height(seed.cx as f32, seed.cy as f32) as f64 + bh;
-            fit_stack(i, &seed, z_bh, bh, pts, p, fit)
+            fit_stack(i, &seed, z_bh, bh, pts, p)
         })
         .collect()
 }
@@ -558,7 +576,7 @@ mod tests {
     }
 
     fn fit(pts: &[StackPoint], s: &Circle) -> StemCylinder {
-        fit_stack(0, s, 2.0, 2.0, pts, &CylinderParams::default(), &RobustFit::default())
+        fit_stack(0, s, 2.0, 2.0, pts, &CylinderParams::default())
     }
 
     #[test]
@@ -613,7 +631,7 @@ mod tests {
     fn a_stem_leaning_past_the_limit_is_rejected() {
         let pts = leaning(0.0, 0.0, 0.2, 25.0, 90.0, 0.0);
         let p = CylinderParams { max_lean_deg: 20.0, ..Default::default() };
-        let st = fit_stack(0, &seed(0.0, 0.0, 0.2), 2.0, 2.0, &pts, &p, &RobustFit::default());
+        let st = fit_stack(0, &seed(0.0, 0.0, 0.2), 2.0, 2.0, &pts, &p);
         assert_eq!(st.reason, Some(CylinderReason::TooLeaning), "{st:?}");
     }
 

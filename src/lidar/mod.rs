@@ -139,8 +139,8 @@ pub fn run_with_model(cloud: &Cloud, p: &StemParams, model: &SvmModel) -> Result
     st.candidates = candidates(&st.slice, sensor.map(|s| [s[0], s[1]]), &p.reject);
     // optionally: slice stack -> cylinder per accepted circle
     if p.fit == StemFit::Cylinder {
-        let (bh, fit) = (p.slice.breast_height_m, &p.reject.fit);
-        st.cylinders = cylinder::cylinders(&cloud.xyz, &st.ground.grid, dtm, &st.candidates, bh, &p.cylinder, fit);
+        let bh = p.slice.breast_height_m;
+        st.cylinders = cylinder::cylinders(&cloud.xyz, &st.ground.grid, dtm, &st.candidates, bh, &p.cylinder);
     }
     // accepted fits -> stem map (robot frame)
     st.stems = stem_map(&st.candidates, &st.cylinders, cloud, dtm, p.slice.breast_height_m);
