@@ -182,13 +182,13 @@ pub fn validate(p: &CylinderParams) -> std::result::Result<(), String> {
     if !(p.slice_m.is_finite() && p.slice_m > 0.0) {
         return Err(format!("cylinder.slice_m must be > 0, got {}", p.slice_m));
     }
-    if !(p.max_height_m > p.min_height_m) {
+    if p.max_height_m.partial_cmp(&p.min_height_m) != Some(std::cmp::Ordering::Greater) {
         return Err("cylinder.max_height_m must be > min_height_m".into());
     }
     if !(0.0..90.0).contains(&p.max_lean_deg) {
         return Err(format!("cylinder.max_lean_deg must be in [0, 90), got {}", p.max_lean_deg));
     }
-    if !(p.max_radius_ratio >= 1.0) {
+    if p.max_radius_ratio.is_nan() || p.max_radius_ratio < 1.0 {
         return Err(format!("cylinder.max_radius_ratio must be >= 1, got {}", p.max_radius_ratio));
     }
     Ok(())
