@@ -20,8 +20,18 @@ use canopus::matching::synth::{self, ScanParams};
 use canopus::matching::{GlobalIndex, Localizer, MatchParams, Mode, Prior, Status};
 use canopus::{Error, Result};
 
-/// Repetitions of the thesis-mode fix (the median is reported).
-const THESIS_REPS: usize = 21;
+use super::bench_stems::thread_cpu_secs;
+
+/// Which parts of the benchmark run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Part {
+    /// Everything.
+    All,
+    /// Thesis mode against the Python peer only.
+    Thesis,
+    /// The 1 km2 world only (index, global and consensus fixes).
+    World,
+}
 
 /// Arguments of `canopus bench matching`.
 #[derive(Debug, Args)]
@@ -38,6 +48,15 @@ pub struct BenchArgs {
     /// Map noise per axis, metres.
     #[arg(long, default_value_t = 0.3)]
     pub map_sigma: f64,
+    /// Scan radius of the 1 km2 world's poses, metres (repeat for several).
+    #[arg(long, default_values_t = [15.0])]
+    pub radius: Vec<f64>,
+    /// Repetitions of the thesis-mode fix (the median is reported).
+    #[arg(long, default_value_t = 21)]
+    pub reps: usize,
+    /// Which parts run.
+    #[arg(long, value_enum, default_value_t = Part::All)]
+    pub part: Part,
     /// Random seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -59,8 +78,12 @@ fn row(name: &str, value: String, note: &str) {
 pub fn run(a: BenchArgs) -> Result<()> {
     println!("| measurement                        |          value | note |");
     println!("|---|---|---|");
-    thesis_vs_peer(&a)?;
-    world_benches(&a);
+    if a.part != Part::World {
+        thesis_vs_peer(&a)?;
+    }
+    if a.part != Part::Thesis {
+        world_benches(&a);
+    }
     Ok(())
 }
 
@@ -90,17 +113,18 @@ fn thesis_vs_peer(a: &BenchArgs) -> Result<()> {
     .map_err(|e| Error::format(dir.join("truth.json"), e.to_string()))?;
     let pr = [truth["prior"][0].as_f64().unwrap_or(0.0), truth["prior"][1].as_f64().unwrap_or(0.0)];
     let te = [truth["easting"].as_f64().unwrap_or(0.0), truth["northing"].as_f64().unwrap_or(0.0)];
-    // Ours: read + match, like the peer's elapsed_s; median of THESIS_REPS runs.
-    let mut ms = Vec::new();
+    // Ours: read + match, like the peer's elapsed_s; median of `reps` runs.
+    let (mut ms, mut cpu_ms) = (Vec::new(), Vec::new());
     let mut fix = None;
-    for _ in 0..THESIS_REPS {
-        let t0 = Instant::now();
+    for _ in 0..a.reps.max(1) {
+        let (t0, c0) = (Instant::now(), thread_cpu_secs());
         let map = read_constellation(&dir.join("MAP.csv"))?;
         let stems = read_stems(&dir.join("LOCAL.csv"))?;
         let p = MatchParams { mode: Mode::Thesis, ..MatchParams::default() };
         let prior = Prior::new(pr[0], pr[1], Some(0.0));
         let f = Localizer::new(&map, &p).localize(&stems, Some(&prior));
         ms.push(t0.elapsed().as_secs_f64() * 1e3);
+        cpu_ms.push((thread_cpu_secs() - c0) * 1e3);
         fix = Some(f);
     }
     let f = fix.expect("ran");
@@ -119,7 +143,16 @@ fn thesis_vs_peer(a: &BenchArgs) -> Result<()> {
     row(
         "thesis fix, 1296 starts (read+match)",
         format!("{ours:.2} ms"),
-        &format!("median of {THESIS_REPS}; error {err:.3} m, heading {:.2} deg", f.heading_deg),
+        &format!(
+            "wall, median of {}; cpu {:.2} ms; error {err:.3} m; fix {:.6} {:.6} {:.6} deg, rmse {:.6} m, {} matched",
+            a.reps.max(1),
+            median(cpu_ms),
+            f.easting,
+            f.northing,
+            f.heading_deg,
+            f.rmse_m,
+            f.matched
+        ),
     );
     if let (Some(s), Some(j)) = (peer_s, peer_json) {
         let pe = (j["easting"].as_f64().unwrap_or(f64::NAN) - te[0])
@@ -159,35 +192,66 @@ fn world_benches(a: &BenchArgs) {
         &format!("{} bytes total (file = RAM payload)", idx.bytes()),
     );
     let loc = Localizer::from_index(idx, &p);
-    let sp = ScanParams::default();
-    let (mut g_ms, mut c_ms) = (Vec::new(), Vec::new());
+    for &radius in &a.radius {
+        poses_bench(a, &w, &loc, radius, &mut rng);
+    }
+}
+
+/// Per-fix wall and CPU times, milliseconds.
+#[derive(Default)]
+struct Times {
+    wall: Vec<f64>,
+    cpu: Vec<f64>,
+}
+
+impl Times {
+    fn time<T>(&mut self, f: impl FnOnce() -> T) -> T {
+        let (t0, c0) = (Instant::now(), thread_cpu_secs());
+        let v = f();
+        self.wall.push(t0.elapsed().as_secs_f64() * 1e3);
+        self.cpu.push((thread_cpu_secs() - c0) * 1e3);
+        v
+    }
+    fn summary(&self) -> String {
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+        let max = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
+        format!(
+            "wall mean {:.2} max {:.1} ms; cpu median {:.2} mean {:.2} ms",
+            mean(&self.wall),
+            max(&self.wall),
+            median(self.cpu.clone()),
+            mean(&self.cpu)
+        )
+    }
+}
+
+fn poses_bench(a: &BenchArgs, w: &synth::World, loc: &Localizer, radius: f64, rng: &mut ChaCha8Rng) {
+    let sp = ScanParams { radius_m: radius, ..ScanParams::default() };
+    let (mut g, mut c) = (Times::default(), Times::default());
     let (mut g_ok, mut g_wrong, mut c_ok, mut n) = (0, 0, 0, 0);
     while n < a.poses {
-        let pose = synth::random_pose(&w, 20.0, &mut rng);
-        let s = synth::scan(&w, pose, &sp, &mut rng);
+        let pose = synth::random_pose(w, 20.0, rng);
+        let s = synth::scan(w, pose, &sp, rng);
         if s.stems.stems.len() < 8 {
             continue;
         }
         n += 1;
-        let f = loc.localize(&s.stems, None);
-        g_ms.push(f.ms);
+        let f = g.time(|| loc.localize(&s.stems, None));
         let e = (f.easting - pose.e).hypot(f.northing - pose.n);
         g_ok += usize::from(f.status == Status::Fix && e < 2.0);
         g_wrong += usize::from(f.status == Status::Fix && e >= 2.0);
         let prior = Prior::new(pose.e + 8.0, pose.n - 5.0, None);
-        let f = loc.localize(&s.stems, Some(&prior));
-        c_ms.push(f.ms);
+        let f = c.time(|| loc.localize(&s.stems, Some(&prior)));
         c_ok += usize::from(f.status == Status::Fix && (f.easting - pose.e).hypot(f.northing - pose.n) < 1.0);
     }
-    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     row(
-        "global fix, 1 km2 (median)",
-        format!("{:.2} ms", median(g_ms.clone())),
-        &format!("mean {:.2} ms; {g_ok}/{n} correct (<2 m), {g_wrong} wrong fixes", mean(&g_ms)),
+        &format!("global fix, 1 km2, r {radius} m (median)"),
+        format!("{:.2} ms", median(g.wall.clone())),
+        &format!("{}; {g_ok}/{n} correct (<2 m), {g_wrong} wrong fixes, {} no fix", g.summary(), n - g_ok - g_wrong),
     );
     row(
-        "consensus fix, 35 m box (median)",
-        format!("{:.2} ms", median(c_ms.clone())),
-        &format!("mean {:.2} ms; {c_ok}/{n} within 1 m", mean(&c_ms)),
+        &format!("consensus fix, 35 m box, r {radius} m"),
+        format!("{:.2} ms", median(c.wall.clone())),
+        &format!("{}; {c_ok}/{n} within 1 m", c.summary()),
     );
 }

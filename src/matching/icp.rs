@@ -65,46 +65,79 @@ pub struct IcpResult {
     pub iterations: usize,
 }
 
-/// FNV-1a over the pairing (the default SipHash dominates the cost of a cache probe).
+/// A word-wise multiply-xor hash of the pairing (the default SipHash dominates the cost of
+/// a cache probe).
 #[derive(Default)]
 pub struct KeyHasher(u64);
 
+/// Multiplier of [`KeyHasher`] (the 64-bit golden ratio).
+const HASH_MUL: u64 = 0x9e37_79b9_7f4a_7c15;
+
 impl Hasher for KeyHasher {
     fn finish(&self) -> u64 {
-        self.0
+        self.0 ^ (self.0 >> 29)
     }
     fn write(&mut self, bytes: &[u8]) {
-        let mut h = if self.0 == 0 { 0xcbf2_9ce4_8422_2325 } else { self.0 };
-        for &b in bytes {
-            h = (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
+        let mut chunks = bytes.chunks_exact(8);
+        for c in &mut chunks {
+            let w = u64::from_le_bytes(c.try_into().expect("8 bytes"));
+            self.0 = (self.0.rotate_left(23) ^ w).wrapping_mul(HASH_MUL);
         }
-        self.0 = h;
+        for &b in chunks.remainder() {
+            self.0 = (self.0.rotate_left(23) ^ b as u64).wrapping_mul(HASH_MUL);
+        }
+    }
+    fn write_usize(&mut self, v: usize) {
+        self.0 = (self.0.rotate_left(23) ^ v as u64).wrapping_mul(HASH_MUL);
     }
 }
 
-/// Where each pairing leads: pairing -> final result.
+/// Where each pairing leads (pairing -> final result), plus the scratch buffers of a run.
 #[derive(Debug, Default)]
 pub struct IcpCache {
-    map: HashMap<Vec<u32>, IcpResult, BuildHasherDefault<KeyHasher>>,
+    map: HashMap<Vec<u32>, u32, BuildHasherDefault<KeyHasher>>,
+    results: Vec<IcpResult>,
     /// Number of runs answered from the cache.
     pub hits: usize,
+    scratch: Scratch,
 }
 
-/// Nearest trees and distances of the stems moved by `pose`.
-fn pair(index: &TreeIndex, stems: &[[f64; 2]], pose: &Pose2) -> (Vec<u32>, Vec<f64>) {
-    let mut nn = Vec::with_capacity(stems.len());
-    let mut d = Vec::with_capacity(stems.len());
-    for s in stems {
-        let (i, dist) = index.nearest(pose.apply(*s)).map_or((UNPAIRED, f64::INFINITY), |(i, d)| (i as u32, d));
+/// Buffers reused between ICP runs (no allocation per iteration).
+#[derive(Debug, Default)]
+struct Scratch {
+    nn: Vec<u32>,
+    dist: Vec<f64>,
+    key: Vec<u32>,
+    order: Vec<usize>,
+    src: Vec<[f64; 2]>,
+    dst: Vec<[f64; 2]>,
+    /// The pairings of the current run, `stems.len()` entries each.
+    seen: Vec<u32>,
+}
+
+/// Nearest trees and distances of the stems moved by `pose`, into `nn` and `d`.
+fn pair_into(index: &TreeIndex, stems: &[[f64; 2]], pose: &Pose2, nn: &mut Vec<u32>, d: &mut Vec<f64>) {
+    nn.clear();
+    d.clear();
+    // Pose2::apply with the sine and cosine computed once.
+    let (s, c) = pose.theta.sin_cos();
+    for p in stems {
+        let w = [c * p[0] - s * p[1] + pose.e, s * p[0] + c * p[1] + pose.n];
+        let (i, dist) = index.nearest_sq(w).map_or((UNPAIRED, f64::INFINITY), |(i, d2)| (i as u32, d2.sqrt()));
         nn.push(i);
         d.push(dist);
     }
-    (nn, d)
 }
 
-/// The pairing used by the fit: trimmed pairs are [`UNPAIRED`].
-fn select(nn: &[u32], d: &[f64], p: &IcpParams) -> Vec<u32> {
-    let mut key = nn.to_vec();
+/// Is the pairing used by the fit the nearest-neighbour pairing itself (no trimming)?
+fn untrimmed(p: &IcpParams) -> bool {
+    p.max_pair_distance_m <= 0.0 && p.trim_fraction >= 1.0
+}
+
+/// The pairing used by the fit into `key`: trimmed pairs are [`UNPAIRED`].
+fn select_into(nn: &[u32], d: &[f64], p: &IcpParams, key: &mut Vec<u32>, order: &mut Vec<usize>) {
+    key.clear();
+    key.extend_from_slice(nn);
     if p.max_pair_distance_m > 0.0 {
         for (k, dist) in key.iter_mut().zip(d) {
             if *dist > p.max_pair_distance_m {
@@ -114,31 +147,31 @@ fn select(nn: &[u32], d: &[f64], p: &IcpParams) -> Vec<u32> {
     }
     if p.trim_fraction < 1.0 {
         let keep = ((nn.len() as f64 * p.trim_fraction.max(0.0)).ceil() as usize).max(2);
-        let mut order: Vec<usize> = (0..nn.len()).collect();
+        order.clear();
+        order.extend(0..nn.len());
         order.sort_by(|&a, &b| d[a].total_cmp(&d[b]));
         for &o in order.iter().skip(keep) {
             key[o] = UNPAIRED;
         }
     }
-    key
 }
 
 /// Rigid fit of the paired stems.
-fn fit(index: &TreeIndex, stems: &[[f64; 2]], key: &[u32]) -> Option<Pose2> {
-    let mut src = Vec::with_capacity(stems.len());
-    let mut dst = Vec::with_capacity(stems.len());
+fn fit(index: &TreeIndex, stems: &[[f64; 2]], key: &[u32], src: &mut Vec<[f64; 2]>, dst: &mut Vec<[f64; 2]>) -> Option<Pose2> {
+    src.clear();
+    dst.clear();
     for (s, &k) in stems.iter().zip(key) {
         if k != UNPAIRED {
             src.push(*s);
             dst.push(index.point(k as usize));
         }
     }
-    rigid_fit(&src, &dst)
+    rigid_fit(src, dst)
 }
 
-fn finish(pose: Pose2, nearest: Vec<u32>, dist: Vec<f64>, iterations: usize) -> IcpResult {
+fn finish(pose: Pose2, nearest: &[u32], dist: &[f64], iterations: usize) -> IcpResult {
     let mean_error = if dist.is_empty() { 0.0 } else { dist.iter().sum::<f64>() / dist.len() as f64 };
-    IcpResult { pose, nearest, dist, mean_error, iterations }
+    IcpResult { pose, nearest: nearest.to_vec(), dist: dist.to_vec(), mean_error, iterations }
 }
 
 /// Runs ICP from `start`; see the module docs.
@@ -152,41 +185,83 @@ pub fn icp_cached(
     stems: &[[f64; 2]],
     start: Pose2,
     p: &IcpParams,
-    mut cache: Option<&mut IcpCache>,
+    cache: Option<&mut IcpCache>,
 ) -> IcpResult {
+    match cache {
+        Some(c) => {
+            let i = icp_run(index, stems, start, p, c, true);
+            c.results[i].clone()
+        }
+        None => {
+            let mut c = IcpCache::default();
+            let i = icp_run(index, stems, start, p, &mut c, false);
+            c.results.swap_remove(i)
+        }
+    }
+}
+
+/// One ICP run; the index of its result in `c.results`. With `remember`, the run's pairings
+/// are entered into the cache (and looked up in it).
+pub(crate) fn icp_run(
+    index: &TreeIndex,
+    stems: &[[f64; 2]],
+    start: Pose2,
+    p: &IcpParams,
+    c: &mut IcpCache,
+    remember: bool,
+) -> usize {
+    let n = stems.len();
+    let plain = untrimmed(p);
     let mut pose = start;
-    let mut seen: Vec<Vec<u32>> = Vec::new();
-    let (mut nn, mut d) = pair(index, stems, &pose);
+    let mut sc = std::mem::take(&mut c.scratch);
+    sc.seen.clear();
+    let mut n_seen = 0usize;
+    pair_into(index, stems, &pose, &mut sc.nn, &mut sc.dist);
     let mut it = 0;
-    let result = loop {
-        let key = select(&nn, &d, p);
-        if let Some(c) = cache.as_deref_mut() {
-            if let Some(hit) = c.map.get(&key) {
+    let found: Option<usize> = loop {
+        if !plain {
+            select_into(&sc.nn, &sc.dist, p, &mut sc.key, &mut sc.order);
+        }
+        let key: &[u32] = if plain { &sc.nn } else { &sc.key };
+        if remember {
+            if let Some(&hit) = c.map.get(key) {
                 c.hits += 1;
-                break hit.clone();
+                break Some(hit as usize);
             }
         }
-        if seen.last() == Some(&key) || it >= p.max_iterations {
-            break finish(pose, nn, d, it);
+        let repeat = n_seen > 0 && sc.seen[(n_seen - 1) * n..] == *key;
+        if repeat || it >= p.max_iterations {
+            break None;
         }
-        let Some(next) = fit(index, stems, &key) else {
-            break finish(pose, nn, d, it);
+        let Some(next) = fit(index, stems, key, &mut sc.src, &mut sc.dst) else {
+            break None;
         };
-        seen.push(key);
+        sc.seen.extend_from_slice(key);
+        n_seen += 1;
         it += 1;
         let small = next.distance(&pose) < p.tolerance_m && next.heading_diff(&pose).to_degrees() < p.tolerance_deg;
         pose = next;
-        (nn, d) = pair(index, stems, &pose);
+        pair_into(index, stems, &pose, &mut sc.nn, &mut sc.dist);
         if small {
-            break finish(pose, nn, d, it);
+            break None;
         }
     };
-    if let Some(c) = cache {
-        for k in seen {
-            c.map.insert(k, result.clone());
+    let result = found.unwrap_or_else(|| {
+        c.results.push(finish(pose, &sc.nn, &sc.dist, it));
+        c.results.len() - 1
+    });
+    if remember {
+        for k in sc.seen.chunks_exact(n.max(1)).take(n_seen) {
+            c.map.insert(k.to_vec(), result as u32);
         }
     }
+    c.scratch = sc;
     result
+}
+
+/// The results of the runs so far, indexed as [`icp_run`] returns them.
+pub(crate) fn cached_results(c: &IcpCache) -> &[IcpResult] {
+    &c.results
 }
 
 #[cfg(test)]

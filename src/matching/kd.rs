@@ -3,14 +3,22 @@
 //! 1. Tree positions are kept as `[easting, northing]` in a `Vec` (index = tree index in the
 //!    constellation).
 //! 2. A `kiddo` immutable k-d tree over them answers nearest-neighbour and radius queries.
-//! 3. An empty map has no k-d tree; every query then returns nothing.
+//! 3. Nearest-tree queries go to an exact look-up raster ([`NearestCells`]) built on the
+//!    first such query (or by [`TreeIndex::prepare_nearest`]); points outside it ask the
+//!    k-d tree.
+//! 4. An empty map has no k-d tree; every query then returns nothing.
+
+use std::sync::OnceLock;
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
+
+use super::cells::NearestCells;
 
 /// Map tree positions plus their k-d tree.
 pub struct TreeIndex {
     pts: Vec<[f64; 2]>,
     kd: Option<ImmutableKdTree<f64, 2>>,
+    cells: OnceLock<Option<NearestCells>>,
 }
 
 impl std::fmt::Debug for TreeIndex {
@@ -23,7 +31,11 @@ impl TreeIndex {
     /// Builds the index over `pts` (non-finite points must be removed by the caller).
     pub fn new(pts: Vec<[f64; 2]>) -> TreeIndex {
         let kd = if pts.is_empty() { None } else { ImmutableKdTree::new_from_slice(&pts).ok() };
-        TreeIndex { pts, kd }
+        TreeIndex { pts, kd, cells: OnceLock::new() }
+    }
+    /// Builds the nearest-tree raster now rather than on the first query.
+    pub fn prepare_nearest(&self) -> Option<&NearestCells> {
+        self.cells.get_or_init(|| NearestCells::build(&self.pts, self.kd.as_ref()?)).as_ref()
     }
     /// Number of trees.
     pub fn len(&self) -> usize {
@@ -45,9 +57,21 @@ impl TreeIndex {
     /// Nearest tree to `p`: `(index, distance in metres)`.
     #[inline]
     pub fn nearest(&self, p: [f64; 2]) -> Option<(usize, f64)> {
+        self.nearest_sq(p).map(|(i, d2)| (i, d2.sqrt()))
+    }
+    /// Nearest tree to `p`: `(index, squared distance)`.
+    #[inline]
+    pub fn nearest_sq(&self, p: [f64; 2]) -> Option<(usize, f64)> {
+        if let Some(hit) = self.prepare_nearest().and_then(|c| c.nearest_sq(p)) {
+            return Some(hit);
+        }
+        self.nearest_kd(p)
+    }
+    /// Nearest tree to `p` from the k-d tree alone: `(index, squared distance)`.
+    pub fn nearest_kd(&self, p: [f64; 2]) -> Option<(usize, f64)> {
         let kd = self.kd.as_ref()?;
         let r = kd.query(&p).nearest_one::<SquaredEuclidean<f64>>().execute();
-        Some((r.item as usize, r.distance.sqrt()))
+        Some((r.item as usize, r.distance))
     }
     /// All trees within `radius` metres of `p`, unsorted: `(index, distance)`.
     pub fn within(&self, p: [f64; 2], radius: f64) -> Vec<(usize, f64)> {
@@ -81,6 +105,7 @@ mod tests {
             let d = |p: &[f64; 2]| (p[0] - q[0]).hypot(p[1] - q[1]);
             let best = pts.iter().map(d).fold(f64::INFINITY, f64::min);
             assert!((idx.nearest(q).unwrap().1 - best).abs() < 1e-12);
+            assert_eq!(idx.nearest_sq(q).unwrap().1, idx.nearest_kd(q).unwrap().1);
             let brute = pts.iter().filter(|p| d(p) <= 8.0).count();
             assert_eq!(idx.within(q, 8.0).len(), brute);
         }

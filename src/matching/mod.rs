@@ -27,6 +27,7 @@
 //!   *different* solution over the winner's; thesis, E of the winner over E of the best
 //!   different solution.
 
+pub mod cells;
 pub mod consensus;
 pub mod constellation;
 pub mod geom;
@@ -418,7 +419,7 @@ impl Localizer {
     fn thesis_fix(&self, scan: &Scan, prior: &Prior) -> Fix {
         let p = &self.params;
         let starts = search::grid_starts([prior.easting, prior.northing], prior.heading_deg, p.search_box_m, &p.thesis);
-        let (best, all) = search::best_of_starts(&self.trees, &scan.pts, &starts, &p.icp);
+        let (best, all) = search::best_start(&self.trees, &scan.pts, &starts, &p.icp);
         let Some(best) = best else {
             return Fix::empty(Status::NoFix, Mode::Thesis, scan.pts.len());
         };

@@ -10,7 +10,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::geom::Pose2;
-use super::icp::{icp_cached, IcpCache, IcpParams, IcpResult};
+use super::icp::{cached_results, icp_cached, icp_run, IcpCache, IcpParams, IcpResult};
 use super::kd::TreeIndex;
 
 /// Slack against floating-point error in the grid counts.
@@ -105,9 +105,105 @@ pub fn best_of_starts(
     (best, all)
 }
 
+/// What the thesis search keeps of every start: where its ICP ended and its E.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StartEnd {
+    /// Final pose of the run.
+    pub pose: Pose2,
+    /// Its mean nearest-neighbour error E, metres.
+    pub mean_error: f64,
+}
+
+/// [`best_of_starts`] without the full per-start results: the best run (lowest E, the first
+/// on ties) and the end pose and E of every start, in start order.
+pub fn best_start(
+    index: &TreeIndex,
+    stems: &[[f64; 2]],
+    starts: &[Pose2],
+    p: &IcpParams,
+) -> (Option<IcpResult>, Vec<StartEnd>) {
+    let mut cache = IcpCache::default();
+    let mut ends = Vec::with_capacity(starts.len());
+    let mut best: Option<(usize, f64)> = None;
+    for s in starts {
+        let i = icp_run(index, stems, *s, p, &mut cache, true);
+        let r = &cached_results(&cache)[i];
+        if best.is_none_or(|b| r.mean_error < b.1) {
+            best = Some((i, r.mean_error));
+        }
+        ends.push(StartEnd { pose: r.pose, mean_error: r.mean_error });
+    }
+    (best.map(|b| cached_results(&cache)[b.0].clone()), ends)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The straightforward thesis search: plain ICP (k-d tree nearest neighbours, no cache,
+    /// no raster) from every start, the first lowest E.
+    fn reference_search(index: &TreeIndex, stems: &[[f64; 2]], starts: &[Pose2], p: &IcpParams) -> (Pose2, f64) {
+        let pair = |pose: &Pose2| -> (Vec<usize>, Vec<f64>) {
+            stems.iter().map(|s| index.nearest_kd(pose.apply(*s)).map(|(i, d2)| (i, d2.sqrt())).unwrap()).unzip()
+        };
+        let mut best = (Pose2::new(0.0, 0.0, 0.0), f64::INFINITY);
+        for s in starts {
+            let mut pose = *s;
+            let (mut nn, mut d) = pair(&pose);
+            let mut last: Option<Vec<usize>> = None;
+            for _ in 0..p.max_iterations {
+                if last.as_ref() == Some(&nn) {
+                    break;
+                }
+                let dst: Vec<[f64; 2]> = nn.iter().map(|&i| index.point(i)).collect();
+                let Some(next) = crate::matching::geom::rigid_fit(stems, &dst) else { break };
+                let small = next.distance(&pose) < p.tolerance_m && next.heading_diff(&pose).to_degrees() < p.tolerance_deg;
+                last = Some(nn);
+                pose = next;
+                (nn, d) = pair(&pose);
+                if small {
+                    break;
+                }
+            }
+            let e = d.iter().sum::<f64>() / d.len() as f64;
+            if e < best.1 {
+                best = (pose, e);
+            }
+        }
+        best
+    }
+
+    #[test]
+    fn fast_search_equals_the_straightforward_one() {
+        let mut x = 3u64;
+        let mut next = || {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let trees: Vec<[f64; 2]> = (0..70).map(|_| [404_200.0 + next() * 45.0, 3_285_100.0 + next() * 45.0]).collect();
+        let index = TreeIndex::new(trees.clone());
+        for case in 0..3 {
+            let truth = Pose2::new(404_222.0 + case as f64, 3_285_121.0 - case as f64, 0.4 + 0.3 * case as f64);
+            let mut stems: Vec<[f64; 2]> = Vec::new();
+            for t in &trees {
+                if (t[0] - truth.e).hypot(t[1] - truth.n) < 15.0 && next() < 0.8 {
+                    let l = truth.inverse_apply(*t);
+                    stems.push([l[0] + (next() - 0.5) * 0.6, l[1] + (next() - 0.5) * 0.6]);
+                }
+            }
+            stems.push([next() * 10.0, -next() * 10.0]);
+            let starts = grid_starts([truth.e + 6.0, truth.n - 4.0], Some(0.4_f64.to_degrees()), 35.0, &ThesisParams::default());
+            let p = IcpParams::default();
+            let (want_pose, want_e) = reference_search(&index, &stems, &starts, &p);
+            let (fast, ends) = best_start(&index, &stems, &starts, &p);
+            let fast = fast.unwrap();
+            assert_eq!(fast.pose, want_pose, "case {case}");
+            assert_eq!(fast.mean_error, want_e);
+            let (old, all) = best_of_starts(&index, &stems, &starts, &p);
+            assert_eq!(old.unwrap(), fast);
+            assert!(all.iter().zip(&ends).all(|(a, e)| a.pose == e.pose && a.mean_error == e.mean_error));
+        }
+    }
 
     #[test]
     fn thesis_grid_has_1296_starts_like_the_peer() {

@@ -1,0 +1,204 @@
+//! An exact nearest-tree look-up raster: each cell of a regular grid lists the trees that can
+//! be nearest to some point of the cell, so a query is one cell look-up and a few distances.
+//!
+//! 1. Extent: the trees' bounding box grown by [`MARGIN_M`]; cell side
+//!    [`CELL_PER_SPACING`] times the mean tree spacing `sqrt(box area / trees)` (at most
+//!    [`MAX_CELLS`] cells).
+//! 2. Candidates of a cell (a superset of every point's nearest tree): with `U` the smallest
+//!    distance from any tree to the cell's farthest corner (no point of the cell is farther
+//!    than `U` from its nearest tree), every tree whose distance to the cell is at most `U`.
+//!    The cell is grown by [`SLACK_M`] first, against rounding in the cell index.
+//! 3. Query: the candidates in ascending tree order, squared distances exactly as the k-d
+//!    tree computes them, the first strict minimum wins; a point outside the raster returns
+//!    `None` (the caller asks the k-d tree).
+//! 4. Storage: cell offsets (`u32`) and, per candidate, its id and position side by side,
+//!    so a query touches one short run of memory.
+
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+
+/// The raster reaches this far beyond the outermost trees, metres.
+pub const MARGIN_M: f64 = 25.0;
+/// Cell side as a fraction of the mean tree spacing `sqrt(area / trees)`.
+const CELL_PER_SPACING: f64 = 0.4;
+/// Smallest cell side, metres.
+const MIN_CELL_M: f64 = 0.25;
+/// The cell grows by this before its candidates are chosen, metres.
+const SLACK_M: f64 = 1e-6;
+/// At most this many cells (the side grows to fit).
+const MAX_CELLS: f64 = 4.0e6;
+
+/// One candidate tree of a cell.
+#[derive(Debug, Clone, Copy)]
+struct Cand {
+    x: f64,
+    y: f64,
+    id: u32,
+}
+
+/// The look-up raster; see the module docs.
+#[derive(Debug, Clone)]
+pub struct NearestCells {
+    origin: [f64; 2],
+    cell_m: f64,
+    inv_cell: f64,
+    nx: usize,
+    ny: usize,
+    start: Vec<u32>,
+    cands: Vec<Cand>,
+}
+
+/// Squared distance from `p` to the axis-aligned box `[lo, hi]` (0 inside) and to its
+/// farthest corner.
+fn box_dists(p: [f64; 2], lo: [f64; 2], hi: [f64; 2]) -> (f64, f64) {
+    let near = |v: f64, a: f64, b: f64| if v < a { a - v } else if v > b { v - b } else { 0.0 };
+    let far = |v: f64, a: f64, b: f64| (v - a).abs().max((b - v).abs());
+    let (nx, ny) = (near(p[0], lo[0], hi[0]), near(p[1], lo[1], hi[1]));
+    let (fx, fy) = (far(p[0], lo[0], hi[0]), far(p[1], lo[1], hi[1]));
+    (nx * nx + ny * ny, fx * fx + fy * fy)
+}
+
+impl NearestCells {
+    /// Builds the raster over `pts` with the k-d tree `kd` over the same points; `None` for
+    /// an empty map.
+    pub fn build(pts: &[[f64; 2]], kd: &ImmutableKdTree<f64, 2>) -> Option<NearestCells> {
+        if pts.is_empty() {
+            return None;
+        }
+        let mut lo = [f64::INFINITY; 2];
+        let mut hi = [f64::NEG_INFINITY; 2];
+        for p in pts {
+            for d in 0..2 {
+                lo[d] = lo[d].min(p[d]);
+                hi[d] = hi[d].max(p[d]);
+            }
+        }
+        let origin = [lo[0] - MARGIN_M, lo[1] - MARGIN_M];
+        let span = [hi[0] - lo[0] + 2.0 * MARGIN_M, hi[1] - lo[1] + 2.0 * MARGIN_M];
+        let spacing = ((hi[0] - lo[0]).max(1.0) * (hi[1] - lo[1]).max(1.0) / pts.len() as f64).sqrt();
+        let mut cell_m = (CELL_PER_SPACING * spacing).max(MIN_CELL_M);
+        cell_m = cell_m.max((span[0] * span[1] / MAX_CELLS).sqrt());
+        let nx = (span[0] / cell_m).ceil().max(1.0) as usize;
+        let ny = (span[1] / cell_m).ceil().max(1.0) as usize;
+        let mut start = Vec::with_capacity(nx * ny + 1);
+        let mut cands = Vec::with_capacity(nx * ny * 2);
+        for iy in 0..ny {
+            for ix in 0..nx {
+                start.push(cands.len() as u32);
+                let clo = [origin[0] + ix as f64 * cell_m - SLACK_M, origin[1] + iy as f64 * cell_m - SLACK_M];
+                let chi = [clo[0] + cell_m + 2.0 * SLACK_M, clo[1] + cell_m + 2.0 * SLACK_M];
+                cell_candidates(pts, kd, clo, chi, &mut cands);
+            }
+        }
+        start.push(cands.len() as u32);
+        Some(NearestCells { origin, cell_m, inv_cell: 1.0 / cell_m, nx, ny, start, cands })
+    }
+
+    /// The nearest tree of `p` as `(index, squared distance)`, or `None` outside the raster.
+    #[inline]
+    pub fn nearest_sq(&self, p: [f64; 2]) -> Option<(usize, f64)> {
+        let fx = (p[0] - self.origin[0]) * self.inv_cell;
+        let fy = (p[1] - self.origin[1]) * self.inv_cell;
+        if !(fx >= 0.0 && fy >= 0.0 && fx < self.nx as f64 && fy < self.ny as f64) {
+            return None;
+        }
+        let c = fy as usize * self.nx + fx as usize;
+        let (a, b) = (self.start[c] as usize, self.start[c + 1] as usize);
+        let mut best = (u32::MAX, f64::INFINITY);
+        for k in &self.cands[a..b] {
+            let (dx, dy) = (p[0] - k.x, p[1] - k.y);
+            let d2 = dx * dx + dy * dy;
+            if d2 < best.1 {
+                best = (k.id, d2);
+            }
+        }
+        Some((best.0 as usize, best.1))
+    }
+
+    /// Cell side, metres.
+    pub fn cell_m(&self) -> f64 {
+        self.cell_m
+    }
+
+    /// Number of cells and of stored candidates.
+    pub fn sizes(&self) -> (usize, usize) {
+        (self.nx * self.ny, self.cands.len())
+    }
+}
+
+/// Step 2 of the module docs for the cell `[lo, hi]`, appended to `out` in ascending id.
+fn cell_candidates(pts: &[[f64; 2]], kd: &ImmutableKdTree<f64, 2>, lo: [f64; 2], hi: [f64; 2], out: &mut Vec<Cand>) {
+    let c = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
+    let half_diag = ((hi[0] - lo[0]).powi(2) + (hi[1] - lo[1]).powi(2)).sqrt() / 2.0;
+    let nn = kd.query(&c).nearest_one::<SquaredEuclidean<f64>>().execute();
+    // Every tree that can be nearest somewhere in the cell is within d + 2 * half_diag of c.
+    let r = nn.distance.sqrt() + 2.0 * half_diag + SLACK_M;
+    let near = kd.query(&c).within::<SquaredEuclidean<f64>>(r * r).unsorted().execute();
+    let dists: Vec<(u32, f64, f64)> = near
+        .iter()
+        .map(|n| {
+            let (dn, df) = box_dists(pts[n.item as usize], lo, hi);
+            (n.item as u32, dn, df)
+        })
+        .collect();
+    let u = dists.iter().map(|x| x.2).fold(f64::INFINITY, f64::min);
+    let mut keep: Vec<u32> = dists.iter().filter(|x| x.1 <= u).map(|x| x.0).collect();
+    keep.sort_unstable();
+    out.extend(keep.into_iter().map(|id| Cand { x: pts[id as usize][0], y: pts[id as usize][1], id }));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn brute(pts: &[[f64; 2]], q: [f64; 2]) -> (usize, f64) {
+        let mut best = (usize::MAX, f64::INFINITY);
+        for (i, p) in pts.iter().enumerate() {
+            let (dx, dy) = (q[0] - p[0], q[1] - p[1]);
+            let d2 = dx * dx + dy * dy;
+            if d2 < best.1 {
+                best = (i, d2);
+            }
+        }
+        best
+    }
+
+    #[test]
+    fn raster_equals_brute_force_everywhere_inside() {
+        let mut x = 7u64;
+        let mut next = || {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let pts: Vec<[f64; 2]> = (0..300).map(|_| [500_000.0 + next() * 120.0, 5_000_000.0 + next() * 80.0]).collect();
+        let kd = ImmutableKdTree::new_from_slice(&pts).unwrap();
+        let g = NearestCells::build(&pts, &kd).unwrap();
+        let (cells, cands) = g.sizes();
+        assert!(cands < cells * 4, "{cells} cells, {cands} candidates");
+        for _ in 0..200_000 {
+            let q = [500_000.0 - 30.0 + next() * 180.0, 5_000_000.0 - 30.0 + next() * 140.0];
+            match g.nearest_sq(q) {
+                Some(got) => assert_eq!(got, brute(&pts, q), "{q:?}"),
+                None => assert!(q[0] < 500_000.0 - 20.0 || q[1] < 5_000_000.0 - 20.0 || q[0] > 500_100.0 + 20.0
+                    || q[1] > 5_000_060.0 + 20.0),
+            }
+        }
+    }
+
+    #[test]
+    fn cell_borders_and_duplicates_are_exact() {
+        let pts = vec![[0.0, 0.0], [3.0, 0.0], [3.0, 0.0], [0.0, 3.0], [10.0, 10.0]];
+        let kd = ImmutableKdTree::new_from_slice(&pts).unwrap();
+        let g = NearestCells::build(&pts, &kd).unwrap();
+        let c = g.cell_m();
+        for i in -40..40 {
+            for j in -40..40 {
+                let q = [i as f64 * c / 2.0, j as f64 * c / 2.0];
+                if let Some(got) = g.nearest_sq(q) {
+                    let want = brute(&pts, q);
+                    assert_eq!(got.1, want.1, "{q:?}");
+                    assert_eq!(pts[got.0], pts[want.0]);
+                }
+            }
+        }
+    }
+}
