@@ -106,7 +106,10 @@ pub struct IcpCache {
 #[derive(Debug, Default)]
 struct Scratch {
     nn: Vec<u32>,
+    /// Squared distances of the current pairing.
     dist: Vec<f64>,
+    /// Their square roots (trimmed runs only).
+    root: Vec<f64>,
     key: Vec<u32>,
     order: Vec<usize>,
     src: Vec<[f64; 2]>,
@@ -115,17 +118,19 @@ struct Scratch {
     seen: Vec<u32>,
 }
 
-/// Nearest trees and distances of the stems moved by `pose`, into `nn` and `d`.
-fn pair_into(index: &TreeIndex, stems: &[[f64; 2]], pose: &Pose2, nn: &mut Vec<u32>, d: &mut Vec<f64>) {
+/// Nearest trees and *squared* distances of the stems moved by `pose`, into `nn` and `d2`.
+fn pair_into(index: &TreeIndex, stems: &[[f64; 2]], pose: &Pose2, nn: &mut Vec<u32>, d2: &mut Vec<f64>) {
     nn.clear();
-    d.clear();
+    d2.clear();
+    let cells = index.prepare_nearest();
     // Pose2::apply with the sine and cosine computed once.
     let (s, c) = pose.theta.sin_cos();
     for p in stems {
         let w = [c * p[0] - s * p[1] + pose.e, s * p[0] + c * p[1] + pose.n];
-        let (i, dist) = index.nearest_sq(w).map_or((UNPAIRED, f64::INFINITY), |(i, d2)| (i as u32, d2.sqrt()));
+        let hit = cells.and_then(|g| g.nearest_sq(w)).or_else(|| index.nearest_kd(w));
+        let (i, dd) = hit.map_or((UNPAIRED, f64::INFINITY), |(i, dd)| (i as u32, dd));
         nn.push(i);
-        d.push(dist);
+        d2.push(dd);
     }
 }
 
@@ -169,9 +174,10 @@ fn fit(index: &TreeIndex, stems: &[[f64; 2]], key: &[u32], src: &mut Vec<[f64; 2
     rigid_fit(src, dst)
 }
 
-fn finish(pose: Pose2, nearest: &[u32], dist: &[f64], iterations: usize) -> IcpResult {
+fn finish(pose: Pose2, nearest: &[u32], dist2: &[f64], iterations: usize) -> IcpResult {
+    let dist: Vec<f64> = dist2.iter().map(|d| d.sqrt()).collect();
     let mean_error = if dist.is_empty() { 0.0 } else { dist.iter().sum::<f64>() / dist.len() as f64 };
-    IcpResult { pose, nearest: nearest.to_vec(), dist: dist.to_vec(), mean_error, iterations }
+    IcpResult { pose, nearest: nearest.to_vec(), dist, mean_error, iterations }
 }
 
 /// Runs ICP from `start`; see the module docs.
@@ -220,7 +226,9 @@ pub(crate) fn icp_run(
     let mut it = 0;
     let found: Option<usize> = loop {
         if !plain {
-            select_into(&sc.nn, &sc.dist, p, &mut sc.key, &mut sc.order);
+            sc.root.clear();
+            sc.root.extend(sc.dist.iter().map(|d2| d2.sqrt()));
+            select_into(&sc.nn, &sc.root, p, &mut sc.key, &mut sc.order);
         }
         let key: &[u32] = if plain { &sc.nn } else { &sc.key };
         if remember {
