@@ -50,7 +50,15 @@ pub struct NearestCells {
 /// Squared distance from `p` to the axis-aligned box `[lo, hi]` (0 inside) and to its
 /// farthest corner.
 fn box_dists(p: [f64; 2], lo: [f64; 2], hi: [f64; 2]) -> (f64, f64) {
-    let near = |v: f64, a: f64, b: f64| if v < a { a - v } else if v > b { v - b } else { 0.0 };
+    let near = |v: f64, a: f64, b: f64| {
+        if v < a {
+            a - v
+        } else if v > b {
+            v - b
+        } else {
+            0.0
+        }
+    };
     let far = |v: f64, a: f64, b: f64| (v - a).abs().max((b - v).abs());
     let (nx, ny) = (near(p[0], lo[0], hi[0]), near(p[1], lo[1], hi[1]));
     let (fx, fy) = (far(p[0], lo[0], hi[0]), far(p[1], lo[1], hi[1]));
@@ -178,8 +186,12 @@ mod tests {
             let q = [500_000.0 - 30.0 + next() * 180.0, 5_000_000.0 - 30.0 + next() * 140.0];
             match g.nearest_sq(q) {
                 Some(got) => assert_eq!(got, brute(&pts, q), "{q:?}"),
-                None => assert!(q[0] < 500_000.0 - 20.0 || q[1] < 5_000_000.0 - 20.0 || q[0] > 500_100.0 + 20.0
-                    || q[1] > 5_000_060.0 + 20.0),
+                None => assert!(
+                    q[0] < 500_000.0 - 20.0
+                        || q[1] < 5_000_000.0 - 20.0
+                        || q[0] > 500_100.0 + 20.0
+                        || q[1] > 5_000_060.0 + 20.0
+                ),
             }
         }
     }

@@ -162,7 +162,13 @@ fn select_into(nn: &[u32], d: &[f64], p: &IcpParams, key: &mut Vec<u32>, order: 
 }
 
 /// Rigid fit of the paired stems.
-fn fit(index: &TreeIndex, stems: &[[f64; 2]], key: &[u32], src: &mut Vec<[f64; 2]>, dst: &mut Vec<[f64; 2]>) -> Option<Pose2> {
+fn fit(
+    index: &TreeIndex,
+    stems: &[[f64; 2]],
+    key: &[u32],
+    src: &mut Vec<[f64; 2]>,
+    dst: &mut Vec<[f64; 2]>,
+) -> Option<Pose2> {
     src.clear();
     dst.clear();
     for (s, &k) in stems.iter().zip(key) {

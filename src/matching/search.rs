@@ -157,7 +157,8 @@ mod tests {
                 }
                 let dst: Vec<[f64; 2]> = nn.iter().map(|&i| index.point(i)).collect();
                 let Some(next) = crate::matching::geom::rigid_fit(stems, &dst) else { break };
-                let small = next.distance(&pose) < p.tolerance_m && next.heading_diff(&pose).to_degrees() < p.tolerance_deg;
+                let small =
+                    next.distance(&pose) < p.tolerance_m && next.heading_diff(&pose).to_degrees() < p.tolerance_deg;
                 last = Some(nn);
                 pose = next;
                 (nn, d) = pair(&pose);
@@ -192,7 +193,8 @@ mod tests {
                 }
             }
             stems.push([next() * 10.0, -next() * 10.0]);
-            let starts = grid_starts([truth.e + 6.0, truth.n - 4.0], Some(0.4_f64.to_degrees()), 35.0, &ThesisParams::default());
+            let starts =
+                grid_starts([truth.e + 6.0, truth.n - 4.0], Some(0.4_f64.to_degrees()), 35.0, &ThesisParams::default());
             let p = IcpParams::default();
             let (want_pose, want_e) = reference_search(&index, &stems, &starts, &p);
             let (fast, ends) = best_start(&index, &stems, &starts, &p);

@@ -45,7 +45,9 @@ const fn perms() -> [[usize; 4]; 24] {
 
 #[inline]
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
-    (a[0] - b[0]).hypot(a[1] - b[1])
+    // Not `hypot`: its overflow care costs several times more, and map coordinates are small.
+    let (dx, dy) = (a[0] - b[0], a[1] - b[1]);
+    (dx * dx + dy * dy).sqrt()
 }
 
 /// The 6 side lengths of a quad, sorted ascending.

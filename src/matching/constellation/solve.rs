@@ -180,10 +180,14 @@ fn probe_stems(stems: &[[f64; 2]], q: &[u32; 4], k: usize) -> Vec<[f64; 2]> {
         .iter()
         .enumerate()
         .filter(|(i, _)| !q.contains(&(*i as u32)))
-        .map(|(_, s)| ((s[0] - c[0]).hypot(s[1] - c[1]), *s))
+        .map(|(_, s)| ((s[0] - c[0]).powi(2) + (s[1] - c[1]).powi(2), *s))
         .collect();
+    if v.len() > k {
+        v.select_nth_unstable_by(k, |a, b| a.0.total_cmp(&b.0));
+        v.truncate(k);
+    }
     v.sort_by(|a, b| a.0.total_cmp(&b.0));
-    v.into_iter().take(k).map(|x| x.1).collect()
+    v.into_iter().map(|x| x.1).collect()
 }
 
 /// How many probe stems land within `gate` of a map tree under `pose`.
