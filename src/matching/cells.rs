@@ -145,7 +145,7 @@ fn cell_candidates(pts: &[[f64; 2]], kd: &ImmutableKdTree<f64, 2>, lo: [f64; 2],
         .iter()
         .map(|n| {
             let (dn, df) = box_dists(pts[n.item as usize], lo, hi);
-            (n.item as u32, dn, df)
+            (n.item, dn, df)
         })
         .collect();
     let u = dists.iter().map(|x| x.2).fold(f64::INFINITY, f64::min);
