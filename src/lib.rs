@@ -28,6 +28,10 @@ pub mod params;
 pub mod raster;
 pub mod sim;
 pub mod tracking;
+#[cfg(all(feature = "gui", target_arch = "wasm32"))]
+pub mod web;
+#[cfg(feature = "gui")]
+pub mod web_demo;
 
 pub use error::{Error, Result};
 pub use map::{Constellation, MapTree, Stem, StemMap};

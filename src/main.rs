@@ -1,29 +1,41 @@
-//! The `canopus` command line: thin sinks over the library stages.
+//! The `canopus` command line: thin sinks over the library stages. Built for wasm32 (trunk,
+//! web/), the same binary is the browser entry instead: it starts the app on the page's canvas.
 
+#[cfg(not(target_arch = "wasm32"))]
 mod cli;
 
-use std::process::ExitCode;
-
-use clap::Parser;
-
-fn main() -> ExitCode {
+#[cfg(not(target_arch = "wasm32"))]
+fn main() -> std::process::ExitCode {
+    use clap::Parser;
     restore_sigpipe();
     let args = cli::Cli::parse();
     match cli::run(args) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("canopus: error: {e}");
-            ExitCode::FAILURE
+            std::process::ExitCode::FAILURE
         }
     }
 }
 
 /// Lets `canopus ... | head` end quietly: Rust ignores SIGPIPE, so printing to a closed pipe
 /// would panic; the default action ends the process as other command-line tools do.
+#[cfg(not(target_arch = "wasm32"))]
 fn restore_sigpipe() {
     #[cfg(unix)]
     // SAFETY: setting a signal disposition to its default before any thread is started.
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
+}
+
+/// The browser entry (web/index.html, `trunk build`): the app on the canvas `canopus_canvas`.
+#[cfg(all(target_arch = "wasm32", feature = "gui"))]
+fn main() {
+    canopus::web::start("canopus_canvas", Box::new(|cc| Ok(Box::new(canopus::web_demo::DemoApp::new(cc)))));
+}
+
+#[cfg(all(target_arch = "wasm32", not(feature = "gui")))]
+fn main() {
+    panic!("the web build needs the `gui` feature: trunk build (web/Trunk.toml) enables it");
 }

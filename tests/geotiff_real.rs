@@ -2,7 +2,7 @@
 
 mod common;
 
-use canopus::io::geotiff::{read_raster, GeoTiff, SampleKind};
+use canopus::io::geotiff::{read_raster, read_raster_bytes, GeoTiff, SampleKind};
 
 /// Asserts the top-left pixel *centre* is half a pixel inside the stated origin corner.
 fn assert_origin(r: &canopus::io::geotiff::Raster, left: f64, top: f64, px: f64) {
@@ -77,4 +77,15 @@ fn truncated_and_ungeoreferenced_files_are_clear_errors() {
     let junk = dir.path().join("junk.tif");
     std::fs::write(&junk, b"II*\0garbage").unwrap();
     assert!(read_raster(&junk).unwrap_err().to_string().contains("junk.tif"));
+}
+
+#[test]
+fn osbs_029_from_bytes_equals_the_file_and_names_a_truncated_drop() {
+    let Some(p) = common::data_file("DeepForest/OSBS_029.tif") else { return };
+    let bytes = std::fs::read(&p).unwrap();
+    let (f, m) = (read_raster(&p).unwrap(), read_raster_bytes(&p, bytes.clone()).unwrap());
+    assert!(f.bands.iter().zip(&m.bands).all(|(a, b)| a.data == b.data));
+    assert_eq!((m.georef.transform, m.georef.crs.epsg()), (f.georef.transform, 32617));
+    let e = read_raster_bytes(std::path::Path::new("dropped.tif"), bytes[..bytes.len() / 3].to_vec()).unwrap_err();
+    assert!(e.to_string().contains("dropped.tif"), "{e}");
 }

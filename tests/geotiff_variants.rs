@@ -6,7 +6,7 @@ mod common;
 
 use std::process::Command;
 
-use canopus::io::geotiff::read_raster;
+use canopus::io::geotiff::{read_raster, read_raster_bytes};
 
 const WRITER: &str = r#"
 import sys, numpy as np, tifffile
@@ -64,6 +64,10 @@ fn every_layout_reads_the_same_pixels_and_georeference() {
         let r =
             read_raster(&p).unwrap_or_else(|e| panic!("case {k} ({dtype} {comp} tiled={tiled} planar={planar}): {e}"));
         assert_eq!((r.width(), r.height(), r.bands.len()), (53, 37, *bands), "case {k}");
+        // The web app parses dropped files from memory: the same pixels and georeference.
+        let m = read_raster_bytes(&p, std::fs::read(&p).unwrap()).unwrap();
+        assert!(m.bands.iter().zip(&r.bands).all(|(a, b)| a.data == b.data), "case {k}: bytes differ from file");
+        assert_eq!(m.georef.transform, r.georef.transform, "case {k}");
         for (i, b) in (0..37 * 53).step_by(97).flat_map(|i| (0..*bands).map(move |b| (i, b))) {
             let want = ((i * bands + b) % 251) as f32;
             assert_eq!(r.bands[b].data[i], want, "case {k} pixel {i} band {b}");

@@ -19,7 +19,7 @@
 //! with GPS time), plus one decode chunk (1 M records, at most 67 MB).
 
 use std::fs::File;
-use std::io::{BufRead, BufReader, BufWriter, Read, Write};
+use std::io::{BufRead, BufReader, BufWriter, Cursor, Read, Seek, Write};
 use std::path::Path;
 
 use crate::error::{Error, Result};
@@ -194,20 +194,35 @@ pub fn read_cloud(path: &Path) -> Result<Cloud> {
 
 /// Reads a point cloud; the format is chosen by content (LAS/LAZ, PLY) or by extension (text).
 pub fn read_cloud_with(path: &Path, opts: &ReadOptions) -> Result<Cloud> {
-    let mut f = File::open(path).map_err(|e| Error::io(path, e))?;
+    let f = File::open(path).map_err(|e| Error::io(path, e))?;
+    read_cloud_from(path, BufReader::new(f), opts)
+}
+
+/// Reads a point cloud held in memory (a file dropped on the web page), chosen as
+/// [`read_cloud_with`] does; `name` stands for its path in errors and for the extension.
+pub fn read_cloud_bytes(name: &Path, bytes: Vec<u8>, opts: &ReadOptions) -> Result<Cloud> {
+    read_cloud_from(name, Cursor::new(bytes), opts)
+}
+
+/// What a cloud is read from: a buffered file or bytes in memory.
+trait CloudInput: BufRead + Seek + Send + Sync + 'static {}
+impl<T: BufRead + Seek + Send + Sync + 'static> CloudInput for T {}
+
+fn read_cloud_from(path: &Path, mut r: impl CloudInput, opts: &ReadOptions) -> Result<Cloud> {
     let mut magic = [0u8; 4];
-    let n = read_up_to(&mut f, &mut magic).map_err(|e| Error::io(path, e))?;
+    let n = read_up_to(&mut r, &mut magic).map_err(|e| Error::io(path, e))?;
+    r.rewind().map_err(|e| Error::io(path, e))?;
     if n == 0 {
         return Err(Error::format(path, "empty file (0 bytes): not a point cloud"));
     }
     if &magic[..n] == b"LASF" {
-        return read_las(path, opts);
+        return read_las(path, r, opts);
     }
     if n >= 3 && &magic[..3] == b"ply" {
-        return read_ply(path);
+        return read_ply(path, r);
     }
     match extension(path).as_str() {
-        "xyz" | "txt" | "csv" | "pts" => read_text(path),
+        "xyz" | "txt" | "csv" | "pts" => read_text(path, r),
         other => Err(Error::format(
             path,
             format!(
@@ -218,7 +233,7 @@ pub fn read_cloud_with(path: &Path, opts: &ReadOptions) -> Result<Cloud> {
     }
 }
 
-fn read_up_to(f: &mut File, buf: &mut [u8]) -> std::io::Result<usize> {
+fn read_up_to(f: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
     let mut n = 0;
     while n < buf.len() {
         let k = f.read(&mut buf[n..])?;
@@ -239,15 +254,13 @@ fn las_err(path: &Path, what: &str, e: las::Error) -> Error {
 }
 
 /// LAS/LAZ through the `las` crate, decoded chunk by chunk into the columns.
-fn read_las(path: &Path, opts: &ReadOptions) -> Result<Cloud> {
-    let file = File::open(path).map_err(|e| Error::io(path, e))?;
+fn read_las(path: &Path, input: impl CloudInput, opts: &ReadOptions) -> Result<Cloud> {
     // The laz decoder may panic on corrupt input; turn that into an error naming the file.
-    let result =
-        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| read_las_inner(path, BufReader::new(file), opts)));
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| read_las_inner(path, input, opts)));
     result.unwrap_or_else(|_| Err(Error::format(path, "the LAS/LAZ decoder failed (corrupt or truncated point data)")))
 }
 
-fn read_las_inner(path: &Path, file: BufReader<File>, opts: &ReadOptions) -> Result<Cloud> {
+fn read_las_inner(path: &Path, file: impl CloudInput, opts: &ReadOptions) -> Result<Cloud> {
     let mut reader = las::Reader::new(file)
         .map_err(|e| las_err(path, "cannot read the LAS/LAZ header (truncated or corrupt file?)", e))?;
     let header = reader.header().clone();
@@ -373,11 +386,10 @@ pub fn wkt_epsg(wkt: &str) -> Option<u32> {
 }
 
 /// Plain text: one point per line, the first three numeric columns (space, tab or comma).
-fn read_text(path: &Path) -> Result<Cloud> {
-    let f = File::open(path).map_err(|e| Error::io(path, e))?;
+fn read_text(path: &Path, r: impl BufRead) -> Result<Cloud> {
     let mut pts = Vec::new();
     let mut dropped = 0usize;
-    for (ln, line) in BufReader::new(f).lines().enumerate() {
+    for (ln, line) in r.lines().enumerate() {
         let line = line.map_err(|e| Error::io(path, e))?;
         let t = line.trim();
         if t.is_empty() || t.starts_with('#') || t.starts_with("//") {
@@ -419,7 +431,7 @@ struct PlyHeader {
     vertex_first: bool,
 }
 
-fn ply_header(path: &Path, r: &mut BufReader<File>) -> Result<PlyHeader> {
+fn ply_header(path: &Path, r: &mut impl BufRead) -> Result<PlyHeader> {
     let mut h = PlyHeader { format: String::new(), n_vertex: 0, props: Vec::new(), vertex_first: true };
     let (mut in_vertex, mut seen_element) = (false, false);
     loop {
@@ -485,9 +497,7 @@ fn ply_value(kind: &str, b: &[u8], big: bool) -> f64 {
 }
 
 /// PLY (ascii, binary_little_endian, binary_big_endian): the vertex `x`, `y`, `z`.
-fn read_ply(path: &Path) -> Result<Cloud> {
-    let f = File::open(path).map_err(|e| Error::io(path, e))?;
-    let mut r = BufReader::new(f);
+fn read_ply(path: &Path, mut r: impl BufRead) -> Result<Cloud> {
     let h = ply_header(path, &mut r)?;
     let idx = |n: &str| {
         h.props
@@ -672,6 +682,24 @@ mod tests {
             assert_eq!(r.number_of_returns, c.number_of_returns);
             assert_eq!(r.gps_time, c.gps_time);
             assert_eq!(r.crs, c.crs);
+        }
+    }
+
+    #[test]
+    fn bytes_in_memory_read_as_the_file_does() {
+        let dir = tempfile::tempdir().unwrap();
+        let c = sample();
+        for name in ["b.las", "b.laz", "b.xyz"] {
+            let p = dir.path().join(name);
+            write_cloud(&p, &c).unwrap();
+            let from_file = read_cloud(&p).unwrap();
+            let bytes = std::fs::read(&p).unwrap();
+            let from_bytes = read_cloud_bytes(Path::new(name), bytes.clone(), &ReadOptions::default()).unwrap();
+            assert_eq!(from_bytes, from_file, "{name}");
+            let cut = read_cloud_bytes(Path::new(name), bytes[..bytes.len() * 2 / 3].to_vec(), &ReadOptions::default());
+            if name != "b.xyz" {
+                assert!(cut.unwrap_err().to_string().contains(name), "{name}: a truncated file names it");
+            }
         }
     }
 

@@ -16,8 +16,13 @@ impl CsvTable {
     /// Reads the whole file at `path` (header required; whitespace around cells trimmed).
     pub fn read(path: &Path) -> Result<CsvTable> {
         let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-        let mut rdr =
-            csv::ReaderBuilder::new().trim(csv::Trim::All).flexible(false).from_reader(std::io::BufReader::new(file));
+        CsvTable::from_reader(path, std::io::BufReader::new(file))
+    }
+
+    /// Reads a table from any reader (bytes of a file dropped on the web page); `path` names
+    /// it in errors.
+    pub fn from_reader(path: &Path, r: impl std::io::Read) -> Result<CsvTable> {
+        let mut rdr = csv::ReaderBuilder::new().trim(csv::Trim::All).flexible(false).from_reader(r);
         let headers = rdr
             .headers()
             .map_err(|e| Error::format(path, format!("CSV header: {e}")))?

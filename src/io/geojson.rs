@@ -12,6 +12,11 @@ use crate::map::{Constellation, MapTree};
 
 /// Writes the map as a GeoJSON FeatureCollection (the map must carry its CRS).
 pub fn write_constellation(path: &Path, map: &Constellation) -> Result<()> {
+    write_atomic(path, constellation_text(path, map)?.as_bytes())
+}
+
+/// The map as GeoJSON text (for a download in the web app); `name` names it in errors.
+pub fn constellation_text(path: &Path, map: &Constellation) -> Result<String> {
     let crs =
         map.crs.ok_or_else(|| Error::format(path, "GeoJSON needs the map's CRS (EPSG), and this map has none"))?;
     let features = map
@@ -21,7 +26,7 @@ pub fn write_constellation(path: &Path, map: &Constellation) -> Result<()> {
         .collect::<Result<Vec<_>>>()
         .map_err(|e| Error::format(path, e.to_string()))?;
     let doc = json!({ "type": "FeatureCollection", "features": features });
-    write_atomic(path, serde_json::to_string_pretty(&doc).expect("json").as_bytes())
+    Ok(serde_json::to_string_pretty(&doc).expect("json"))
 }
 
 fn feature(t: &MapTree, crs: &Crs) -> Result<Value> {
@@ -46,7 +51,12 @@ fn round(v: f64, k: f64) -> f64 {
 /// UTM zone, or to the UTM zone of the first point.
 pub fn read_constellation(path: &Path) -> Result<Constellation> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    let doc: Value = serde_json::from_str(&text).map_err(|e| Error::format(path, format!("JSON: {e}")))?;
+    constellation_from_text(path, &text)
+}
+
+/// Parses GeoJSON text as [`read_constellation`] does; `path` names it in errors.
+pub fn constellation_from_text(path: &Path, text: &str) -> Result<Constellation> {
+    let doc: Value = serde_json::from_str(text).map_err(|e| Error::format(path, format!("JSON: {e}")))?;
     let feats = doc["features"]
         .as_array()
         .ok_or_else(|| Error::format(path, "no 'features' array (expected a FeatureCollection)"))?;

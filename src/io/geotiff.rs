@@ -7,7 +7,7 @@
 //!    be processed tile by tile in bounded memory.
 
 use std::fs::File;
-use std::io::BufReader;
+use std::io::{BufReader, Cursor, Read, Seek};
 use std::path::{Path, PathBuf};
 
 use tiff::decoder::{Decoder, DecodingResult, Limits};
@@ -79,10 +79,18 @@ impl Raster {
     }
 }
 
+/// What a [`GeoTiff`] decodes from: a buffered file, or bytes in memory (a file dropped on
+/// the web page).
+pub trait TiffInput: Read + Seek + Send {}
+impl<T: Read + Seek + Send> TiffInput for T {}
+
+/// The decoder over any [`TiffInput`].
+pub type TiffDecoder = Decoder<Box<dyn TiffInput>>;
+
 /// An open GeoTIFF: header, georeference, and the decoder for windowed reads.
 pub struct GeoTiff {
     path: PathBuf,
-    decoder: Decoder<BufReader<File>>,
+    decoder: TiffDecoder,
     pub width: usize,
     pub height: usize,
     pub samples: usize,
@@ -110,8 +118,17 @@ impl GeoTiff {
     /// Opens `path` and reads its header and georeference.
     pub fn open(path: &Path) -> Result<GeoTiff> {
         let file = File::open(path).map_err(|e| Error::io(path, e))?;
-        let mut dec =
-            Decoder::new(BufReader::new(file)).map_err(|e| tiff_err(path, e))?.with_limits(Limits::unlimited());
+        GeoTiff::from_input(path, Box::new(BufReader::new(file)))
+    }
+
+    /// Reads a GeoTIFF held in memory (a file dropped on the web page); `name` stands for its
+    /// path in errors and in [`Raster::path`].
+    pub fn from_bytes(name: &Path, bytes: Vec<u8>) -> Result<GeoTiff> {
+        GeoTiff::from_input(name, Box::new(Cursor::new(bytes)))
+    }
+
+    fn from_input(path: &Path, input: Box<dyn TiffInput>) -> Result<GeoTiff> {
+        let mut dec = Decoder::new(input).map_err(|e| tiff_err(path, e))?.with_limits(Limits::unlimited());
         let (w, h) = dec.dimensions().map_err(|e| tiff_err(path, e))?;
         let (kind, samples) = sample_layout(path, &mut dec)?;
         let tags = read_geotags(path, &mut dec)?;
@@ -288,7 +305,7 @@ fn to_f32(d: DecodingResult) -> Vec<f32> {
     }
 }
 
-fn sample_layout(path: &Path, dec: &mut Decoder<BufReader<File>>) -> Result<(SampleKind, usize)> {
+fn sample_layout(path: &Path, dec: &mut TiffDecoder) -> Result<(SampleKind, usize)> {
     let ct = dec.colortype().map_err(|e| tiff_err(path, e))?;
     let samples = dec.find_tag_unsigned::<u16>(Tag::SamplesPerPixel).ok().flatten().unwrap_or(1) as usize;
     let format = dec
@@ -315,8 +332,8 @@ fn sample_layout(path: &Path, dec: &mut Decoder<BufReader<File>>) -> Result<(Sam
     Ok((kind, samples))
 }
 
-fn read_geotags(path: &Path, dec: &mut Decoder<BufReader<File>>) -> Result<GeoTags> {
-    let f64s = |dec: &mut Decoder<BufReader<File>>, tag: Tag| -> Result<Option<Vec<f64>>> {
+fn read_geotags(path: &Path, dec: &mut TiffDecoder) -> Result<GeoTags> {
+    let f64s = |dec: &mut TiffDecoder, tag: Tag| -> Result<Option<Vec<f64>>> {
         match dec.find_tag(tag).map_err(|e| tiff_err(path, e))? {
             Some(v) => Ok(Some(v.into_f64_vec().map_err(|e| tiff_err(path, e))?)),
             None => Ok(None),
@@ -334,7 +351,7 @@ fn read_geotags(path: &Path, dec: &mut Decoder<BufReader<File>>) -> Result<GeoTa
     })
 }
 
-fn read_nodata(dec: &mut Decoder<BufReader<File>>) -> Option<f64> {
+fn read_nodata(dec: &mut TiffDecoder) -> Option<f64> {
     let v = dec.find_tag(Tag::GdalNodata).ok().flatten()?;
     let s = v.into_string().ok()?;
     s.trim().trim_end_matches('\0').parse::<f64>().ok()
@@ -343,4 +360,9 @@ fn read_nodata(dec: &mut Decoder<BufReader<File>>) -> Option<f64> {
 /// Reads a whole GeoTIFF.
 pub fn read_raster(path: &Path) -> Result<Raster> {
     GeoTiff::open(path)?.read_all()
+}
+
+/// Reads a whole GeoTIFF from its bytes; `name` names it in errors.
+pub fn read_raster_bytes(name: &Path, bytes: Vec<u8>) -> Result<Raster> {
+    GeoTiff::from_bytes(name, bytes)?.read_all()
 }

@@ -9,14 +9,13 @@
 //! 2. LZW-decode until the tile is full, ignoring a missing end code;
 //! 3. undo horizontal differencing (Predictor 2) and return the samples of the data area.
 
-use std::fs::File;
-use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
-use tiff::decoder::Decoder;
 use tiff::tags::Tag;
 
 use crate::error::{Error, Result};
+use crate::io::geotiff::TiffDecoder;
 
 /// TIFF compression code of LZW.
 pub const COMPRESSION_LZW: u16 = 5;
@@ -35,7 +34,7 @@ pub struct TileLayout {
 }
 
 /// Decodes tile `index` leniently; returns `data_w * data_h * samples` values.
-pub fn decode_tile(path: &Path, dec: &mut Decoder<BufReader<File>>, index: u32, l: &TileLayout) -> Result<Vec<f32>> {
+pub fn decode_tile(path: &Path, dec: &mut TiffDecoder, index: u32, l: &TileLayout) -> Result<Vec<f32>> {
     let fmt = |m: String| Error::format(path, format!("LZW tile {index}: {m}"));
     let offsets = dec.get_tag_u64_vec(Tag::TileOffsets).map_err(|e| fmt(e.to_string()))?;
     let counts = dec.get_tag_u64_vec(Tag::TileByteCounts).map_err(|e| fmt(e.to_string()))?;
@@ -46,7 +45,8 @@ pub fn decode_tile(path: &Path, dec: &mut Decoder<BufReader<File>>, index: u32, 
     let predictor = dec.find_tag_unsigned::<u16>(Tag::Predictor).ok().flatten().unwrap_or(1);
     let little = matches!(dec.byte_order(), tiff::tags::ByteOrder::LittleEndian);
     let mut raw = vec![0u8; len];
-    let mut f = File::open(path).map_err(|e| Error::io(path, e))?;
+    // The decoder seeks before each chunk it reads, so borrowing its input here is safe.
+    let f = dec.inner();
     f.seek(SeekFrom::Start(off))
         .and_then(|_| f.read_exact(&mut raw))
         .map_err(|_| fmt("file ends inside the tile".into()))?;

@@ -24,7 +24,7 @@ fn extension(path: &Path) -> String {
 pub fn read_constellation(path: &Path) -> Result<Constellation> {
     match extension(path).as_str() {
         "geojson" | "json" => crate::io::geojson::read_constellation(path),
-        "gpkg" => crate::io::gpkg::read_constellation(path),
+        "gpkg" => read_gpkg(path),
         _ => read_constellation_csv(path),
     }
 }
@@ -33,15 +33,52 @@ pub fn read_constellation(path: &Path) -> Result<Constellation> {
 pub fn write_constellation(path: &Path, map: &Constellation) -> Result<()> {
     match extension(path).as_str() {
         "geojson" | "json" => crate::io::geojson::write_constellation(path, map),
-        "gpkg" => crate::io::gpkg::write_constellation(path, map),
+        "gpkg" => write_gpkg(path, map),
         "csv" => write_constellation_csv(path, map),
         other => Err(Error::format(path, format!("unknown map format '.{other}' (use .csv, .geojson or .gpkg)"))),
     }
 }
 
+#[cfg(not(target_arch = "wasm32"))]
+fn read_gpkg(path: &Path) -> Result<Constellation> {
+    crate::io::gpkg::read_constellation(path)
+}
+
+#[cfg(not(target_arch = "wasm32"))]
+fn write_gpkg(path: &Path, map: &Constellation) -> Result<()> {
+    crate::io::gpkg::write_constellation(path, map)
+}
+
+/// GeoPackage needs SQLite, which the web build leaves out: use CSV or GeoJSON there.
+#[cfg(target_arch = "wasm32")]
+fn read_gpkg(path: &Path) -> Result<Constellation> {
+    Err(Error::format(path, "GeoPackage is not available in the web build (use .csv or .geojson)"))
+}
+
+#[cfg(target_arch = "wasm32")]
+fn write_gpkg(path: &Path, _map: &Constellation) -> Result<()> {
+    read_gpkg(path).map(|_| ())
+}
+
+/// Reads a constellation map held in memory (a file dropped on the web page), the format
+/// chosen by the extension of `name` as [`read_constellation`] does (CSV or GeoJSON).
+pub fn read_constellation_bytes(name: &Path, bytes: &[u8]) -> Result<Constellation> {
+    match extension(name).as_str() {
+        "geojson" | "json" => {
+            let text = std::str::from_utf8(bytes).map_err(|_| Error::format(name, "GeoJSON is not UTF-8 text"))?;
+            crate::io::geojson::constellation_from_text(name, text)
+        }
+        "gpkg" => Err(Error::format(name, "a GeoPackage cannot be read from memory (open the file, or use CSV)")),
+        _ => constellation_from_table(name, &CsvTable::from_reader(name, bytes)?),
+    }
+}
+
 /// Reads a CSV constellation: `easting,northing` required, other known columns optional.
 pub fn read_constellation_csv(path: &Path) -> Result<Constellation> {
-    let t = CsvTable::read(path)?;
+    constellation_from_table(path, &CsvTable::read(path)?)
+}
+
+fn constellation_from_table(path: &Path, t: &CsvTable) -> Result<Constellation> {
     let (ce, cn) = (t.require(&["easting", "e", "x"])?, t.require(&["northing", "n", "y"])?);
     let cd = t.find(&["diameter_m", "diameter"]);
     let cx = t.find(&["eccentricity"]);
@@ -72,6 +109,11 @@ pub fn read_constellation_csv(path: &Path) -> Result<Constellation> {
 
 /// Writes a CSV constellation with [`MAP_CSV_HEADER`].
 pub fn write_constellation_csv(path: &Path, map: &Constellation) -> Result<()> {
+    write_atomic(path, constellation_csv(map).as_bytes())
+}
+
+/// The map as CSV text with [`MAP_CSV_HEADER`] (for a download in the web app).
+pub fn constellation_csv(map: &Constellation) -> String {
     let epsg = map.crs.map(|c| c.epsg().to_string()).unwrap_or_default();
     let mut s = String::from(MAP_CSV_HEADER);
     s.push('\n');
@@ -82,12 +124,20 @@ pub fn write_constellation_csv(path: &Path, map: &Constellation) -> Result<()> {
             t.easting, t.northing, t.diameter_m, t.eccentricity, t.area_m2
         ));
     }
-    write_atomic(path, s.as_bytes())
+    s
 }
 
 /// Reads a stem map CSV: `x,y` required, other known columns optional.
 pub fn read_stems(path: &Path) -> Result<StemMap> {
-    let t = CsvTable::read(path)?;
+    stems_from_table(&CsvTable::read(path)?)
+}
+
+/// Reads a stem map CSV held in memory; `name` names it in errors.
+pub fn read_stems_bytes(name: &Path, bytes: &[u8]) -> Result<StemMap> {
+    stems_from_table(&CsvTable::from_reader(name, bytes)?)
+}
+
+fn stems_from_table(t: &CsvTable) -> Result<StemMap> {
     let (cx, cy) = (t.require(&["x"])?, t.require(&["y"])?);
     let cr = t.find(&["radius_m", "radius", "r"]);
     let ce = t.find(&["rmse_m", "rmse"]);
@@ -185,5 +235,17 @@ mod tests {
         };
         write_constellation(&p, &map).unwrap();
         assert_eq!(read_constellation(&p).unwrap(), map);
+        // The web app reads dropped files from memory and exports text: the same maps.
+        for name in ["m.csv", "m.geojson"] {
+            let p = dir.path().join(name);
+            write_constellation(&p, &map).unwrap();
+            let bytes = std::fs::read(&p).unwrap();
+            assert_eq!(read_constellation_bytes(Path::new(name), &bytes).unwrap(), read_constellation(&p).unwrap());
+        }
+        assert_eq!(constellation_csv(&map).as_bytes(), std::fs::read(dir.path().join("m.csv")).unwrap());
+        let e = read_constellation_bytes(Path::new("m.gpkg"), b"SQLite format 3\0").unwrap_err().to_string();
+        assert!(e.contains("m.gpkg"), "{e}");
+        let s = read_stems_bytes(Path::new("s.csv"), b"x,y\n1,2\n").unwrap();
+        assert_eq!(s.stems, vec![Stem::at(1.0, 2.0)]);
     }
 }

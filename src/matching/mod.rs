@@ -38,7 +38,7 @@ pub mod synth;
 pub mod verify;
 
 use std::sync::OnceLock;
-use std::time::Instant;
+use web_time::Instant;
 
 use serde::{Deserialize, Deserializer, Serialize};
 

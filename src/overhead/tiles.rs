@@ -8,7 +8,7 @@
 
 use std::io::Write;
 use std::path::Path;
-use std::time::Instant;
+use web_time::Instant;
 
 use crate::error::Result;
 use crate::io::geotiff::GeoTiff;

@@ -11,7 +11,7 @@
 //!    true pose (`--no-scans` skips them).
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
+use web_time::Instant;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};

@@ -14,7 +14,7 @@
 //! [`OdometryOnly`] (dead reckoning, the no-map yardstick) and [`Oracle`] (truth plus known
 //! noise, for checking the evaluation exactly).
 
-use std::time::Instant;
+use web_time::Instant;
 
 use serde::{Deserialize, Serialize};
 
