@@ -1,39 +1,34 @@
 #!/usr/bin/env bash
-# The web build, checked in a real browser:
-#   1. install what is missing: the wasm32 target, wasm-bindgen-cli 0.2.130, trunk 0.21.14,
-#      npm playwright-core (into a cache folder, nothing in the repo);
-#   2. trunk build --release --offline (web/ -> web/dist/);
-#   3. serve web/dist on 127.0.0.1 (python3 -m http.server), load it in headless Chromium,
-#      run the demo world, drop a GeoTIFF (when one is given or OSBS_029 is in ../shared/data),
-#      take screenshots (web_check.mjs);
-#   4. fail on a panic or error in the page, or on a screenshot of (nearly) one colour.
-# Usage: scripts/web_check.sh [OUT_DIR] [GEOTIFF]     (default OUT_DIR target/web-check)
-# Prints the seconds each step took.
+# The web build, checked in a real browser (run by .ci/run; fails on any problem):
+#   1. scripts/web_build.sh OUT/site (installs the wasm32 target and wasm-bindgen-cli if missing);
+#   2. npm playwright-core into a cache folder outside the repo, if missing;
+#   3. serve OUT/site on 127.0.0.1 (python3 -m http.server), load it in headless Chromium with
+#      software WebGL, screenshot the app, click "Demo world", wait for the world and its
+#      simulation to run in the page, screenshot again, drop OSBS_029.tif on the page (when
+#      ../shared/data has it; required under CI=true) and screenshot its crowns (web_check.mjs);
+#   4. fail on a panic or an error in the page, or a screenshot with < 64 distinct colours.
+# Usage: scripts/web_check.sh [OUT_DIR] [GEOTIFF]   (default target/web-check). Prints seconds per step.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT="${1:-target/web-check}"
 TIF="${2:-../shared/data/DeepForest/OSBS_029.tif}"
-PW_DIR="${CANOPUS_PW_DIR:-/tmp/canopus-web-node}"
+PW_DIR="${CANOPUS_PW_DIR:-/tmp/canopus-playwright}"
 PLAYWRIGHT_VERSION=1.66.0
 MIN_COLOURS=64
+# Centres of the "Demo world" button and the "Overhead" tab in a 1280x800 page (web_check.mjs).
+export DEMO_X="${DEMO_X:-615}" DEMO_Y="${DEMO_Y:-12}" OVERHEAD_X="${OVERHEAD_X:-170}" OVERHEAD_Y="${OVERHEAD_Y:-12}"
 mkdir -p "$OUT"
 OUT="$(cd "$OUT" && pwd)"
-export PATH="$HOME/.cargo/bin:$PATH"
+rm -f "$OUT"/web_*.png
 
 lap_start=$(date +%s)
 lap() { local now; now=$(date +%s); echo "web_check: $1: $((now - lap_start)) s"; lap_start=$now; }
 
-# 1. Tools.
-rustup target list --installed | grep -qx wasm32-unknown-unknown || rustup target add wasm32-unknown-unknown
-lap "wasm32 target"
-if [ "$(wasm-bindgen --version 2>/dev/null)" != "wasm-bindgen 0.2.130" ]; then
-  cargo install wasm-bindgen-cli --version 0.2.130 # not --locked: its lockfile pins a crate missing here
-fi
-lap "wasm-bindgen-cli 0.2.130"
-if [ "$(trunk --version 2>/dev/null)" != "trunk 0.21.14" ]; then
-  cargo install trunk --version 0.21.14 --locked
-fi
-lap "trunk 0.21.14"
+# 1. Build.
+scripts/web_build.sh "$OUT/site"
+lap "web build"
+
+# 2. playwright-core (drives the system Chromium; downloads no browser).
 if [ ! -f "$PW_DIR/node_modules/playwright-core/package.json" ] ||
   ! grep -q "\"version\": \"$PLAYWRIGHT_VERSION\"" "$PW_DIR/node_modules/playwright-core/package.json"; then
   mkdir -p "$PW_DIR"
@@ -41,15 +36,9 @@ if [ ! -f "$PW_DIR/node_modules/playwright-core/package.json" ] ||
 fi
 lap "playwright-core $PLAYWRIGHT_VERSION"
 
-# 2. Build.
-(cd web && trunk build --release --offline)
-wasm=$(ls web/dist/*.wasm)
-echo "web_check: $(du -k "$wasm" | cut -f1) KB $wasm"
-lap "trunk build --release"
-
 # 3. Serve and load.
 PORT=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
-python3 -m http.server --bind 127.0.0.1 --directory web/dist "$PORT" >"$OUT/http.log" 2>&1 &
+python3 -m http.server --bind 127.0.0.1 --directory "$OUT/site" "$PORT" >"$OUT/http.log" 2>&1 &
 server=$!
 trap 'kill $server 2>/dev/null || true' EXIT
 for _ in $(seq 50); do
@@ -68,8 +57,10 @@ fi
 PW_DIR="$PW_DIR" node scripts/web_check.mjs "http://127.0.0.1:$PORT/index.html" "$OUT" "${drop[@]}"
 lap "browser check"
 
-# 4. Screenshots must show something.
-for png in "$OUT"/web_*.png; do
+# 4. Screenshots must show the app, not a blank canvas or the loading text.
+shots=("$OUT"/web_*.png)
+[ -f "${shots[0]}" ] || { echo "web_check: FAILED: no screenshot in $OUT" >&2; exit 1; }
+for png in "${shots[@]}"; do
   colours=$(convert "$png" -format %k info:)
   echo "web_check: $png: $colours colours"
   if [ "$colours" -lt "$MIN_COLOURS" ]; then

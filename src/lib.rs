@@ -30,8 +30,8 @@ pub mod sim;
 pub mod tracking;
 #[cfg(all(feature = "gui", target_arch = "wasm32"))]
 pub mod web;
-#[cfg(feature = "gui")]
-pub mod web_demo;
 
 pub use error::{Error, Result};
 pub use map::{Constellation, MapTree, Stem, StemMap};
+#[cfg(feature = "gui")]
+pub mod app;

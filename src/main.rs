@@ -29,13 +29,14 @@ fn restore_sigpipe() {
     }
 }
 
-/// The browser entry (web/index.html, `trunk build`): the app on the canvas `canopus_canvas`.
+/// The browser entry (web/index.html, scripts/web_build.sh): the inspection tool on the canvas
+/// `canopus_canvas`.
 #[cfg(all(target_arch = "wasm32", feature = "gui"))]
 fn main() {
-    canopus::web::start("canopus_canvas", Box::new(|cc| Ok(Box::new(canopus::web_demo::DemoApp::new(cc)))));
+    canopus::web::start("canopus_canvas");
 }
 
 #[cfg(all(target_arch = "wasm32", not(feature = "gui")))]
 fn main() {
-    panic!("the web build needs the `gui` feature: trunk build (web/Trunk.toml) enables it");
+    panic!("the web build needs the `gui` feature: scripts/web_build.sh enables it");
 }

@@ -2,10 +2,11 @@
 //!
 //! 1. Route `log` records to the browser console.
 //! 2. Find the `<canvas>` of the page by id (web/index.html).
-//! 3. Start eframe's [`eframe::WebRunner`] on it with the given app; eframe's panic handler
-//!    logs a panic to the console, and a start failure replaces the loading text.
+//! 3. Start eframe's [`eframe::WebRunner`] on it with the inspection tool
+//!    ([`crate::app::CanopusApp`], its state restored from the page's local storage); eframe's
+//!    panic handler logs a panic to the console, and a start failure replaces the loading text.
 //!
-//! The binary's wasm `main` calls [`start`]; swapping the app is the one `app_creator` argument.
+//! The binary's wasm `main` calls [`start`] (web/index.html, scripts/web_build.sh).
 
 use eframe::wasm_bindgen::JsCast as _;
 use eframe::web_sys;
@@ -13,13 +14,13 @@ use eframe::web_sys;
 /// Id of the element that shows "Loading…" until the app runs (web/index.html).
 const LOADING_ID: &str = "loading_text";
 
-/// Starts `app_creator` on the canvas `canvas_id`; returns at once, the app runs on the page.
-pub fn start(canvas_id: &str, app_creator: eframe::AppCreator<'static>) {
+/// Starts the app on the canvas `canvas_id`; returns at once, the app runs on the page.
+pub fn start(canvas_id: &str) {
     eframe::WebLogger::init(log::LevelFilter::Info).ok();
     let canvas_id = canvas_id.to_owned();
     wasm_bindgen_futures::spawn_local(async move {
         let started = match canvas(&canvas_id) {
-            Ok(c) => eframe::WebRunner::new().start(c, eframe::WebOptions::default(), app_creator).await,
+            Ok(c) => eframe::WebRunner::new().start(c, eframe::WebOptions::default(), Box::new(create_app)).await,
             Err(e) => Err(e),
         };
         match started {
@@ -30,6 +31,14 @@ pub fn start(canvas_id: &str, app_creator: eframe::AppCreator<'static>) {
             }
         }
     });
+}
+
+fn create_app(
+    cc: &eframe::CreationContext<'_>,
+) -> Result<Box<dyn eframe::App>, Box<dyn std::error::Error + Send + Sync>> {
+    let state = crate::app::web::restored_state(cc.storage);
+    log::info!("canopus: app started");
+    Ok(Box::new(crate::app::CanopusApp::new(state, &crate::app::Launch::default())))
 }
 
 fn document() -> Result<web_sys::Document, eframe::wasm_bindgen::JsValue> {
