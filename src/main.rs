@@ -1,5 +1,6 @@
-//! The `canopus` command line: thin sinks over the library stages. Built for wasm32 (trunk,
-//! web/), the same binary is the browser entry instead: it starts the app on the page's canvas.
+//! The `canopus` command line: thin sinks over the library stages. Built for wasm32
+//! (scripts/web_build.sh), the same binary is the browser entry instead: it starts the app on
+//! the page's canvas.
 
 #[cfg(not(target_arch = "wasm32"))]
 mod cli;
