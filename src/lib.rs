@@ -28,6 +28,8 @@ pub mod params;
 pub mod raster;
 pub mod sim;
 pub mod tracking;
+#[cfg(all(feature = "gui", target_arch = "wasm32"))]
+pub mod web;
 
 pub use error::{Error, Result};
 pub use map::{Constellation, MapTree, Stem, StemMap};

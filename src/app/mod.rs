@@ -7,7 +7,8 @@
 //! 2. [`jobs`]: work off the UI thread (a worker on native, inline on wasm32).
 //! 3. One file per view: [`overhead_view`], [`lidar_view`], [`matching_view`], [`sim_view`];
 //!    [`params_ui`] generates their sliders from the Params structs.
-//! 4. [`labels`], [`export`], [`screenshot`]; [`menu`] wires files, dialogs and drops.
+//! 4. [`labels`], [`export`], [`screenshot`]; [`menu`] wires files, dialogs and drops
+//!    (`native` on the desktop, `web` in the browser: files arrive as bytes there).
 
 pub mod data;
 pub mod demo;
@@ -26,6 +27,8 @@ pub mod plot_util;
 pub mod screenshot;
 pub mod sim_view;
 pub mod state;
+#[cfg(target_arch = "wasm32")]
+pub mod web;
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -167,6 +170,9 @@ impl CanopusApp {
             self.started = true;
             self.open_files(&ctx);
         }
+        jobs::run_queued();
+        #[cfg(target_arch = "wasm32")]
+        web::open_received(self, &ctx);
         self.data.tick(&ctx, &self.state);
         self.world_jobs(&ctx);
         menu::handle_input(self, &ctx);
