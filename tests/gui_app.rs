@@ -1,6 +1,8 @@
 //! The inspection tool driven through its UI with egui_kittest (headless, no GPU):
 //! the green-threshold slider changes the crown count on OSBS_029; a label added by a click is
-//! saved and found again after reopening; a loaded cloud gets its stems drawn.
+//! saved and found again after reopening, and so is a radius edited in the side panel (with
+//! undo and redo); a loaded cloud gets its stems drawn; the thesis matcher's grid starts and
+//! ICP iterates are stepped through and the shown E follows.
 #![cfg(feature = "gui")]
 
 mod common;
@@ -17,7 +19,11 @@ use egui_kittest::Harness;
 const WAIT: Duration = Duration::from_secs(300);
 
 fn harness(files: Files, view: View) -> Harness<'static, CanopusApp> {
-    let app = CanopusApp::new(AppState::default(), &Launch { files, view: Some(view), screenshot: None });
+    harness_with(AppState::default(), files, view)
+}
+
+fn harness_with(state: AppState, files: Files, view: View) -> Harness<'static, CanopusApp> {
+    let app = CanopusApp::new(state, &Launch { files, view: Some(view), screenshot: None });
     Harness::builder().with_size(egui::vec2(1280.0, 800.0)).build_ui_state(|ui, app: &mut CanopusApp| app.ui(ui), app)
 }
 
@@ -106,4 +112,72 @@ fn a_loaded_cloud_gets_its_stems_drawn() {
     assert!(n > 0, "no stem found in pine_plot.laz");
     h.get_by_label_contains(&format!("stems: {n} ("));
     assert!(h.state().lidar.drawn_stems == n, "the top-down plot drew {} of {n} stems", h.state().lidar.drawn_stems);
+}
+
+#[test]
+fn a_label_radius_edited_in_the_side_panel_is_undone_saved_and_reopened() {
+    let Some(tif) = common::data_file("DeepForest/OSBS_029.tif") else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("labels.csv");
+    let files = Files { ortho: Some(tif), labels: Some(csv.clone()), ..Files::default() };
+    let mut h = harness(files.clone(), View::Overhead);
+    settle(&mut h);
+    h.get_by_label("Label mode").click();
+    h.run_steps(2);
+    let rect = h.state().overhead.plot_rect.expect("the overhead plot was drawn");
+    click_at(&mut h, rect.center());
+    h.run_steps(2);
+    let first = *h.state().labels.items.first().expect("the click added no label");
+    assert_eq!(h.state().labels.selected, Some(0), "the new label is not selected");
+    h.get_by_role_and_label(Role::SpinButton, "radius").set_value_accesskit(2.75);
+    h.run_steps(2);
+    assert_eq!(h.state().labels.items[0].radius_m, 2.75, "the radius field did not reach the label");
+    h.get_by_label_contains("selected crown label");
+    // One undo step for the edit: undo gives the old radius back, redo the new one.
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run_steps(2);
+    assert_eq!(h.state().labels.items[0].radius_m, first.radius_m, "undo did not restore the radius");
+    assert_eq!(h.state().labels.items.len(), 1, "one undo removed more than the radius edit");
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Y);
+    h.run_steps(2);
+    assert_eq!(h.state().labels.items[0].radius_m, 2.75, "redo did not reapply the radius");
+    h.get_by_label("Save labels").click();
+    h.run_steps(2);
+
+    let mut h2 = harness(files, View::Overhead);
+    settle(&mut h2);
+    let found = &h2.state().labels.items;
+    assert_eq!(found.len(), 1, "reopened labels: {found:?}");
+    assert!((found[0].radius_m - 2.75).abs() < 1e-9, "reopened radius {} (wanted 2.75)", found[0].radius_m);
+}
+
+#[test]
+fn thesis_starts_and_icp_iterates_are_stepped_through() {
+    let mut st = AppState::default();
+    st.matching.mode = canopus::matching::Mode::Thesis;
+    let mut h = harness_with(st, Files::default(), View::Matching);
+    settle(&mut h);
+    let n = h.state().data.fix.as_ref().and_then(|m| m.grid.as_ref()).map_or(0, |g| g.len());
+    assert_eq!(n, 1296, "the thesis grid of the demo pose");
+    let best = h.state().steps.shown_error.expect("an iterate is shown");
+    let best_start = h.state().steps.shown_start.unwrap();
+    h.get_by_label_contains(&format!("E = {best:.3} m"));
+    // Next start (by final E): another start is shown.
+    h.get_by_label("next >").click();
+    h.run_steps(2);
+    assert_ne!(h.state().steps.shown_start, Some(best_start), "next > did not change the start");
+    // The worst start: a larger final E than the best one, shown in the panel.
+    h.get_by_role_and_label(Role::Slider, "start").set_value_accesskit((n - 1) as f64);
+    h.run_steps(2);
+    let worst = h.state().steps.shown_error.unwrap();
+    assert!(worst > best, "worst start E {worst} not above the best {best}");
+    h.get_by_label_contains(&format!("E = {worst:.3} m"));
+    // Its first iterate (the start pose itself) has another E than its last.
+    h.get_by_label("|<").click();
+    h.run_steps(2);
+    assert_eq!(h.state().steps.iteration, 0);
+    let e0 = h.state().steps.shown_error.unwrap();
+    assert_ne!(e0, worst, "iterate 0 and the last iterate show the same E");
+    h.get_by_label_contains("iterate 0 of");
+    h.get_by_label_contains(&format!("E = {e0:.3} m"));
 }

@@ -48,6 +48,9 @@ pub struct Data {
     pub fix: Option<MatchOutcome>,
     pub sim: Option<SimOutcome>,
     pub generation: u64,
+    /// Counts new rasters and new crown runs (the overhead texture keys on what it shows).
+    pub raster_gen: u64,
+    pub crowns_gen: u64,
     /// Messages for the status bar (errors name the file).
     pub log: Vec<String>,
     pub jobs: Jobs,
@@ -146,6 +149,7 @@ impl Data {
         if let Some(r) = self.jobs.raster.poll() {
             if let Some(v) = self.note(r) {
                 self.raster = Some(Arc::new(v));
+                self.raster_gen += 1;
                 self.crowns = None;
             }
         }
@@ -165,7 +169,9 @@ impl Data {
 
     fn collect_runs(&mut self) {
         if let Some(r) = self.jobs.crowns.poll() {
-            self.crowns = self.note(r).or(self.crowns.take());
+            let new = self.note(r);
+            self.crowns_gen += u64::from(new.is_some());
+            self.crowns = new.or(self.crowns.take());
         }
         if let Some(r) = self.jobs.stems.poll() {
             self.stems = self.note(r).or(self.stems.take());

@@ -1,6 +1,7 @@
 //! Hand labels (ground-truth stems and crowns): editing with undo/redo, CSV + GeoJSON files.
 //!
-//! 1. Edits go through [`Labels::edit`], which snapshots the list for undo.
+//! 1. Edits go through [`Labels::edit`], which snapshots the list for undo; [`selected_ui`]
+//!    edits the selected label's radius in place (one undo step per drag or typed value).
 //! 2. [`save`] writes `X.csv` and `X.geojson` atomically (temp file + rename).
 //! 3. [`load`] reads the CSV back. Coordinates are map (world) coordinates for crowns and the
 //!    cloud's absolute coordinates (world when the cloud is georeferenced) for stems.
@@ -45,6 +46,8 @@ pub struct Labels {
     pub dirty: bool,
     undo: Vec<Vec<Label>>,
     redo: Vec<Vec<Label>>,
+    /// A radius drag is under way (its undo step was taken at its first change).
+    radius_drag: bool,
 }
 
 impl Labels {
@@ -77,6 +80,18 @@ impl Labels {
             l.y = y;
             self.dirty = true;
         }
+    }
+    /// Sets the radius of label `i`; a new undo step unless `continuing` a drag.
+    pub fn set_radius(&mut self, i: usize, radius_m: f64, continuing: bool) {
+        if self.items.get(i).is_none_or(|l| l.radius_m == radius_m) {
+            return;
+        }
+        if continuing {
+            self.dirty = true;
+        } else {
+            self.edit();
+        }
+        self.items[i].radius_m = radius_m;
     }
     pub fn undo(&mut self) {
         if let Some(prev) = self.undo.pop() {
@@ -117,6 +132,30 @@ impl Labels {
     pub fn points(&self, kind: LabelKind) -> Vec<(f64, f64)> {
         self.items.iter().filter(|l| l.kind == kind).map(|l| (l.x, l.y)).collect()
     }
+}
+
+/// Smallest and largest radius the field accepts (m).
+const RADIUS_RANGE_M: std::ops::RangeInclusive<f64> = 0.01..=50.0;
+
+/// The selected label: its position, its radius as an editable field, and Delete.
+pub fn selected_ui(ui: &mut egui::Ui, labels: &mut Labels) {
+    let Some(i) = labels.selected.filter(|i| *i < labels.items.len()) else { return };
+    let l = labels.items[i];
+    let kind = if l.kind == LabelKind::Stem { "stem" } else { "crown" };
+    ui.group(|ui| {
+        ui.label(format!("selected {kind} label: {:.2}, {:.2}", l.x, l.y));
+        ui.horizontal(|ui| {
+            let name = ui.label("radius");
+            let mut r = l.radius_m;
+            let resp = ui.add(egui::DragValue::new(&mut r).speed(0.01).range(RADIUS_RANGE_M).suffix(" m"));
+            let resp = resp.labelled_by(name.id);
+            labels.set_radius(i, r, labels.radius_drag);
+            labels.radius_drag = resp.dragged() && (labels.radius_drag || r != l.radius_m);
+        });
+        if ui.button("Delete label").clicked() {
+            labels.delete(i);
+        }
+    });
 }
 
 /// The GeoJSON file written next to a label CSV.

@@ -50,7 +50,7 @@ pub struct LidarView {
 
 impl LidarView {
     /// Side panel: colouring, overlays, counts, StemParams sliders.
-    pub fn side(&mut self, ui: &mut egui::Ui, st: &mut AppState, data: &Data, labels: &Labels) {
+    pub fn side(&mut self, ui: &mut egui::Ui, st: &mut AppState, data: &Data, labels: &mut Labels) {
         ui.heading("LiDAR");
         egui::ComboBox::from_label("colour by").selected_text(st.colour.title()).show_ui(ui, |ui| {
             for c in ColourBy::ALL {
@@ -72,6 +72,7 @@ impl LidarView {
             ui.label(score_line(&pred, &labels.points(LabelKind::Stem), STEM_MATCH_M));
             reason_legend(ui);
         }
+        super::labels::selected_ui(ui, labels);
         ui.separator();
         ui.label("StemParams");
         super::params_ui::params_ui(ui, "stem_params", &mut st.stems);

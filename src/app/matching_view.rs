@@ -3,6 +3,7 @@
 //!
 //! Inputs: the loaded (or computed) map and stems when both exist, else one pose of the
 //! demo/world path (truth-stem detector) against the map of the world's orthophoto.
+//! In thesis mode the outcome also holds the start grid, stepped through by [`MatchSteps`].
 
 use std::sync::Arc;
 
@@ -10,12 +11,14 @@ use egui::Color32;
 use egui_plot::{Line, MarkerShape, Plot, Points};
 
 use crate::map::{Constellation, StemMap};
+use crate::matching::trace::StartGrid;
 use crate::matching::{localize, Fix, MatchParams, Mode, Prior};
 use crate::sim::path::Pose;
 use crate::sim::run::{ScanInput, StemDetector, TruthStems, TruthStemsParams};
 
 use super::data::Data;
 use super::demo::DemoWorld;
+use super::match_steps::MatchSteps;
 use super::state::AppState;
 
 /// Offset of the demo prior from the true pose (m, m, deg): what odometry drift might give.
@@ -32,6 +35,8 @@ pub struct MatchOutcome {
     pub truth: Option<Pose>,
     pub prior: Option<Prior>,
     pub source: String,
+    /// Thesis mode with a prior: every grid start and its final E.
+    pub grid: Option<Arc<StartGrid>>,
 }
 
 /// Runs the localization the view asks for (called on a worker).
@@ -45,7 +50,11 @@ pub fn run_match(
 ) -> MatchOutcome {
     let prior = if p.mode == Mode::Global { None } else { prior };
     let fix = localize(&map, &stems, prior.as_ref(), p);
-    MatchOutcome { fix, map, stems, truth, prior, source }
+    let grid = match (&prior, p.mode) {
+        (Some(pr), Mode::Thesis) => StartGrid::new(&map, &stems, pr, p).map(Arc::new),
+        _ => None,
+    };
+    MatchOutcome { fix, map, stems, truth, prior, source, grid }
 }
 
 /// The stems the truth detector sees at pose `k` of the first path, with the true pose.
@@ -63,8 +72,8 @@ pub fn demo_prior(t: &Pose) -> Prior {
     Prior::new(t.easting + dx, t.northing + dy, Some(t.heading_deg + dh))
 }
 
-/// Side panel: mode, pose, run button, fix summary, MatchParams sliders.
-pub fn side(ui: &mut egui::Ui, st: &mut AppState, data: &Data) -> bool {
+/// Side panel: mode, pose, run button, fix summary, start stepping, MatchParams sliders.
+pub fn side(ui: &mut egui::Ui, st: &mut AppState, data: &Data, steps: &mut MatchSteps) -> bool {
     ui.heading("Matching");
     let mut run = false;
     ui.horizontal(|ui| {
@@ -80,6 +89,7 @@ pub fn side(ui: &mut egui::Ui, st: &mut AppState, data: &Data) -> bool {
     if let Some(m) = &data.fix {
         fix_summary(ui, m);
     }
+    steps.side(ui, data.fix.as_ref().and_then(|m| m.grid.as_deref()), data.generation);
     ui.separator();
     ui.label("MatchParams");
     run |= super::params_ui::params_ui(ui, "match_params", &mut st.matching);
@@ -96,8 +106,8 @@ fn fix_summary(ui: &mut egui::Ui, m: &MatchOutcome) {
     }
 }
 
-/// The plot of the last outcome.
-pub fn central(ui: &mut egui::Ui, data: &Data) {
+/// The plot of the last outcome (with the chosen ICP iterate when stepping).
+pub fn central(ui: &mut egui::Ui, data: &Data, steps: &MatchSteps) {
     let Some(m) = &data.fix else {
         ui.centered_and_justified(|ui| ui.label("Computing the map and a stem scan…"));
         return;
@@ -107,26 +117,32 @@ pub fn central(ui: &mut egui::Ui, data: &Data) {
         pui.points(
             Points::new("map S (crowns)", trees).radius(2.5).color(Color32::from_rgb(60, 160, 60)).allow_hover(false),
         );
-        let pose = pose_for_drawing(m);
-        let world: Vec<[f64; 2]> = m.stems.stems.iter().map(|s| to_world(pose, s.x, s.y)).collect();
-        for [si, ti] in &m.fix.inliers {
-            if let (Some(a), Some(t)) = (world.get(*si), m.map.trees.get(*ti)) {
-                pui.line(
-                    Line::new("matched pairs", vec![*a, [t.easting, t.northing]])
-                        .color(Color32::YELLOW)
-                        .allow_hover(false),
-                );
-            }
+        let stepped = m.grid.as_deref().is_some_and(|g| steps.draw(pui, g));
+        if !stepped {
+            draw_stems_at_fix(pui, m);
         }
-        pui.points(
-            Points::new("stems M", world)
-                .radius(3.0)
-                .shape(MarkerShape::Diamond)
-                .color(Color32::from_rgb(255, 60, 200))
-                .allow_hover(false),
-        );
         draw_fix(pui, m);
     });
+}
+
+/// The stems at the fix (or prior) with the matched pairs.
+fn draw_stems_at_fix(pui: &mut egui_plot::PlotUi, m: &MatchOutcome) {
+    let pose = pose_for_drawing(m);
+    let world: Vec<[f64; 2]> = m.stems.stems.iter().map(|s| to_world(pose, s.x, s.y)).collect();
+    for [si, ti] in &m.fix.inliers {
+        if let (Some(a), Some(t)) = (world.get(*si), m.map.trees.get(*ti)) {
+            pui.line(
+                Line::new("matched pairs", vec![*a, [t.easting, t.northing]]).color(Color32::YELLOW).allow_hover(false),
+            );
+        }
+    }
+    pui.points(
+        Points::new("stems M", world)
+            .radius(3.0)
+            .shape(MarkerShape::Diamond)
+            .color(Color32::from_rgb(255, 60, 200))
+            .allow_hover(false),
+    );
 }
 
 /// Where the stems are drawn: at the fix, else at the prior, else at the truth.

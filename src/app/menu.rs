@@ -45,20 +45,7 @@ fn edit_menu(app: &mut CanopusApp, ui: &mut egui::Ui) {
     if ui.add_enabled(app.labels.can_redo(), egui::Button::new("Redo (Ctrl+Y)")).clicked() {
         app.labels.redo();
     }
-    if let Some(i) = app.labels.selected {
-        if let Some(l) = app.labels.items.get(i).copied() {
-            let mut r = l.radius_m;
-            if ui
-                .add(egui::DragValue::new(&mut r).speed(0.01).range(0.01..=50.0).suffix(" m").prefix("radius "))
-                .changed()
-            {
-                app.labels.edit()[i].radius_m = r;
-            }
-        }
-        if ui.button("Delete selected label").clicked() {
-            app.labels.delete(i);
-        }
-    }
+    super::labels::selected_ui(ui, &mut app.labels);
 }
 
 fn export_menu(app: &mut CanopusApp, ui: &mut egui::Ui) {
@@ -108,12 +95,7 @@ pub fn handle_input(app: &mut CanopusApp, ctx: &egui::Context) {
             cmd && !i.modifiers.shift && i.key_pressed(egui::Key::Z),
             cmd && (i.key_pressed(egui::Key::Y) || (i.modifiers.shift && i.key_pressed(egui::Key::Z))),
             i.key_pressed(egui::Key::Delete),
-            i.raw
-                .dropped_files
-                .iter()
-                .map(|f| f.path().to_path_buf())
-                .filter(|p| !p.as_os_str().is_empty())
-                .collect::<Vec<_>>(),
+            i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).collect::<Vec<_>>(),
         )
     });
     if undo {
@@ -126,6 +108,14 @@ pub fn handle_input(app: &mut CanopusApp, ctx: &egui::Context) {
         app.labels.delete(i);
     }
     for p in dropped {
+        // A browser gives a bare file name and the bytes; readers from bytes are not here yet.
+        if !p.is_file() {
+            app.data.log.push(format!(
+                "{}: dropped without a readable path (opening dropped bytes is not supported yet)",
+                p.display()
+            ));
+            continue;
+        }
         if let Err(e) = open_by_extension(&mut app.data, &mut app.state, ctx, p) {
             app.data.log.push(e);
         }

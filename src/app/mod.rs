@@ -16,6 +16,7 @@ pub mod images;
 pub mod jobs;
 pub mod labels;
 pub mod lidar_view;
+pub mod match_steps;
 pub mod matching_view;
 pub mod menu;
 #[cfg(not(target_arch = "wasm32"))]
@@ -33,6 +34,7 @@ use std::sync::Arc;
 use data::Data;
 use labels::Labels;
 use lidar_view::LidarView;
+use match_steps::MatchSteps;
 use overhead_view::OverheadView;
 use state::{AppState, Files, View};
 
@@ -56,6 +58,8 @@ pub struct CanopusApp {
     pub labels: Labels,
     pub overhead: OverheadView,
     pub lidar: LidarView,
+    /// Matching view: the grid start and ICP iterate being stepped through.
+    pub steps: MatchSteps,
     pub screenshot: Option<screenshot::Screenshot>,
     /// Run the matcher / simulator at the next frame.
     pub want_match: bool,
@@ -77,6 +81,7 @@ impl CanopusApp {
             labels: Labels::default(),
             overhead: OverheadView::default(),
             lidar: LidarView::default(),
+            steps: MatchSteps::default(),
             screenshot: None,
             want_match: false,
             want_sim: false,
@@ -187,9 +192,11 @@ impl CanopusApp {
     fn side_panel(&mut self, ui: &mut egui::Ui) {
         egui::Panel::left("params").resizable(true).default_size(330.0).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| match self.state.view {
-                View::Overhead => self.overhead.side(ui, &mut self.state, &self.data, &self.labels),
-                View::Lidar => self.lidar.side(ui, &mut self.state, &self.data, &self.labels),
-                View::Matching => self.want_match |= matching_view::side(ui, &mut self.state, &self.data),
+                View::Overhead => self.overhead.side(ui, &mut self.state, &self.data, &mut self.labels),
+                View::Lidar => self.lidar.side(ui, &mut self.state, &self.data, &mut self.labels),
+                View::Matching => {
+                    self.want_match |= matching_view::side(ui, &mut self.state, &self.data, &mut self.steps)
+                }
                 View::Simulation => self.want_sim |= sim_view::side(ui, &self.data),
             });
         });
@@ -199,7 +206,7 @@ impl CanopusApp {
         match self.state.view {
             View::Overhead => self.overhead.central(ui, &self.state, &self.data, &mut self.labels),
             View::Lidar => self.lidar.central(ui, &self.state, &self.data, &mut self.labels),
-            View::Matching => matching_view::central(ui, &self.data),
+            View::Matching => matching_view::central(ui, &self.data, &self.steps),
             View::Simulation => sim_view::central(ui, &self.data),
         }
     }

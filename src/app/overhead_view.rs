@@ -35,7 +35,7 @@ pub struct OverheadView {
 
 impl OverheadView {
     /// The side panel with layers and parameters.
-    pub fn side(&mut self, ui: &mut egui::Ui, st: &mut AppState, data: &Data, labels: &Labels) {
+    pub fn side(&mut self, ui: &mut egui::Ui, st: &mut AppState, data: &Data, labels: &mut Labels) {
         ui.heading("Overhead");
         egui::ComboBox::from_label("layer").selected_text(st.layer.title()).show_ui(ui, |ui| {
             for l in OverheadLayer::ALL {
@@ -55,6 +55,7 @@ impl OverheadView {
             ui.label(score_line(&pred, &labels.points(LabelKind::Crown), CROWN_MATCH_M));
         }
         self.inspector(ui, data);
+        super::labels::selected_ui(ui, labels);
         ui.separator();
         ui.label("CrownParams");
         super::params_ui::params_ui(ui, "crown_params", &mut st.crowns);
@@ -83,7 +84,9 @@ impl OverheadView {
             return;
         };
         let stages = data.crowns.as_ref().map(|c| c.stages.clone());
-        let key = (data.generation, st.layer as u32);
+        // The image layer depends on the raster only: a new crown run does not rebuild it.
+        let stage_gen = if st.layer == OverheadLayer::Image { 0 } else { data.crowns_gen };
+        let key = ((data.raster_gen << 32) | stage_gen, st.layer as u32);
         let tex =
             self.tex.get(ui.ctx(), "overhead", key, || layer_image(&raster, stages.as_deref(), st.layer)).cloned();
         let (centre, size) = image_placement(&raster);

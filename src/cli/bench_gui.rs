@@ -2,7 +2,9 @@
 //! input; layout + tessellation, no GPU), printing two figures:
 //!
 //! 1. slider-to-updated-view latency on an orthophoto: the green threshold is changed as the
-//!    slider does, then frames run until the crowns of the new value are drawn (wall time);
+//!    slider does, then frames run until the crowns of the new value are drawn (wall time),
+//!    split into the stage run on the worker (`overhead::resume`) and the rest (frames while
+//!    waiting, the frame that builds the new layer texture and draws the crowns);
 //! 2. frame time while panning a big cloud in the LiDAR view (pointer drags over the plot).
 
 use std::path::PathBuf;
@@ -86,14 +88,16 @@ impl Driver {
 /// Runs both measurements and prints them.
 pub fn run(a: BenchGuiArgs) -> Result<()> {
     for stage in [SliderStage::Green, SliderStage::Classify] {
-        let lat = slider_latency(&a, stage)?;
+        let (lat, job) = slider_latency(&a, stage)?;
         println!(
-            "slider -> updated overhead view, {} ({} moves of {}): median {:.1} ms, max {:.1} ms (goal < 100 ms)",
+            "slider -> updated overhead view, {} ({} moves of {}): median {:.1} ms, max {:.1} ms (goal < 100 ms); \
+             of which the stage run on the worker: median {:.1} ms",
             a.ortho.display(),
             lat.len(),
             stage.name(),
             median(&lat),
-            lat.iter().copied().fold(0.0, f64::max)
+            lat.iter().copied().fold(0.0, f64::max),
+            median(&job)
         );
     }
     let (n, ft) = pan_frames(&a)?;
@@ -131,18 +135,20 @@ impl SliderStage {
     }
 }
 
-/// Wall time from a changed slider value to the first frame that shows crowns of that value.
-fn slider_latency(a: &BenchGuiArgs, stage: SliderStage) -> Result<Vec<f64>> {
+/// Wall time from a changed slider value to the first frame that shows crowns of that value,
+/// and the time of the stage run itself (ms).
+fn slider_latency(a: &BenchGuiArgs, stage: SliderStage) -> Result<(Vec<f64>, Vec<f64>)> {
     let mut d = Driver::new(Files { ortho: Some(a.ortho.clone()), ..Files::default() }, View::Overhead);
     d.settle()?;
-    let mut out = Vec::new();
+    let (mut out, mut job) = (Vec::new(), Vec::new());
     for k in 0..a.moves {
         let t0 = Instant::now();
         stage.set(&mut d.app, k);
         d.settle()?;
         out.push(t0.elapsed().as_secs_f64() * 1e3);
+        job.push(d.app.data.crowns.as_ref().map_or(f64::NAN, |c| c.ms));
     }
-    Ok(out)
+    Ok((out, job))
 }
 
 /// Frame times while dragging across the top-down plot.

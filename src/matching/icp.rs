@@ -20,7 +20,7 @@ use super::geom::{rigid_fit, Pose2};
 use super::kd::TreeIndex;
 
 /// Marks a stem left out of the fit by trimming.
-const UNPAIRED: u32 = u32::MAX;
+pub(crate) const UNPAIRED: u32 = u32::MAX;
 
 /// ICP parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -91,7 +91,7 @@ pub struct IcpCache {
 }
 
 /// Nearest trees and distances of the stems moved by `pose`.
-fn pair(index: &TreeIndex, stems: &[[f64; 2]], pose: &Pose2) -> (Vec<u32>, Vec<f64>) {
+pub(crate) fn pair(index: &TreeIndex, stems: &[[f64; 2]], pose: &Pose2) -> (Vec<u32>, Vec<f64>) {
     let mut nn = Vec::with_capacity(stems.len());
     let mut d = Vec::with_capacity(stems.len());
     for s in stems {
@@ -103,7 +103,7 @@ fn pair(index: &TreeIndex, stems: &[[f64; 2]], pose: &Pose2) -> (Vec<u32>, Vec<f
 }
 
 /// The pairing used by the fit: trimmed pairs are [`UNPAIRED`].
-fn select(nn: &[u32], d: &[f64], p: &IcpParams) -> Vec<u32> {
+pub(crate) fn select(nn: &[u32], d: &[f64], p: &IcpParams) -> Vec<u32> {
     let mut key = nn.to_vec();
     if p.max_pair_distance_m > 0.0 {
         for (k, dist) in key.iter_mut().zip(d) {
@@ -124,7 +124,7 @@ fn select(nn: &[u32], d: &[f64], p: &IcpParams) -> Vec<u32> {
 }
 
 /// Rigid fit of the paired stems.
-fn fit(index: &TreeIndex, stems: &[[f64; 2]], key: &[u32]) -> Option<Pose2> {
+pub(crate) fn fit(index: &TreeIndex, stems: &[[f64; 2]], key: &[u32]) -> Option<Pose2> {
     let mut src = Vec::with_capacity(stems.len());
     let mut dst = Vec::with_capacity(stems.len());
     for (s, &k) in stems.iter().zip(key) {

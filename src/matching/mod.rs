@@ -35,6 +35,7 @@ pub mod kd;
 pub mod robust;
 pub mod search;
 pub mod synth;
+pub mod trace;
 pub mod verify;
 
 use std::sync::OnceLock;
