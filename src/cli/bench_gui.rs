@@ -5,7 +5,9 @@
 //!    slider does, then frames run until the crowns of the new value are drawn (wall time),
 //!    split into the stage run on the worker (`overhead::resume`) and the rest (frames while
 //!    waiting, the frame that builds the new layer texture and draws the crowns);
-//! 2. frame time while panning a big cloud in the LiDAR view (pointer drags over the plot).
+//! 2. where a green-threshold change goes: thread CPU time of each stage it re-runs, called
+//!    one after the other on this thread as `overhead::resume` calls them;
+//! 3. frame time while panning a big cloud in the LiDAR view (pointer drags over the plot).
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -100,6 +102,7 @@ pub fn run(a: BenchGuiArgs) -> Result<()> {
             median(&job)
         );
     }
+    stage_profile(&a)?;
     let (n, ft) = pan_frames(&a)?;
     println!(
         "panning the LiDAR top-down view, {} ({n} points, {} frames): median {:.2} ms, p95 {:.2} ms, max {:.2} ms (goal < 33 ms)",
@@ -149,6 +152,62 @@ fn slider_latency(a: &BenchGuiArgs, stage: SliderStage) -> Result<(Vec<f64>, Vec
         job.push(d.app.data.crowns.as_ref().map_or(f64::NAN, |c| c.ms));
     }
     Ok((out, job))
+}
+
+/// Thread CPU ms of one call.
+fn cpu_ms<T>(f: impl FnOnce() -> T) -> (T, f64) {
+    let t0 = super::bench_stems::thread_cpu_secs();
+    let v = f();
+    (v, (super::bench_stems::thread_cpu_secs() - t0) * 1e3)
+}
+
+/// Prints the CPU time of every stage a green-threshold change re-runs (median of 5 runs).
+fn stage_profile(a: &BenchGuiArgs) -> Result<()> {
+    use canopus::overhead::{binary, blur, classify, distance, green, merge, watershed, CrownParams};
+    let r = canopus::io::geotiff::read_raster(&a.ortho)?;
+    let mut p = CrownParams::default();
+    p.green.threshold += 3.0;
+    let px = r.georef.pixel_m;
+    let scale = green::check_rgb(&r)?;
+    let index = green::green_index(&r, scale);
+    let mut rows: Vec<(&str, Vec<f64>)> = Vec::new();
+    let mut add = |name: &'static str, ms: f64| match rows.iter_mut().find(|(n, _)| *n == name) {
+        Some((_, v)) => v.push(ms),
+        None => rows.push((name, vec![ms])),
+    };
+    for _ in 0..5 {
+        let (mask, t) = cpu_ms(|| green::green_mask(&index, &p.green));
+        add("mask", t);
+        let (grey, t) = cpu_ms(|| green::grey(&r, scale, &mask));
+        add("grey", t);
+        let (blurred, t) = cpu_ms(|| blur::blur(&grey, &p.blur, px));
+        add("blur", t);
+        let (bin, t) = cpu_ms(|| binary::binarize(&blurred, &grey, &mask, &p.binary));
+        add("binary", t);
+        let (cleaned, t) = cpu_ms(|| binary::remove_small(&bin, &p.binary, px));
+        add("noise removal", t);
+        let (dist, t) = cpu_ms(|| distance::distance_transform(&cleaned, px));
+        add("EDT", t);
+        let (surf, t) = cpu_ms(|| watershed::surface(&dist, &grey, &cleaned, &p.watershed, px));
+        add("relief", t);
+        let (markers, t) = cpu_ms(|| watershed::markers(&surf, &cleaned, &p.watershed, px));
+        add("markers", t);
+        let (labels, t) = cpu_ms(|| watershed::watershed(&surf, &cleaned, &markers, px));
+        add("flood", t);
+        let max_d_px = p.classify.max_diameter_m / px;
+        let ((labels, markers), t) = cpu_ms(|| merge::merge(&labels, &surf, &markers, max_d_px, &p.merge));
+        add("merge", t);
+        let (_, t) = cpu_ms(|| {
+            let mut c = classify::regions(&labels, markers.len(), &r.georef);
+            classify::classify(&mut c, &p.classify);
+            c
+        });
+        add("classify", t);
+    }
+    let parts: Vec<String> = rows.iter().map(|(n, v)| format!("{n} {:.1}", median(v))).collect();
+    let total: f64 = rows.iter().map(|(_, v)| median(v)).sum();
+    println!("green.threshold change, thread CPU ms per stage (median of 5): {} = {total:.1} ms", parts.join(", "));
+    Ok(())
 }
 
 /// Frame times while dragging across the top-down plot.
