@@ -134,7 +134,7 @@ impl MatchSteps {
         pui.line(Line::new("ICP path", path).color(START).width(2.0).allow_hover(false));
         pui.points(Points::new("stems at iterate", world).radius(3.0).shape(MarkerShape::Square).color(STEM));
         let label = egui::RichText::new(format!("E = {:.3} m", it.mean_error)).color(STEM).strong();
-        pui.text(Text::new("stems at iterate", PlotPoint::new(it.pose.e, it.pose.n + 2.0), label));
+        pui.text(Text::new("E at iterate", PlotPoint::new(it.pose.e, it.pose.n + 2.0), label));
         true
     }
 }

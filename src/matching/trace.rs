@@ -210,8 +210,7 @@ mod tests {
         let truth = Pose2::new(522.0, 821.0, 0.3);
         let (map, stems) = world(&truth);
         let prior = Prior::new(524.0, 819.5, Some(25.0));
-        let mut p = MatchParams::default();
-        p.search_box_m = 12.0;
+        let p = MatchParams { search_box_m: 12.0, ..MatchParams::default() };
         let g = StartGrid::new(&map, &stems, &prior, &p).expect("a grid");
         assert_eq!(g.len(), 5 * 5 * 9);
         let mut moved = 0;
@@ -235,8 +234,7 @@ mod tests {
     fn orders_and_out_of_range() {
         let truth = Pose2::new(522.0, 821.0, 0.3);
         let (map, stems) = world(&truth);
-        let mut p = MatchParams::default();
-        p.search_box_m = 6.0;
+        let mut p = MatchParams { search_box_m: 6.0, ..MatchParams::default() };
         let g = StartGrid::new(&map, &stems, &Prior::new(522.0, 821.0, None), &p).unwrap();
         assert_eq!(g.order(StartOrder::Grid), (0..g.len()).collect::<Vec<_>>());
         let by = g.order(StartOrder::ByError);
