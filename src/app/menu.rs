@@ -59,20 +59,7 @@ fn edit_menu(app: &mut CanopusApp, ui: &mut egui::Ui) {
     if ui.add_enabled(app.labels.can_redo(), egui::Button::new("Redo (Ctrl+Y)")).clicked() {
         app.labels.redo();
     }
-    if let Some(i) = app.labels.selected {
-        if let Some(l) = app.labels.items.get(i).copied() {
-            let mut r = l.radius_m;
-            if ui
-                .add(egui::DragValue::new(&mut r).speed(0.01).range(0.01..=50.0).suffix(" m").prefix("radius "))
-                .changed()
-            {
-                app.labels.edit()[i].radius_m = r;
-            }
-        }
-        if ui.button("Delete selected label").clicked() {
-            app.labels.delete(i);
-        }
-    }
+    super::labels::selected_ui(ui, &mut app.labels);
 }
 
 fn export_menu(app: &mut CanopusApp, ui: &mut egui::Ui) {

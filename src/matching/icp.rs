@@ -20,7 +20,7 @@ use super::geom::{rigid_fit, Pose2};
 use super::kd::TreeIndex;
 
 /// Marks a stem left out of the fit by trimming.
-const UNPAIRED: u32 = u32::MAX;
+pub(crate) const UNPAIRED: u32 = u32::MAX;
 
 /// ICP parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -161,8 +161,8 @@ fn select_into(nn: &[u32], d: &[f64], p: &IcpParams, key: &mut Vec<u32>, order: 
     }
 }
 
-/// Rigid fit of the paired stems.
-fn fit(
+/// Rigid fit of the paired stems, through the buffers `src` and `dst`.
+fn fit_into(
     index: &TreeIndex,
     stems: &[[f64; 2]],
     key: &[u32],
@@ -178,6 +178,25 @@ fn fit(
         }
     }
     rigid_fit(src, dst)
+}
+
+/// Nearest trees and distances of the stems moved by `pose` (the steps of [`icp`], allocating).
+pub(crate) fn pair(index: &TreeIndex, stems: &[[f64; 2]], pose: &Pose2) -> (Vec<u32>, Vec<f64>) {
+    let (mut nn, mut d2) = (Vec::new(), Vec::new());
+    pair_into(index, stems, pose, &mut nn, &mut d2);
+    (nn, d2.iter().map(|d| d.sqrt()).collect())
+}
+
+/// The pairing used by the fit: trimmed pairs are [`UNPAIRED`].
+pub(crate) fn select(nn: &[u32], d: &[f64], p: &IcpParams) -> Vec<u32> {
+    let (mut key, mut order) = (Vec::new(), Vec::new());
+    select_into(nn, d, p, &mut key, &mut order);
+    key
+}
+
+/// Rigid fit of the paired stems.
+pub(crate) fn fit(index: &TreeIndex, stems: &[[f64; 2]], key: &[u32]) -> Option<Pose2> {
+    fit_into(index, stems, key, &mut Vec::new(), &mut Vec::new())
 }
 
 fn finish(pose: Pose2, nearest: &[u32], dist2: &[f64], iterations: usize) -> IcpResult {
@@ -247,7 +266,7 @@ pub(crate) fn icp_run(
         if repeat || it >= p.max_iterations {
             break None;
         }
-        let Some(next) = fit(index, stems, key, &mut sc.src, &mut sc.dst) else {
+        let Some(next) = fit_into(index, stems, key, &mut sc.src, &mut sc.dst) else {
             break None;
         };
         sc.seen.extend_from_slice(key);

@@ -36,6 +36,7 @@ pub mod kd;
 pub mod robust;
 pub mod search;
 pub mod synth;
+pub mod trace;
 pub mod verify;
 
 use std::sync::OnceLock;
