@@ -29,6 +29,8 @@ pub mod raster;
 pub mod sim;
 pub mod tracking;
 pub mod viz;
+#[cfg(all(feature = "gui", target_arch = "wasm32"))]
+pub mod web;
 
 pub use error::{Error, Result};
 pub use map::{Constellation, MapTree, Stem, StemMap};

@@ -48,6 +48,9 @@ pub struct Data {
     pub fix: Option<MatchOutcome>,
     pub sim: Option<SimOutcome>,
     pub generation: u64,
+    /// Counts new rasters and new crown runs (the overhead texture keys on what it shows).
+    pub raster_gen: u64,
+    pub crowns_gen: u64,
     /// Messages for the status bar (errors name the file).
     pub log: Vec<String>,
     /// The last success message for the status bar (e.g. what was sent to Rerun).
@@ -148,6 +151,7 @@ impl Data {
         if let Some(r) = self.jobs.raster.poll() {
             if let Some(v) = self.note(r) {
                 self.raster = Some(Arc::new(v));
+                self.raster_gen += 1;
                 self.crowns = None;
             }
         }
@@ -167,7 +171,9 @@ impl Data {
 
     fn collect_runs(&mut self) {
         if let Some(r) = self.jobs.crowns.poll() {
-            self.crowns = self.note(r).or(self.crowns.take());
+            let new = self.note(r);
+            self.crowns_gen += u64::from(new.is_some());
+            self.crowns = new.or(self.crowns.take());
         }
         if let Some(r) = self.jobs.stems.poll() {
             self.stems = self.note(r).or(self.stems.take());

@@ -38,10 +38,15 @@ impl GuiPreset {
 /// Reads a preset: a [`GuiPreset`], or a bare `CrownParams` file (as in assets/presets).
 pub fn read_preset(path: &Path) -> Result<GuiPreset> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    if let Ok(p) = crate::params::from_json::<GuiPreset>(&text) {
+    preset_from_text(path, &text)
+}
+
+/// Parses preset text as [`read_preset`] does; `path` names it in errors (a file opened in a browser).
+pub fn preset_from_text(path: &Path, text: &str) -> Result<GuiPreset> {
+    if let Ok(p) = crate::params::from_json::<GuiPreset>(text) {
         return Ok(p);
     }
-    let crowns = crate::params::from_json::<CrownParams>(&text)
+    let crowns = crate::params::from_json::<CrownParams>(text)
         .map_err(|msg| Error::param(Some(path), format!("neither a GUI preset nor CrownParams: {msg}")))?;
     Ok(GuiPreset { crowns, ..GuiPreset::default() })
 }

@@ -1,7 +1,9 @@
 //! Background work: one small abstraction over "run this closure off the UI".
 //!
-//! 1. [`Job::spawn`] runs the closure on a worker thread (native) or inline (wasm32, where the
-//!    app runs one step per frame itself) and asks egui to repaint when it ends.
+//! 1. [`Job::spawn`] runs the closure on a worker thread (native) or queues it (wasm32: the
+//!    browser gives no threads; [`run_queued`] runs one queued job per frame on the main
+//!    thread, after the frame that started it has been drawn) and asks egui to repaint when it
+//!    ends.
 //! 2. The closure gets a [`Progress`] to report a fraction and to poll for cancel.
 //! 3. The UI calls [`Job::poll`] each frame; it returns the result once, when done.
 
@@ -52,7 +54,8 @@ impl<T: Send + 'static> Job<T> {
         let p = progress.clone();
         let ctx = ctx.clone();
         let body = move || {
-            let out = work(&p).map_err(|e| e.to_string());
+            // A job cancelled before it ran (wasm32: still queued) does no work.
+            let out = if p.cancelled() { Err("cancelled".to_string()) } else { work(&p).map_err(|e| e.to_string()) };
             let out = if p.cancelled() { Err("cancelled".to_string()) } else { out };
             let _ = tx.send(out);
             ctx.request_repaint();
@@ -90,8 +93,29 @@ fn run_off_ui(name: &str, body: impl FnOnce() + Send + 'static) {
 }
 
 #[cfg(target_arch = "wasm32")]
+thread_local! {
+    /// Jobs waiting for a frame (wasm32 has one thread: the page's).
+    static QUEUE: std::cell::RefCell<std::collections::VecDeque<Box<dyn FnOnce()>>> = Default::default();
+}
+
+#[cfg(target_arch = "wasm32")]
 fn run_off_ui(_name: &str, body: impl FnOnce() + Send + 'static) {
-    body();
+    QUEUE.with(|q| q.borrow_mut().push_back(Box::new(body)));
+}
+
+/// Runs the oldest queued job, if any (wasm32; called once per frame before the jobs are
+/// polled, so the page repaints between jobs). Returns whether one ran. On native, jobs run on
+/// their own threads and this does nothing.
+pub fn run_queued() -> bool {
+    #[cfg(target_arch = "wasm32")]
+    {
+        let next = QUEUE.with(|q| q.borrow_mut().pop_front());
+        if let Some(body) = next {
+            body();
+            return true;
+        }
+    }
+    false
 }
 
 /// A slot for at most one job of a kind: starting a new one cancels the old.
@@ -122,8 +146,13 @@ impl<T> Slot<T> {
     /// The result when the job has just ended.
     pub fn poll(&mut self) -> Option<JobResult<T>> {
         let r = self.job.as_mut()?.poll();
-        if r.is_some() {
-            self.job = None;
+        if let Some(r) = &r {
+            let name = self.job.take().map(|j| j.name).unwrap_or_default();
+            // The browser console (web build); no logger is installed on the desktop.
+            match r {
+                Ok(_) => log::info!("canopus: {name} done"),
+                Err(e) => log::warn!("canopus: {name} failed: {e}"),
+            }
         }
         r
     }

@@ -1,5 +1,6 @@
 //! Menu bar, view tabs, status bar, keyboard shortcuts and drag-and-drop.
 
+#[cfg(not(target_arch = "wasm32"))]
 use super::data::open_by_extension;
 use super::state::View;
 use super::CanopusApp;
@@ -19,7 +20,18 @@ pub fn top_bar(app: &mut CanopusApp, ui: &mut egui::Ui) {
             ui.toggle_value(&mut app.state.label_mode, "Label mode")
                 .on_hover_text("click: add or select, drag: move, right click: delete, Del: delete selected");
             if ui.button("Save labels").clicked() {
+                #[cfg(not(target_arch = "wasm32"))]
                 app.save_labels();
+                #[cfg(target_arch = "wasm32")]
+                super::web::download_labels(app, ui.ctx());
+            }
+            ui.separator();
+            if ui
+                .button("Demo world")
+                .on_hover_text("generate a small synthetic world in memory and simulate the robot on it")
+                .clicked()
+            {
+                app.state.view = View::Simulation;
             }
         });
     });
@@ -28,6 +40,8 @@ pub fn top_bar(app: &mut CanopusApp, ui: &mut egui::Ui) {
 fn file_menu(app: &mut CanopusApp, ui: &mut egui::Ui) {
     #[cfg(not(target_arch = "wasm32"))]
     super::native::open_menu(app, ui);
+    #[cfg(target_arch = "wasm32")]
+    super::web::open_menu(app, ui);
     if ui.button("Reload labels").clicked() {
         if let Some(p) = app.state.files.labels.clone() {
             app.reload_labels(p);
@@ -60,27 +74,14 @@ fn edit_menu(app: &mut CanopusApp, ui: &mut egui::Ui) {
     if ui.add_enabled(app.labels.can_redo(), egui::Button::new("Redo (Ctrl+Y)")).clicked() {
         app.labels.redo();
     }
-    if let Some(i) = app.labels.selected {
-        if let Some(l) = app.labels.items.get(i).copied() {
-            let mut r = l.radius_m;
-            if ui
-                .add(egui::DragValue::new(&mut r).speed(0.01).range(0.01..=50.0).suffix(" m").prefix("radius "))
-                .changed()
-            {
-                app.labels.edit()[i].radius_m = r;
-            }
-        }
-        if ui.button("Delete selected label").clicked() {
-            app.labels.delete(i);
-        }
-    }
+    super::labels::selected_ui(ui, &mut app.labels);
 }
 
 fn export_menu(app: &mut CanopusApp, ui: &mut egui::Ui) {
     #[cfg(not(target_arch = "wasm32"))]
     super::native::export_menu(app, ui);
     #[cfg(target_arch = "wasm32")]
-    ui.label("export writes files: native only for now");
+    super::web::export_menu(app, ui);
 }
 
 /// Bottom bar: running jobs (progress, cancel), pointer coordinates, the last message.
@@ -125,12 +126,7 @@ pub fn handle_input(app: &mut CanopusApp, ctx: &egui::Context) {
             cmd && !i.modifiers.shift && i.key_pressed(egui::Key::Z),
             cmd && (i.key_pressed(egui::Key::Y) || (i.modifiers.shift && i.key_pressed(egui::Key::Z))),
             i.key_pressed(egui::Key::Delete),
-            i.raw
-                .dropped_files
-                .iter()
-                .map(|f| f.path().to_path_buf())
-                .filter(|p| !p.as_os_str().is_empty())
-                .collect::<Vec<_>>(),
+            i.raw.dropped_files.clone(),
         )
     });
     if undo {
@@ -142,9 +138,24 @@ pub fn handle_input(app: &mut CanopusApp, ctx: &egui::Context) {
     if let (true, Some(i)) = (del && !ctx.egui_wants_keyboard_input(), app.labels.selected) {
         app.labels.delete(i);
     }
-    for p in dropped {
+    open_dropped(app, ctx, dropped);
+}
+
+/// Dropped files: by path on the desktop.
+#[cfg(not(target_arch = "wasm32"))]
+fn open_dropped(app: &mut CanopusApp, ctx: &egui::Context, dropped: Vec<egui::DroppedFileHandle>) {
+    let paths = dropped.iter().map(|f| f.path().to_path_buf()).filter(|p| !p.as_os_str().is_empty());
+    for p in paths {
         if let Err(e) = open_by_extension(&mut app.data, &mut app.state, ctx, p) {
             app.data.log.push(e);
         }
+    }
+}
+
+/// Dropped files: read as bytes in the browser (a page sees no paths).
+#[cfg(target_arch = "wasm32")]
+fn open_dropped(_app: &mut CanopusApp, ctx: &egui::Context, dropped: Vec<egui::DroppedFileHandle>) {
+    if !dropped.is_empty() {
+        super::web::read_dropped(ctx, dropped);
     }
 }

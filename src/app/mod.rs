@@ -7,7 +7,8 @@
 //! 2. [`jobs`]: work off the UI thread (a worker on native, inline on wasm32).
 //! 3. One file per view: [`overhead_view`], [`lidar_view`], [`matching_view`], [`sim_view`];
 //!    [`params_ui`] generates their sliders from the Params structs.
-//! 4. [`labels`], [`export`], [`screenshot`]; [`menu`] wires files, dialogs and drops.
+//! 4. [`labels`], [`export`], [`screenshot`]; [`menu`] wires files, dialogs and drops
+//!    (`native` on the desktop, `web` in the browser: files arrive as bytes there).
 
 pub mod data;
 pub mod demo;
@@ -16,6 +17,7 @@ pub mod images;
 pub mod jobs;
 pub mod labels;
 pub mod lidar_view;
+pub mod match_steps;
 pub mod matching_view;
 pub mod menu;
 #[cfg(not(target_arch = "wasm32"))]
@@ -27,6 +29,8 @@ pub mod rerun_send;
 pub mod screenshot;
 pub mod sim_view;
 pub mod state;
+#[cfg(target_arch = "wasm32")]
+pub mod web;
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -34,6 +38,7 @@ use std::sync::Arc;
 use data::Data;
 use labels::Labels;
 use lidar_view::LidarView;
+use match_steps::MatchSteps;
 use overhead_view::OverheadView;
 use state::{AppState, Files, View};
 
@@ -57,6 +62,8 @@ pub struct CanopusApp {
     pub labels: Labels,
     pub overhead: OverheadView,
     pub lidar: LidarView,
+    /// Matching view: the grid start and ICP iterate being stepped through.
+    pub steps: MatchSteps,
     pub screenshot: Option<screenshot::Screenshot>,
     /// Run the matcher / simulator at the next frame.
     pub want_match: bool,
@@ -78,6 +85,7 @@ impl CanopusApp {
             labels: Labels::default(),
             overhead: OverheadView::default(),
             lidar: LidarView::default(),
+            steps: MatchSteps::default(),
             screenshot: None,
             want_match: false,
             want_sim: false,
@@ -168,6 +176,9 @@ impl CanopusApp {
             self.started = true;
             self.open_files(&ctx);
         }
+        jobs::run_queued();
+        #[cfg(target_arch = "wasm32")]
+        web::open_received(self, &ctx);
         self.data.tick(&ctx, &self.state);
         self.world_jobs(&ctx);
         menu::handle_input(self, &ctx);
@@ -188,9 +199,11 @@ impl CanopusApp {
     fn side_panel(&mut self, ui: &mut egui::Ui) {
         egui::Panel::left("params").resizable(true).default_size(330.0).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| match self.state.view {
-                View::Overhead => self.overhead.side(ui, &mut self.state, &self.data, &self.labels),
-                View::Lidar => self.lidar.side(ui, &mut self.state, &self.data, &self.labels),
-                View::Matching => self.want_match |= matching_view::side(ui, &mut self.state, &self.data),
+                View::Overhead => self.overhead.side(ui, &mut self.state, &self.data, &mut self.labels),
+                View::Lidar => self.lidar.side(ui, &mut self.state, &self.data, &mut self.labels),
+                View::Matching => {
+                    self.want_match |= matching_view::side(ui, &mut self.state, &self.data, &mut self.steps)
+                }
                 View::Simulation => self.want_sim |= sim_view::side(ui, &self.data),
             });
         });
@@ -200,7 +213,7 @@ impl CanopusApp {
         match self.state.view {
             View::Overhead => self.overhead.central(ui, &self.state, &self.data, &mut self.labels),
             View::Lidar => self.lidar.central(ui, &self.state, &self.data, &mut self.labels),
-            View::Matching => matching_view::central(ui, &self.data),
+            View::Matching => matching_view::central(ui, &self.data, &self.steps),
             View::Simulation => sim_view::central(ui, &self.data),
         }
     }

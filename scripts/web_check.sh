@@ -1,0 +1,71 @@
+#!/usr/bin/env bash
+# The web build, checked in a real browser (run by .ci/run; fails on any problem):
+#   1. scripts/web_build.sh OUT/site (installs the wasm32 target and wasm-bindgen-cli if missing);
+#   2. npm playwright-core into a cache folder outside the repo, if missing;
+#   3. serve OUT/site on 127.0.0.1 (python3 -m http.server), load it in headless Chromium with
+#      software WebGL, screenshot the app, click "Demo world", wait for the world and its
+#      simulation to run in the page, screenshot again, drop OSBS_029.tif on the page (when
+#      ../shared/data has it; required under CI=true) and screenshot its crowns (web_check.mjs);
+#   4. fail on a panic or an error in the page, or a screenshot with < 64 distinct colours.
+# Usage: scripts/web_check.sh [OUT_DIR] [GEOTIFF]   (default target/web-check). Prints seconds per step.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OUT="${1:-target/web-check}"
+TIF="${2:-../shared/data/DeepForest/OSBS_029.tif}"
+PW_DIR="${CANOPUS_PW_DIR:-/tmp/canopus-playwright}"
+PLAYWRIGHT_VERSION=1.66.0
+MIN_COLOURS=64
+# Centres of the "Demo world" button and the "Overhead" tab in a 1280x800 page (web_check.mjs).
+export DEMO_X="${DEMO_X:-615}" DEMO_Y="${DEMO_Y:-12}" OVERHEAD_X="${OVERHEAD_X:-170}" OVERHEAD_Y="${OVERHEAD_Y:-12}"
+mkdir -p "$OUT"
+OUT="$(cd "$OUT" && pwd)"
+rm -f "$OUT"/web_*.png
+
+lap_start=$(date +%s)
+lap() { local now; now=$(date +%s); echo "web_check: $1: $((now - lap_start)) s"; lap_start=$now; }
+
+# 1. Build.
+scripts/web_build.sh "$OUT/site"
+lap "web build"
+
+# 2. playwright-core (drives the system Chromium; downloads no browser).
+if [ ! -f "$PW_DIR/node_modules/playwright-core/package.json" ] ||
+  ! grep -q "\"version\": \"$PLAYWRIGHT_VERSION\"" "$PW_DIR/node_modules/playwright-core/package.json"; then
+  mkdir -p "$PW_DIR"
+  npm install --prefix "$PW_DIR" --no-audit --no-fund --silent "playwright-core@$PLAYWRIGHT_VERSION"
+fi
+lap "playwright-core $PLAYWRIGHT_VERSION"
+
+# 3. Serve and load.
+PORT=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+python3 -m http.server --bind 127.0.0.1 --directory "$OUT/site" "$PORT" >"$OUT/http.log" 2>&1 &
+server=$!
+trap 'kill $server 2>/dev/null || true' EXIT
+for _ in $(seq 50); do
+  curl -fsS -o /dev/null "http://127.0.0.1:$PORT/index.html" 2>/dev/null && break
+  sleep 0.2
+done
+drop=()
+if [ -f "$TIF" ]; then
+  drop=("$TIF")
+elif [ "${CI:-}" = "true" ]; then
+  echo "web_check: CI=true but $TIF is missing" >&2
+  exit 1
+else
+  echo "web_check: NOTICE: $TIF not found; skipping the dropped-GeoTIFF step"
+fi
+PW_DIR="$PW_DIR" node scripts/web_check.mjs "http://127.0.0.1:$PORT/index.html" "$OUT" "${drop[@]}"
+lap "browser check"
+
+# 4. Screenshots must show the app, not a blank canvas or the loading text.
+shots=("$OUT"/web_*.png)
+[ -f "${shots[0]}" ] || { echo "web_check: FAILED: no screenshot in $OUT" >&2; exit 1; }
+for png in "${shots[@]}"; do
+  colours=$(convert "$png" -format %k info:)
+  echo "web_check: $png: $colours colours"
+  if [ "$colours" -lt "$MIN_COLOURS" ]; then
+    echo "web_check: FAILED: $png is blank ($colours colours < $MIN_COLOURS)" >&2
+    exit 1
+  fi
+done
+echo "web_check: ok"
