@@ -119,7 +119,8 @@ fn a_loaded_cloud_gets_its_stems_drawn() {
 #[cfg(feature = "rerun")]
 #[test]
 fn the_app_records_its_stages_for_rerun() {
-    let (Some(tif), Some(laz)) = (common::data_file("DeepForest/OSBS_029.tif"), common::data_file("TreeLS/pine_plot.laz"))
+    let (Some(tif), Some(laz)) =
+        (common::data_file("DeepForest/OSBS_029.tif"), common::data_file("TreeLS/pine_plot.laz"))
     else {
         return;
     };
@@ -135,7 +136,9 @@ fn the_app_records_its_stages_for_rerun() {
     let out = std::process::Command::new(rerun).args(["rrd", "print"]).arg(&rrd).output().unwrap();
     assert!(out.status.success(), "rerun rrd print: {}", String::from_utf8_lossy(&out.stderr));
     let print = String::from_utf8_lossy(&out.stdout);
-    for entity in ["/world/ortho", "/world/constellation", "/overhead/binary", "/overhead/crowns", "/robot/scan", "/robot/stems"] {
+    for entity in
+        ["/world/ortho", "/world/constellation", "/overhead/binary", "/overhead/crowns", "/robot/scan", "/robot/stems"]
+    {
         assert!(print.contains(&format!(" - {entity} - ")), "{entity} not in the app's recording:\n{print}");
     }
 }

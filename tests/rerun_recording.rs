@@ -37,7 +37,7 @@ fn chunks(print: &str) -> BTreeMap<String, (BTreeSet<String>, usize)> {
         let entity = parts.nth(1).expect("entity path").trim().to_string();
         let cols = line.split("data columns: [").nth(1).map_or("", |s| s.trim_end_matches(']'));
         let e = out.entry(entity).or_default();
-        e.0.extend(cols.split(", ").filter(|c| !c.is_empty()).map(str::to_string));
+        e.0.extend(cols.split([' ', ',']).filter(|c| !c.is_empty()).map(str::to_string));
         e.1 += rows;
     }
     out

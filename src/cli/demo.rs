@@ -19,8 +19,7 @@ use canopus::{Error, Result};
 
 use super::rerun_args::{finish, RerunArgs};
 use super::simulate::{
-    load, make_detector, simulate_logged, write_outputs, DetectorKind, LocalizerKind, Mode, SimSetup,
-    SimulateParams,
+    load, make_detector, simulate_logged, write_outputs, DetectorKind, LocalizerKind, Mode, SimSetup, SimulateParams,
 };
 use canopus::sim::replay::Replay;
 

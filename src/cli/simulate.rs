@@ -221,13 +221,7 @@ pub fn uses_map(s: &SimSetup) -> bool {
     matches!(s.localizer, LocalizerKind::Consensus | LocalizerKind::Thesis)
 }
 
-/// The localizer of `kind` (the matcher's modes plug in here).
-pub fn make_localizer(s: &SimSetup, p: &SimulateParams) -> Result<Box<dyn PoseLocalizer>> {
-    let map = if uses_map(s) { Some(load_map(s, p)?) } else { None };
-    make_localizer_with(s, p, map.as_ref())
-}
-
-/// [`make_localizer`] with the map already loaded (`None` for localizers without a map).
+/// The localizer of `kind` (the matcher's modes plug in here), over `map` (`None` for localizers without a map).
 pub fn make_localizer_with(
     s: &SimSetup,
     p: &SimulateParams,
@@ -278,17 +272,7 @@ pub fn simulate_observed(
     simulate_logged(s, l, p, make_detector(s.detector, l, p)?.as_ref(), rec)
 }
 
-/// [`simulate`] with a given stem detector.
-pub fn simulate_with(
-    s: &SimSetup,
-    l: &Loaded,
-    p: &SimulateParams,
-    detector: &dyn StemDetector,
-) -> Result<(Vec<PoseResult>, Summary)> {
-    simulate_logged(s, l, p, detector, None)
-}
-
-/// [`simulate_with`] and, with `rec`, a Rerun log of the map, every pose and the results.
+/// [`simulate`] with a given stem detector and, with `rec`, a Rerun log of the map, every pose and the results.
 pub fn simulate_logged(
     s: &SimSetup,
     l: &Loaded,
