@@ -19,8 +19,6 @@ use serde::{Deserialize, Serialize};
 const TAUBIN_MAX_ITER: usize = 100;
 /// Levenberg-Marquardt iterations.
 const LM_MAX_ITER: usize = 50;
-/// Initial LM damping.
-const LM_LAMBDA0: f64 = 1e-3;
 /// Relative decrease of the cost below which LM stops.
 const LM_TOL: f64 = 1e-12;
 /// RANSAC stops early once a hypothesis holds this fraction of the points.
@@ -153,33 +151,8 @@ fn normal_equations(pts: &[[f64; 2]], a: f64, b: f64, r: f64) -> (Matrix3<f64>, 
 pub fn fit_geometric(pts: &[[f64; 2]], start: Circle) -> Circle {
     let (mx, my) = centroid(pts);
     let local: Vec<[f64; 2]> = pts.iter().map(|p| [p[0] - mx, p[1] - my]).collect();
-    let mut x = Vector3::new(start.cx - mx, start.cy - my, start.r);
-    let mut lambda = LM_LAMBDA0;
-    let (mut jtj, mut jtr, mut cost) = normal_equations(&local, x[0], x[1], x[2]);
-    for _ in 0..LM_MAX_ITER {
-        let mut damped = jtj;
-        for k in 0..3 {
-            damped[(k, k)] += lambda * jtj[(k, k)].max(1e-12);
-        }
-        let Some(step) = damped.lu().solve(&(-jtr)) else {
-            break;
-        };
-        let cand = x + step;
-        let (j2, r2, c2) = normal_equations(&local, cand[0], cand[1], cand[2]);
-        if c2 < cost {
-            let done = (cost - c2) <= LM_TOL * cost.max(1e-30);
-            (x, jtj, jtr, cost) = (cand, j2, r2, c2);
-            lambda = (lambda * 0.3).max(1e-12);
-            if done {
-                break;
-            }
-        } else {
-            lambda *= 10.0;
-            if lambda > 1e12 {
-                break;
-            }
-        }
-    }
+    let x = Vector3::new(start.cx - mx, start.cy - my, start.r);
+    let (x, cost) = super::lm::minimise(x, LM_MAX_ITER, LM_TOL, |x| normal_equations(&local, x[0], x[1], x[2]));
     let (cx, cy, r) = (x[0] + mx, x[1] + my, x[2].abs());
     Circle { cx, cy, r, rmse: (cost / pts.len() as f64).sqrt(), n: pts.len() }
 }

@@ -30,8 +30,6 @@ use super::reject::Candidate;
 
 /// Levenberg-Marquardt iterations.
 const LM_MAX_ITER: usize = 100;
-/// Initial damping.
-const LM_LAMBDA0: f64 = 1e-3;
 /// Relative decrease of the cost below which LM stops.
 const LM_TOL: f64 = 1e-14;
 /// Band refits of a slice circle (one wide, then at `inlier_band_m`).
@@ -322,33 +320,8 @@ pub fn fit_cylinder(pts: &[[f64; 3]], z0: f64, start: [f64; 5]) -> Option<([f64;
     if pts.len() < 5 {
         return None;
     }
-    let mut x = V5::from_column_slice(&start);
-    let mut lambda = LM_LAMBDA0;
-    let (mut jtj, mut jtr, mut cost) = normal_equations(pts, z0, &x);
-    for _ in 0..LM_MAX_ITER {
-        let mut damped = jtj;
-        for k in 0..5 {
-            damped[(k, k)] += lambda * jtj[(k, k)].max(1e-12);
-        }
-        let Some(step) = damped.lu().solve(&(-jtr)) else {
-            break;
-        };
-        let cand = x + step;
-        let (j2, r2, c2) = normal_equations(pts, z0, &cand);
-        if c2 < cost {
-            let done = (cost - c2) <= LM_TOL * cost.max(1e-30);
-            (x, jtj, jtr, cost) = (cand, j2, r2, c2);
-            lambda = (lambda * 0.3).max(1e-12);
-            if done {
-                break;
-            }
-        } else {
-            lambda *= 10.0;
-            if lambda > 1e12 {
-                break;
-            }
-        }
-    }
+    let x = V5::from_column_slice(&start);
+    let (x, cost) = super::lm::minimise(x, LM_MAX_ITER, LM_TOL, |x| normal_equations(pts, z0, x));
     let out = [x[0], x[1], x[2], x[3], x[4].abs()];
     out.iter().all(|v| v.is_finite()).then_some((out, (cost / pts.len() as f64).sqrt()))
 }

@@ -19,6 +19,7 @@ pub mod dtm;
 pub mod features;
 pub mod grid;
 pub mod ground;
+pub mod lm;
 pub mod pmf;
 pub mod reject;
 pub mod slice;

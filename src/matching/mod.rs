@@ -296,15 +296,21 @@ struct Scan {
     ids: Vec<usize>,
 }
 
+/// The map's trees with finite coordinates, as (easting, northing), and their indices in `map`.
+pub(crate) fn finite_trees(map: &Constellation) -> (Vec<[f64; 2]>, Vec<usize>) {
+    let finite = map.trees.iter().enumerate().filter(|(_, t)| t.easting.is_finite() && t.northing.is_finite());
+    finite.map(|(i, t)| ([t.easting, t.northing], i)).unzip()
+}
+
+/// The stems with finite coordinates, as (x, y) in the robot frame, and their indices.
+pub(crate) fn finite_stems(stems: &StemMap) -> (Vec<[f64; 2]>, Vec<usize>) {
+    let finite = stems.stems.iter().enumerate().filter(|(_, s)| s.x.is_finite() && s.y.is_finite());
+    finite.map(|(i, s)| ([s.x, s.y], i)).unzip()
+}
+
 impl Scan {
     fn new(stems: &StemMap) -> Scan {
-        let (pts, ids) = stems
-            .stems
-            .iter()
-            .enumerate()
-            .filter(|(_, s)| s.x.is_finite() && s.y.is_finite())
-            .map(|(i, s)| ([s.x, s.y], i))
-            .unzip();
+        let (pts, ids) = finite_stems(stems);
         Scan { pts, ids }
     }
     fn reach(&self) -> f64 {
@@ -331,13 +337,7 @@ impl std::fmt::Debug for Localizer {
 impl Localizer {
     /// Builds the map k-d tree (trees with non-finite coordinates are ignored).
     pub fn new(map: &Constellation, params: &MatchParams) -> Localizer {
-        let (pts, tree_ids): (Vec<[f64; 2]>, Vec<usize>) = map
-            .trees
-            .iter()
-            .enumerate()
-            .filter(|(_, t)| t.easting.is_finite() && t.northing.is_finite())
-            .map(|(i, t)| ([t.easting, t.northing], i))
-            .unzip();
+        let (pts, tree_ids) = finite_trees(map);
         Localizer {
             trees: TreeIndex::new(pts),
             tree_ids,

@@ -77,20 +77,8 @@ impl StartGrid {
     /// The grid around `prior` and ICP from every start; `None` when thesis mode would not
     /// search (fewer than `min_stems` finite stems, an empty map, a non-finite prior).
     pub fn new(map: &Constellation, stems: &StemMap, prior: &Prior, p: &MatchParams) -> Option<StartGrid> {
-        let (pts, tree_ids): (Vec<[f64; 2]>, Vec<usize>) = map
-            .trees
-            .iter()
-            .enumerate()
-            .filter(|(_, t)| t.easting.is_finite() && t.northing.is_finite())
-            .map(|(i, t)| ([t.easting, t.northing], i))
-            .unzip();
-        let (scan, stem_ids): (Vec<[f64; 2]>, Vec<usize>) = stems
-            .stems
-            .iter()
-            .enumerate()
-            .filter(|(_, s)| s.x.is_finite() && s.y.is_finite())
-            .map(|(i, s)| ([s.x, s.y], i))
-            .unzip();
+        let (pts, tree_ids) = super::finite_trees(map);
+        let (scan, stem_ids) = super::finite_stems(stems);
         let prior_ok = prior.easting.is_finite() && prior.northing.is_finite();
         if pts.is_empty() || scan.len() < p.min_stems.max(1) || !prior_ok {
             return None;
