@@ -76,12 +76,8 @@ fn click_at(h: &mut Harness<'static, CanopusApp>, pos: egui::Pos2) {
     }
 }
 
-#[test]
-fn a_label_added_by_click_is_saved_and_found_after_reopening() {
-    let Some(tif) = common::data_file("DeepForest/OSBS_029.tif") else { return };
-    let dir = tempfile::tempdir().unwrap();
-    let csv = dir.path().join("labels.csv");
-    let files = Files { ortho: Some(tif), labels: Some(csv.clone()), ..Files::default() };
+/// Opens `files` in the overhead view, switches label mode on and clicks the plot's centre.
+fn label_at_centre(files: &Files) -> Harness<'static, CanopusApp> {
     let mut h = harness(files.clone(), View::Overhead);
     settle(&mut h);
     h.get_by_label("Label mode").click();
@@ -90,6 +86,16 @@ fn a_label_added_by_click_is_saved_and_found_after_reopening() {
     let rect = h.state().overhead.plot_rect.expect("the overhead plot was drawn");
     click_at(&mut h, rect.center());
     h.run_steps(2);
+    h
+}
+
+#[test]
+fn a_label_added_by_click_is_saved_and_found_after_reopening() {
+    let Some(tif) = common::data_file("DeepForest/OSBS_029.tif") else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("labels.csv");
+    let files = Files { ortho: Some(tif), labels: Some(csv.clone()), ..Files::default() };
+    let mut h = label_at_centre(&files);
     let added = *h.state().labels.items.first().expect("the click added no label");
     h.get_by_label("Save labels").click();
     h.run_steps(2);
@@ -149,13 +155,7 @@ fn a_label_radius_edited_in_the_side_panel_is_undone_saved_and_reopened() {
     let dir = tempfile::tempdir().unwrap();
     let csv = dir.path().join("labels.csv");
     let files = Files { ortho: Some(tif), labels: Some(csv.clone()), ..Files::default() };
-    let mut h = harness(files.clone(), View::Overhead);
-    settle(&mut h);
-    h.get_by_label("Label mode").click();
-    h.run_steps(2);
-    let rect = h.state().overhead.plot_rect.expect("the overhead plot was drawn");
-    click_at(&mut h, rect.center());
-    h.run_steps(2);
+    let mut h = label_at_centre(&files);
     let first = *h.state().labels.items.first().expect("the click added no label");
     assert_eq!(h.state().labels.selected, Some(0), "the new label is not selected");
     h.get_by_role_and_label(Role::SpinButton, "radius").set_value_accesskit(2.75);
