@@ -78,11 +78,17 @@ fn global_rates(w: &World, n: usize, radius_m: f64, seed: u64) -> Tally {
     let loc = Localizer::new(&w.map, &MatchParams::default());
     let sp = ScanParams { radius_m, ..ScanParams::default() };
     let mut t = Tally::new();
+    // By stem count (8-15, 16-23, 24+): [scans, correct fixes].
+    let mut by_n = [[0usize; 2]; 3];
     for s in scans(w, n, &sp, 8, &mut rng) {
         let f = loc.localize(&s.stems, None);
         assert_eq!(f.mode, Mode::Global);
         t.add(&f, &s, 0.3 * std::f64::consts::SQRT_2);
+        let b = &mut by_n[(s.stems.stems.len() / 8 - 1).min(2)];
+        b[0] += 1;
+        b[1] += usize::from(f.status == Status::Fix && err(&f, &s) < WRONG_M);
     }
+    eprintln!("r {radius_m}: correct by stem count 8-15 {:?}, 16-23 {:?}, 24+ {:?}", by_n[0], by_n[1], by_n[2]);
     t
 }
 
@@ -175,15 +181,16 @@ fn thesis_vs_consensus_at_2_1m_map_error() {
 }
 
 /// The acceptance setting: 1 km2, 350 trees/ha, 0.3 m map noise, 30 % missed and
-/// 30 % false stems, >= 8 stems, 20 m and 15 m scan radius. The global fix is still too slow
-/// for 1000 poses in the dev profile, so `GLOBAL_POSES` (default 30) poses per radius.
+/// 30 % false stems, >= 8 stems. 1000 random poses with 20 m scans: >= 99 % correct and < 1 %
+/// confident wrong. 15 m scans (300 poses): < 1 % confident wrong; many of them hold too few
+/// true stems for a confident fix anywhere in 1 km2, so only >= 75 % correct is asserted, and
+/// the rates by stem count are printed.
 #[test]
-#[ignore = "slow: global fixes on a 1 km2 map, about 0.5-2 s each in the dev profile"]
+#[ignore = "slow: 1300 global fixes on a 1 km2 map (about 2-3 min in the dev profile)"]
 fn global_on_1km2_world() {
-    let n: usize = std::env::var("GLOBAL_POSES").ok().and_then(|v| v.parse().ok()).unwrap_or(30);
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let w = synth::world([1000.0, 1000.0], DENSITY, 0.3, &mut rng);
-    for (radius, min_correct) in [(20.0, 0.9), (15.0, 0.7)] {
+    for (radius, n, min_correct) in [(20.0, 1000, 0.99), (15.0, 300, 0.75)] {
         let t = global_rates(&w, n, radius, 2);
         t.print(&format!("global 1km2 r{radius}"));
         let correct = t.fixes - t.wrong_fix;

@@ -4,6 +4,7 @@
 //!    `theta` counter-clockwise from east, radians.
 //! 2. [`rigid_fit`] is the closed-form least-squares rigid fit (the 2D case of Kabsch/Umeyama
 //!    without scale): the rotation angle is `atan2(sum cross, sum dot)` of the centred pairs.
+//!    [`rigid_fit_cs`] is the same fit as a [`Rigid`] (cosine and sine, no trigonometry).
 //! 3. [`pose_covariance`] turns the inlier residuals into a 3x3 covariance over
 //!    (easting, northing, heading in degrees) with the Gauss-Newton normal matrix.
 
@@ -65,6 +66,25 @@ pub fn wrap_angle(a: f64) -> f64 {
 /// The rigid transform minimising `sum |R src_i + t - dst_i|^2`; `None` when fewer than two
 /// pairs or all source points coincide (rotation undefined).
 pub fn rigid_fit(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Option<Pose2> {
+    let (ms, md, dot, cross) = centred_sums(src, dst)?;
+    let theta = cross.atan2(dot);
+    let (s, c) = theta.sin_cos();
+    let e = md[0] - (c * ms[0] - s * ms[1]);
+    let nn = md[1] - (s * ms[0] + c * ms[1]);
+    Some(Pose2::new(e, nn, theta))
+}
+
+/// [`rigid_fit`] without trigonometry: the rotation as cosine and sine.
+pub fn rigid_fit_cs(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Option<Rigid> {
+    let (ms, md, dot, cross) = centred_sums(src, dst)?;
+    let h = (dot * dot + cross * cross).sqrt();
+    let (c, s) = (dot / h, cross / h);
+    Some(Rigid { c, s, e: md[0] - (c * ms[0] - s * ms[1]), n: md[1] - (s * ms[0] + c * ms[1]) })
+}
+
+/// Means of `src` and `dst` and the sums of dot and cross products of the centred pairs;
+/// `None` as in [`rigid_fit`].
+fn centred_sums(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Option<([f64; 2], [f64; 2], f64, f64)> {
     let n = src.len().min(dst.len());
     if n < 2 {
         return None;
@@ -86,14 +106,33 @@ pub fn rigid_fit(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Option<Pose2> {
         dot += sx * dx + sy * dy;
         cross += sx * dy - sy * dx;
     }
-    if dot * dot + cross * cross < MIN_ROTATION_SIGNAL {
-        return None;
+    (dot * dot + cross * cross >= MIN_ROTATION_SIGNAL).then_some((ms, md, dot, cross))
+}
+
+/// A rigid transform with its rotation kept as cosine and sine, for moving many points
+/// without trigonometry per point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rigid {
+    /// Cosine of the heading.
+    pub c: f64,
+    /// Sine of the heading.
+    pub s: f64,
+    /// Easting of the robot-frame origin, metres.
+    pub e: f64,
+    /// Northing of the robot-frame origin, metres.
+    pub n: f64,
+}
+
+impl Rigid {
+    /// World coordinates of robot-frame point `p` (as [`Pose2::apply`]).
+    #[inline]
+    pub fn apply(&self, p: [f64; 2]) -> [f64; 2] {
+        [self.c * p[0] - self.s * p[1] + self.e, self.s * p[0] + self.c * p[1] + self.n]
     }
-    let theta = cross.atan2(dot);
-    let (s, c) = theta.sin_cos();
-    let e = md[0] - (c * ms[0] - s * ms[1]);
-    let nn = md[1] - (s * ms[0] + c * ms[1]);
-    Some(Pose2::new(e, nn, theta))
+    /// The same transform as a [`Pose2`].
+    pub fn pose(&self) -> Pose2 {
+        Pose2::new(self.e, self.n, self.s.atan2(self.c))
+    }
 }
 
 /// Root mean square of `|pose(src_i) - dst_i|`.

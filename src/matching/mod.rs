@@ -52,7 +52,7 @@ use geom::{pose_covariance, Pose2, DEG};
 pub use icp::IcpParams;
 use kd::TreeIndex;
 pub use search::ThesisParams;
-use verify::{chance_probability, false_alarm, pair_points, Hypothesis, Selection};
+use verify::{chance_probability, false_alarm, pair_points, Hypothesis, Selection, REFINE_FREEDOM};
 
 /// (gate, min inliers, max false alarm, pairs given by construction) of an acceptance test.
 type Limits = (f64, usize, f64, usize);
@@ -459,9 +459,12 @@ impl Localizer {
     fn global_fix(&self, scan: &Scan) -> Fix {
         let p = &self.params.global;
         let limits = (p.gate_m, p.min_inliers, p.max_false_alarm, 4);
-        let good = |h: &Hypothesis, hyps: usize| self.passes(scan, h, hyps, limits).0;
+        // Each pattern match is refined before it is tested: the multiplicity counts the
+        // poses the refinement can choose among too.
+        let good = |h: &Hypothesis, hyps: usize| self.passes(scan, h, hyps.saturating_mul(REFINE_FREEDOM), limits).0;
         let out = constellation::solve::solve(self.global_index(), &self.trees, &scan.pts, p, &good);
-        self.accept(scan, Mode::Global, &out.selection, out.hypotheses, limits)
+        let hyps = out.hypotheses.saturating_mul(REFINE_FREEDOM);
+        self.accept(scan, Mode::Global, &out.selection, hyps, limits)
     }
 
     /// The binomial acceptance test ([`Limits`]) and the fix.

@@ -8,7 +8,9 @@
 //!    around the hypothesis.
 //! 3. [`false_alarm`]: the binomial tail `P(X >= k - given)` for `X ~ B(n - given, p0)`
 //!    (`given` pairs are inliers by construction of the hypothesis), times the number of
-//!    hypotheses tried (a Bonferroni bound) — the star trackers' acceptance test.
+//!    hypotheses tried (a Bonferroni bound) — the star trackers' acceptance test. Global mode
+//!    multiplies the hypotheses by [`REFINE_FREEDOM`]: a refined pose has been moved to
+//!    collect inliers, so its tail is optimistic by about that factor.
 
 use super::geom::{rigid_fit, Pose2};
 use super::kd::TreeIndex;
@@ -16,6 +18,12 @@ use super::kd::TreeIndex;
 /// Coarse refinement passes before the final pass at the gate: (multiple of the gate, at
 /// most this many metres above the gate).
 pub const GATE_SCHEDULE: [(f64, f64); 2] = [(2.5, 1.5), (1.5, 0.75)];
+/// Distinguishable poses a refinement from one hypothesis can settle on, a factor on the
+/// multiplicity of the global test. Measured on the 1 km2 bench world (350 trees/ha, 0.3 m
+/// map noise, 15 m scans, 67 000 refined wrong hypotheses): the binomial tail of a refined
+/// wrong pose fell below x about 7-10 times as often as x, for x from 1e-2 to 1e-5; 30 covers
+/// that with a margin.
+pub const REFINE_FREEDOM: usize = 30;
 /// Refinement passes at most.
 const REFINE_ITERATIONS: usize = 8;
 /// The density is measured within the scan radius plus this margin, metres.

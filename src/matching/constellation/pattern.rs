@@ -9,7 +9,7 @@
 //! 3. Two quads match when every key entry agrees within the side tolerance; the vertex
 //!    correspondence is then the permutation with the smallest rigid-fit residual.
 
-use crate::matching::geom::{fit_rmse, rigid_fit, Pose2};
+use crate::matching::geom::{fit_rmse, rigid_fit, rigid_fit_cs, Pose2, Rigid};
 
 /// Entries per key.
 pub const KEY_LEN: usize = 6;
@@ -118,8 +118,8 @@ impl Prepared {
         Prepared { pts, perm_sides }
     }
     /// Aligns onto map quad `map`: the ordering whose distances agree best, then one rigid
-    /// fit; the pose taking scan to map and the RMS residual.
-    pub fn align(&self, map: &[[f64; 2]; 4]) -> Option<(Pose2, f64)> {
+    /// fit; the transform taking scan to map and the RMS residual.
+    pub fn align(&self, map: &[[f64; 2]; 4]) -> Option<(Rigid, f64)> {
         let dm = ordered_sides(map);
         let mut best = (f64::INFINITY, 0);
         for (k, ds) in self.perm_sides.iter().enumerate() {
@@ -130,8 +130,16 @@ impl Prepared {
         }
         let p = PERMS[best.1];
         let src = [self.pts[p[0]], self.pts[p[1]], self.pts[p[2]], self.pts[p[3]]];
-        let pose = rigid_fit(&src, map)?;
-        Some((pose, fit_rmse(&pose, &src, map)))
+        let t = rigid_fit_cs(&src, map)?;
+        let ss: f64 = src
+            .iter()
+            .zip(map)
+            .map(|(s, d)| {
+                let w = t.apply(*s);
+                (w[0] - d[0]).powi(2) + (w[1] - d[1]).powi(2)
+            })
+            .sum();
+        Some((t, (ss / 4.0).sqrt()))
     }
 }
 
@@ -170,7 +178,7 @@ mod tests {
         assert_eq!(key_of(&sides(q), 0.05), key_of(&sides(moved), 0.05));
         let (pose, r) = align(q, moved).unwrap();
         assert!(r < 1e-9 && pose.distance(&t) < 1e-9 && pose.heading_diff(&t) < 1e-12);
-        let (pose, r) = Prepared::new(q).align(&moved).unwrap();
+        let (pose, r) = Prepared::new(q).align(&moved).map(|(t, r)| (t.pose(), r)).unwrap();
         assert!(r < 1e-9 && pose.distance(&t) < 1e-9 && pose.heading_diff(&t) < 1e-12);
     }
 

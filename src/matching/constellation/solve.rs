@@ -1,14 +1,22 @@
 //! Global ("lost-in-space") solving: scan quads -> index look-up -> votes -> verification.
 //!
-//! 1. Enumerate the scan's quads (sides up to `max_side_m` plus the side tolerance).
+//! 1. Enumerate the scan's quads (sides up to `max_side_m` plus the side tolerance), in a
+//!    fixed pseudo-random order so that consecutive quads share few stems.
 //! 2. Look each up in the index: all map quads whose sorted sides agree within
 //!    `side_tolerance_m` entry by entry.
 //! 3. Align each match (best of the 24 vertex orderings); a residual above
 //!    `pattern_fit_m` rejects it, otherwise it is one pose hypothesis.
-//! 4. Vote: hypotheses fall into cells of `vote_cell_m` x `vote_cell_m` x `vote_cell_deg`.
-//! 5. Verify the most voted cells (at most `max_verify` distinct solutions) by inliers and
-//!    least squares ([`crate::matching::verify`]); the caller applies the binomial test with
-//!    4 pairs given by the quad and the number of pattern matches as multiplicity.
+//! 4. Probe: move the `probe_stems` stems nearest the quad with the hypothesis and count
+//!    those within the gate of a tree. With `probe_verify` hits or more, refine it
+//!    ([`crate::matching::verify`]) and apply the caller's binomial test (4 pairs given by the
+//!    quad, the number of pattern matches so far as multiplicity); the first that passes
+//!    ends the search, so a typical scan stops after a few quads.
+//! 5. Vote: hypotheses with a probe hit fall into cells of `vote_cell_m` x `vote_cell_m` x
+//!    `vote_cell_deg`, weighing 1 + their probe hits; a cell reaching `early_stop_votes`
+//!    is refined and tested the same way.
+//! 6. If nothing passed (or `max_hypotheses` was reached), the refined hypotheses and the
+//!    most voted cells compete (at most `max_verify` distinct solutions refined); the caller
+//!    tests the winner.
 
 use std::collections::HashMap;
 use std::f64::consts::TAU;
@@ -18,7 +26,7 @@ use serde::{Deserialize, Serialize};
 
 use super::index::{GlobalIndex, IndexParams};
 use super::pattern::{key_of, quads_brute, sides, Key, Prepared, KEY_LEN};
-use crate::matching::geom::Pose2;
+use crate::matching::geom::{Pose2, Rigid};
 use crate::matching::kd::TreeIndex;
 use crate::matching::verify::{refine, select_best, Hypothesis, Selection};
 
@@ -36,13 +44,20 @@ pub struct GlobalParams {
     pub pattern_fit_m: f64,
     /// At most this many scan quads are looked up (default 3000).
     pub max_scan_quads: usize,
+    /// Look-ups stop once this many pattern matches were tried (default 200000): bounds the
+    /// time of a scan that matches nothing.
+    pub max_hypotheses: usize,
     /// Vote cell size in position, metres (default 4).
     pub vote_cell_m: f64,
     /// Vote cell size in heading, degrees (default 10).
     pub vote_cell_deg: f64,
     /// Each hypothesis also checks this many other stems (nearest the quad) against the map;
-    /// its vote weighs 1 + the number that hit a tree (default 4).
+    /// its vote weighs 1 + the number that hit a tree (default 6). A hypothesis none of whose
+    /// probes hits does not vote.
     pub probe_stems: usize,
+    /// A hypothesis with at least this many probe hits is refined and tested at once; if it
+    /// passes, look-ups stop (default 3).
+    pub probe_verify: usize,
     /// A vote cell reaching this weight is verified at once; if it passes, look-ups stop
     /// (default 8).
     pub early_stop_votes: usize,
@@ -62,9 +77,11 @@ impl Default for GlobalParams {
             side_tolerance_m: 0.9,
             pattern_fit_m: 0.7,
             max_scan_quads: 3000,
+            max_hypotheses: 200_000,
             vote_cell_m: 3.0,
             vote_cell_deg: 10.0,
-            probe_stems: 4,
+            probe_stems: 6,
+            probe_verify: 3,
             early_stop_votes: 8,
             max_verify: 48,
             min_inliers: 6,
@@ -96,9 +113,8 @@ fn key_box(s: &[f64; KEY_LEN], tol: f64, q: f64) -> Option<(Key, Key)> {
     Some((key_of(&lo, q)?, key_of(&hi, q)?))
 }
 
-/// Runs steps 1-5 of the module docs. Whenever a vote cell reaches `early_stop_votes`, it is
-/// refined at once and, if `good(hypothesis, pattern matches so far)` says it passes,
-/// look-ups stop.
+/// Runs steps 1-6 of the module docs. `good(hypothesis, pattern matches so far)` is the
+/// caller's acceptance test; the first refined hypothesis it accepts stops the look-ups.
 pub fn solve(
     idx: &GlobalIndex,
     trees: &TreeIndex,
@@ -106,71 +122,166 @@ pub fn solve(
     p: &GlobalParams,
     good: &dyn Fn(&Hypothesis, usize) -> bool,
 ) -> Outcome {
-    let q = idx.params.quantum_m;
     let mut sq = quads_brute(stems, idx.params.max_side_m + p.side_tolerance_m);
+    spread_order(&mut sq);
     sq.truncate(p.max_scan_quads);
-    let n_rot = (360.0 / p.vote_cell_deg.max(1e-3)).round().max(1.0) as i64;
-    let cell_rad = TAU / n_rot as f64;
-    let mut votes: HashMap<Cell, (usize, Pose2), BuildHasherDefault<CellHasher>> = HashMap::default();
-    let mut hits = Vec::new();
-    let mut mine: Vec<(Cell, Pose2, usize)> = Vec::new();
-    let mut hypotheses = 0usize;
-    let mut looked = 0usize;
-    let mut done = false;
-    let mut verified = 0usize;
-    let mut early: Vec<(usize, Pose2)> = Vec::new();
+    let mut st = Search::new(p);
     for s in &sq {
-        if done {
+        if st.done || st.hypotheses >= p.max_hypotheses {
             break;
         }
-        looked += 1;
+        st.looked += 1;
+        st.scan_quad(idx, trees, stems, s, good);
+    }
+    st.finish(trees, stems)
+}
+
+/// Orders scan quads so that consecutive ones share few stems (a fixed pseudo-random order):
+/// a false stem then spoils a scattered few of the first quads, not a whole run of them.
+fn spread_order(quads: &mut [[u32; 4]]) {
+    quads.sort_by_cached_key(|q| {
+        let mut h = 0x9e37_79b9_7f4a_7c15u64;
+        for &v in q {
+            h = (h ^ v as u64).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            h ^= h >> 31;
+        }
+        h
+    });
+}
+
+/// The state of one global search.
+struct Search<'a> {
+    p: &'a GlobalParams,
+    n_rot: i64,
+    cell_rad: f64,
+    votes: HashMap<Cell, (usize, Pose2), BuildHasherDefault<CellHasher>>,
+    hits: Vec<usize>,
+    mine: Vec<(Cell, Pose2, usize)>,
+    /// Refined hypotheses: (score, pose); an accepted one scores `usize::MAX`.
+    refined: Vec<(usize, Pose2)>,
+    hypotheses: usize,
+    looked: usize,
+    verified: usize,
+    done: bool,
+}
+
+impl<'a> Search<'a> {
+    fn new(p: &'a GlobalParams) -> Search<'a> {
+        let n_rot = (360.0 / p.vote_cell_deg.max(1e-3)).round().max(1.0) as i64;
+        Search {
+            p,
+            n_rot,
+            cell_rad: TAU / n_rot as f64,
+            votes: HashMap::default(),
+            hits: Vec::new(),
+            mine: Vec::new(),
+            refined: Vec::new(),
+            hypotheses: 0,
+            looked: 0,
+            verified: 0,
+            done: false,
+        }
+    }
+
+    /// Steps 2-5 for one scan quad.
+    fn scan_quad(
+        &mut self,
+        idx: &GlobalIndex,
+        trees: &TreeIndex,
+        stems: &[[f64; 2]],
+        s: &[u32; 4],
+        good: &dyn Fn(&Hypothesis, usize) -> bool,
+    ) {
+        let p = self.p;
         let sp = s.map(|i| stems[i as usize]);
-        let Some((lo, hi)) = key_box(&sides(sp), p.side_tolerance_m, q) else { continue };
+        let Some((lo, hi)) = key_box(&sides(sp), p.side_tolerance_m, idx.params.quantum_m) else { return };
         let prep = Prepared::new(sp);
         let probes = probe_stems(stems, s, p.probe_stems);
-        idx.query(&lo, &hi, &mut hits);
-        mine.clear();
-        for &h in &hits {
-            let mp = idx.quads[h].map(|i| idx.trees[i as usize]);
-            let Some((pose, r)) = prep.align(&mp) else { continue };
+        idx.query(&lo, &hi, &mut self.hits);
+        self.mine.clear();
+        for k in 0..self.hits.len() {
+            let mp = idx.quads[self.hits[k]].map(|i| idx.trees[i as usize]);
+            let Some((t, r)) = prep.align(&mp) else { continue };
             if r > p.pattern_fit_m {
                 continue;
             }
-            hypotheses += 1;
-            let weight = 1 + probe_hits(trees, &pose, &probes, p.gate_m);
-            // Soft vote: the 2 x 2 x 2 cells nearest the hypothesis, so the votes of one
-            // solution are not split by a cell border.
-            let f = [pose.e / p.vote_cell_m, pose.n / p.vote_cell_m, pose.theta.rem_euclid(TAU) / cell_rad];
-            let base = f.map(|v| (v - 0.5).floor() as i64);
-            for k in 0..8 {
-                let c = (base[0] + (k & 1), base[1] + ((k >> 1) & 1), (base[2] + ((k >> 2) & 1)).rem_euclid(n_rot));
-                mine.push((c, pose, weight));
+            self.hypotheses += 1;
+            let hit = probe_hits(trees, &t, &probes, p.gate_m, p.probe_verify.max(1));
+            if hit >= p.probe_verify.max(1) && self.verify(trees, stems, t.pose(), good) {
+                return;
+            }
+            if hit > 0 {
+                self.soft_vote(&t.pose(), 1 + hit);
             }
         }
-        // One vote per scan quad and cell: clusters of similar map quads must not stack.
+        self.count_votes(trees, stems, good);
+    }
+
+    /// Refines `pose` and applies the acceptance test; true (and done) if it passes.
+    fn verify(
+        &mut self,
+        trees: &TreeIndex,
+        stems: &[[f64; 2]],
+        pose: Pose2,
+        good: &dyn Fn(&Hypothesis, usize) -> bool,
+    ) -> bool {
+        let h = refine(trees, stems, pose, self.p.gate_m);
+        self.verified += 1;
+        let ok = good(&h, self.hypotheses);
+        self.refined.push((if ok { usize::MAX } else { h.inliers.len() }, h.pose));
+        self.done |= ok;
+        ok
+    }
+
+    /// The 2 x 2 x 2 vote cells nearest the hypothesis, so the votes of one solution are not
+    /// split by a cell border.
+    fn soft_vote(&mut self, pose: &Pose2, weight: usize) {
+        let c = self.p.vote_cell_m;
+        let f = [pose.e / c, pose.n / c, pose.theta.rem_euclid(TAU) / self.cell_rad];
+        let base = f.map(|v| (v - 0.5).floor() as i64);
+        for k in 0..8 {
+            let cell = (base[0] + (k & 1), base[1] + ((k >> 1) & 1), (base[2] + ((k >> 2) & 1)).rem_euclid(self.n_rot));
+            self.mine.push((cell, *pose, weight));
+        }
+    }
+
+    /// Adds this scan quad's votes (one per cell: clusters of similar map quads must not
+    /// stack); a cell crossing `early_stop_votes` is verified at once.
+    fn count_votes(&mut self, trees: &TreeIndex, stems: &[[f64; 2]], good: &dyn Fn(&Hypothesis, usize) -> bool) {
+        let threshold = self.p.early_stop_votes.max(1);
+        let mut mine = std::mem::take(&mut self.mine);
         mine.sort_by_key(|x| (x.0, std::cmp::Reverse(x.2)));
         mine.dedup_by_key(|x| x.0);
         for &(c, pose, wt) in &mine {
-            let v = votes.entry(c).or_insert((0, pose));
+            let v = self.votes.entry(c).or_insert((0, pose));
             let before = v.0;
             v.0 += wt;
-            let crossed = before < p.early_stop_votes.max(1) && v.0 >= p.early_stop_votes.max(1);
-            if crossed {
-                let h = refine(trees, stems, v.1, p.gate_m);
-                verified += 1;
-                let ok = good(&h, hypotheses);
-                done |= ok;
-                // An accepted cell ranks first; rejected ones compete by votes as before.
-                if ok {
-                    early.push((usize::MAX, h.pose));
-                }
+            let start = v.1;
+            if before < threshold && before + wt >= threshold && self.verify(trees, stems, start, good) {
+                break;
             }
         }
+        self.mine = mine;
     }
-    let mut candidates: Vec<(usize, Pose2)> = votes.into_values().collect();
-    candidates.extend(early);
-    let selection = select_best(trees, stems, candidates, p.gate_m, p.max_verify, |_| true);
-    Outcome { verified: selection.refined + verified, hypotheses, selection, scan_quads: looked }
+
+    /// Step 6: the best of the refined hypotheses and the most voted cells.
+    fn finish(self, trees: &TreeIndex, stems: &[[f64; 2]]) -> Outcome {
+        let p = self.p;
+        let mut candidates: Vec<(usize, Pose2)> = self.votes.into_values().collect();
+        let keep = p.max_verify.saturating_mul(4).max(1);
+        if candidates.len() > keep {
+            candidates.select_nth_unstable_by_key(keep, |c| std::cmp::Reverse(c.0));
+            candidates.truncate(keep);
+        }
+        candidates.extend(self.refined);
+        let selection = select_best(trees, stems, candidates, p.gate_m, p.max_verify, |_| true);
+        Outcome {
+            verified: selection.refined + self.verified,
+            hypotheses: self.hypotheses,
+            selection,
+            scan_quads: self.looked,
+        }
+    }
 }
 
 /// The `k` stems outside quad `q` nearest to its centroid.
@@ -190,9 +301,17 @@ fn probe_stems(stems: &[[f64; 2]], q: &[u32; 4], k: usize) -> Vec<[f64; 2]> {
     v.into_iter().map(|x| x.1).collect()
 }
 
-/// How many probe stems land within `gate` of a map tree under `pose`.
-fn probe_hits(trees: &TreeIndex, pose: &Pose2, probes: &[[f64; 2]], gate: f64) -> usize {
-    probes.iter().filter(|s| trees.nearest(pose.apply(**s)).is_some_and(|(_, d)| d <= gate)).count()
+/// How many probe stems land within `gate` of a map tree under `pose`; counting stops once
+/// `need` hits can no longer be reached.
+fn probe_hits(trees: &TreeIndex, t: &Rigid, probes: &[[f64; 2]], gate: f64, need: usize) -> usize {
+    let mut hits = 0;
+    for (k, s) in probes.iter().enumerate() {
+        if hits + (probes.len() - k) < need {
+            break;
+        }
+        hits += usize::from(trees.nearest(t.apply(*s)).is_some_and(|(_, d)| d <= gate));
+    }
+    hits
 }
 
 /// A multiply-rotate hasher for vote cells (the default SipHash is needlessly slow here).
