@@ -37,8 +37,7 @@ pub fn blur(img: &Grid<f32>, p: &BlurParams, pixel_m: f64) -> Grid<f32> {
         return img.clone();
     }
     let k = kernel(sigma_px);
-    let rows = convolve_rows(img, &k);
-    transpose(&convolve_rows(&transpose(&rows), &k))
+    convolve_cols(&convolve_rows(img, &k), &k)
 }
 
 /// Above this sigma (pixels) the Gaussian is approximated by three box filters (exact
@@ -63,6 +62,66 @@ fn convolve_rows(img: &Grid<f32>, k: &[f32]) -> Grid<f32> {
         }
     }
     Grid::from_vec(w, img.height, out)
+}
+
+/// The column pass, one output row at a time (the same multiply-adds in the same order as
+/// [`convolve_rows`] on the transposed grid, without the transposes).
+fn convolve_cols(img: &Grid<f32>, k: &[f32]) -> Grid<f32> {
+    let sigma_px = kernel_sigma(k);
+    if sigma_px > BOX_FROM_SIGMA_PX {
+        return box3_cols(img, sigma_px);
+    }
+    let (w, h, r) = (img.width, img.height, k.len() / 2);
+    let mut out = vec![0.0f32; img.len()];
+    for (y, dst) in out.chunks_mut(w).enumerate() {
+        for (j, &kv) in k.iter().enumerate() {
+            let sy = (y + j).saturating_sub(r).min(h - 1); // edges clamped
+            for (d, &p) in dst.iter_mut().zip(&img.data[sy * w..(sy + 1) * w]) {
+                *d += kv * p;
+            }
+        }
+    }
+    Grid::from_vec(w, h, out)
+}
+
+/// [`box3_rows`] down the columns: each box pass runs over whole rows with one running sum
+/// per column.
+fn box3_cols(img: &Grid<f32>, sigma_px: f64) -> Grid<f32> {
+    let (w, h) = (img.width, img.height);
+    let mut cur = img.data.clone();
+    let mut next = vec![0.0f32; img.len()];
+    let mut acc = vec![0.0f64; w];
+    for r in box_radii(sigma_px) {
+        running_box_cols(&cur, w, h, r, &mut acc, &mut next);
+        std::mem::swap(&mut cur, &mut next);
+    }
+    Grid::from_vec(w, h, cur)
+}
+
+/// [`running_box`] along every column of `src` (`w x h`) at once, into `dst`.
+fn running_box_cols(src: &[f32], w: usize, h: usize, r: usize, acc: &mut [f64], dst: &mut [f32]) {
+    let n = 2 * r + 1;
+    let inv = 1.0 / n as f64;
+    // Row `t` of the column padded by `r` clamped rows on each side.
+    let padded = |t: usize| {
+        let y = t.saturating_sub(r).min(h - 1);
+        &src[y * w..(y + 1) * w]
+    };
+    for (x, a) in acc.iter_mut().enumerate() {
+        *a = (0..n).map(|t| padded(t)[x] as f64).sum();
+    }
+    let len = h + 2 * r;
+    for y in 0..h {
+        for (d, a) in dst[y * w..(y + 1) * w].iter_mut().zip(acc.iter()) {
+            *d = (*a * inv) as f32;
+        }
+        if y + n < len {
+            let (add, sub) = (padded(y + n), padded(y));
+            for ((a, &p), &q) in acc.iter_mut().zip(add).zip(sub) {
+                *a += p as f64 - q as f64;
+            }
+        }
+    }
 }
 
 /// The sigma a normalised kernel was built for (from its variance).
@@ -176,6 +235,19 @@ mod tests {
         let err = exact.iter().zip(&approx.data).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
         assert!(err < 0.05 * k[15], "max error {err} vs peak {}", k[15]);
         assert!((approx.data.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+    }
+
+    /// The column passes give bit for bit the row passes on the transposed grid.
+    #[test]
+    fn column_passes_equal_transposed_row_passes() {
+        let (w, h) = (23, 31);
+        let g = Grid::from_vec(w, h, (0..w * h).map(|i| ((i * 7919) % 251) as f32 * 0.37 - 20.0).collect());
+        for sigma in [0.6, 2.0, 4.5, 9.0] {
+            let k = kernel(sigma);
+            let want = transpose(&convolve_rows(&transpose(&g), &k));
+            let got = convolve_cols(&g, &k);
+            assert!(want.data.iter().zip(&got.data).all(|(a, b)| a.to_bits() == b.to_bits()), "sigma {sigma}");
+        }
     }
 
     #[test]

@@ -23,6 +23,7 @@ pub mod blur;
 pub mod chm;
 pub mod classify;
 pub mod distance;
+pub mod dynamic;
 pub mod green;
 pub mod merge;
 pub mod render;

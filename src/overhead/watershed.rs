@@ -13,6 +13,7 @@ use std::collections::VecDeque;
 use serde::{Deserialize, Serialize};
 
 use crate::overhead::binary::{components, neighbours8};
+use crate::overhead::dynamic::DynamicProbe;
 use crate::raster::Grid;
 
 /// Distance quantisation of the flood queue: levels per pixel of distance.
@@ -87,10 +88,11 @@ pub fn surface(dist: &Grid<f32>, grey: &Grid<f32>, mask: &Grid<bool>, p: &Waters
 /// Marker pixels `(col, row)` of the distance transform `dist` (metres) on `mask`.
 pub fn markers(dist: &Grid<f32>, mask: &Grid<bool>, p: &WatershedParams, pixel_m: f64) -> Vec<(usize, usize)> {
     let w = dist.width;
-    let dynamic = dynamics(dist, mask);
+    let mut probe = DynamicProbe::new(dist.len());
+    let min_dynamic = p.min_dynamic_m as f32;
     let mut cand: Vec<usize> = (0..dist.len())
         .filter(|&i| mask.data[i] && dist.data[i] as f64 >= p.min_peak_m)
-        .filter(|&i| dynamic[i] >= p.min_dynamic_m as f32)
+        .filter(|&i| probe.reaches(dist, mask, i, min_dynamic)) // as `dynamics(dist, mask)[i] >= min_dynamic`
         .collect();
     cand.sort_by(|&a, &b| dist.data[b].total_cmp(&dist.data[a]).then(a.cmp(&b)));
     let sep_px = p.min_separation_m / pixel_m;
@@ -158,7 +160,7 @@ pub fn dynamics(dist: &Grid<f32>, mask: &Grid<bool>) -> Vec<f32> {
 }
 
 /// A `u32` whose order is the total order of the `f32` (for fast integer sorting).
-fn order_key(v: f32) -> u32 {
+pub(crate) fn order_key(v: f32) -> u32 {
     let b = v.to_bits();
     if b >> 31 == 1 {
         !b
@@ -226,24 +228,30 @@ pub fn watershed(dist: &Grid<f32>, mask: &Grid<bool>, markers: &[(usize, usize)]
         let d = (dist.data[i].min(finite_max) / pixel_m as f32).max(0.0);
         (((top - d) * LEVELS_PER_PX) as usize).min(levels - 1)
     };
-    let mut labels = Grid::filled(w, h, 0u32);
+    // One pass for the queue level of every pixel, and the mask folded into the labels
+    // (`OPEN` = foreground not reached yet), so the flood reads two arrays, not three.
+    const OPEN: u32 = u32::MAX;
+    let level: Vec<u16> = (0..dist.len()).map(|i| level_of(i) as u16).collect();
+    let mut labels: Vec<u32> = mask.data.iter().map(|&m| if m { OPEN } else { 0 }).collect();
     let mut queue = BucketQueue::new(levels);
     for (k, &(x, y)) in markers.iter().enumerate() {
         let i = y * w + x;
-        if labels.data[i] == 0 && mask.data[i] {
-            labels.data[i] = k as u32 + 1;
-            queue.push(level_of(i), i);
+        if labels[i] == OPEN {
+            labels[i] = k as u32 + 1;
+            queue.push(level[i] as usize, i);
         }
     }
     while let Some((lvl, i)) = queue.pop() {
+        let l = labels[i];
         for j in neighbours8(i, w, h) {
-            if mask.data[j] && labels.data[j] == 0 {
-                labels.data[j] = labels.data[i];
-                queue.push(level_of(j).max(lvl), j);
+            if labels[j] == OPEN {
+                labels[j] = l;
+                queue.push((level[j] as usize).max(lvl), j);
             }
         }
     }
-    labels
+    labels.iter_mut().filter(|l| **l == OPEN).for_each(|l| *l = 0); // cut off from every marker
+    Grid::from_vec(w, h, labels)
 }
 
 /// A monotone priority queue over integer levels, FIFO within a level.
@@ -395,7 +403,53 @@ mod tests {
         Ok(())
     }
 
+    /// The flood as first written: mask, labels and levels read per neighbour.
+    fn reference_flood(dist: &Grid<f32>, mask: &Grid<bool>, markers: &[(usize, usize)], unit: f64) -> Grid<u32> {
+        let (w, h) = (dist.width, dist.height);
+        let finite_max = dist.data.iter().filter(|v| **v < f32::MAX).fold(0.0f32, |a, &b| a.max(b));
+        let top = finite_max / unit as f32;
+        let levels = ((top * LEVELS_PER_PX) as usize + 2).min(MAX_LEVELS);
+        let level_of = |i: usize| {
+            let d = (dist.data[i].min(finite_max) / unit as f32).max(0.0);
+            (((top - d) * LEVELS_PER_PX) as usize).min(levels - 1)
+        };
+        let mut labels = Grid::filled(w, h, 0u32);
+        let mut queue = BucketQueue::new(levels);
+        for (k, &(x, y)) in markers.iter().enumerate() {
+            let i = y * w + x;
+            if labels.data[i] == 0 && mask.data[i] {
+                labels.data[i] = k as u32 + 1;
+                queue.push(level_of(i), i);
+            }
+        }
+        while let Some((lvl, i)) = queue.pop() {
+            for j in neighbours8(i, w, h) {
+                if mask.data[j] && labels.data[j] == 0 {
+                    labels.data[j] = labels.data[i];
+                    queue.push(level_of(j).max(lvl), j);
+                }
+            }
+        }
+        labels
+    }
+
     proptest! {
+        /// Random reliefs with ties, markers anywhere (also off the mask, repeated).
+        #[test]
+        fn flood_equals_the_reference(
+            w in 1usize..24,
+            h in 1usize..24,
+            vals in proptest::collection::vec(0u8..12, 576),
+            bits in proptest::collection::vec(prop::bool::weighted(0.75), 576),
+            picks in proptest::collection::vec(0usize..576, 0..12),
+        ) {
+            let n = w * h;
+            let d = Grid::from_vec(w, h, vals[..n].iter().map(|&v| v as f32 * 0.05).collect());
+            let m = Grid::from_vec(w, h, bits[..n].to_vec());
+            let mk: Vec<(usize, usize)> = picks.iter().map(|&p| (p % n % w, p % n / w)).collect();
+            prop_assert_eq!(watershed(&d, &m, &mk, 0.1).data, reference_flood(&d, &m, &mk, 0.1).data);
+        }
+
         #[test]
         fn invariants_hold(w in 2usize..24, h in 2usize..24, bits in proptest::collection::vec(prop::bool::weighted(0.7), 576), sep in 0.5f64..6.0) {
             let m = Grid::from_vec(w, h, bits[..w * h].to_vec());
