@@ -242,6 +242,14 @@ pub fn watershed(dist: &Grid<f32>, mask: &Grid<bool>, markers: &[(usize, usize)]
         }
     }
     while let Some((lvl, i)) = queue.pop() {
+        // The flood order jumps across the image: fetch the neighbourhood of a pixel a few
+        // pops ahead while this one is processed (memory only; the order is unchanged).
+        if let Some(a) = queue.ahead(PREFETCH_AHEAD) {
+            for r in [a.saturating_sub(w), a, a + w] {
+                prefetch(&labels, r);
+                prefetch(&level, r);
+            }
+        }
         let l = labels[i];
         for j in neighbours8(i, w, h) {
             if labels[j] == OPEN {
@@ -252,6 +260,21 @@ pub fn watershed(dist: &Grid<f32>, mask: &Grid<bool>, markers: &[(usize, usize)]
     }
     labels.iter_mut().filter(|l| **l == OPEN).for_each(|l| *l = 0); // cut off from every marker
     Grid::from_vec(w, h, labels)
+}
+
+/// How many pops ahead the flood prefetches.
+const PREFETCH_AHEAD: usize = 6;
+
+/// Asks the CPU to load the cache line of `v[i]` (a hint: no effect on any value).
+#[inline(always)]
+fn prefetch<T>(v: &[T], i: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if i < v.len() {
+        // SAFETY: `i` is in bounds; a prefetch reads nothing into the program.
+        unsafe { std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(v.as_ptr().add(i).cast()) }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (v, i);
 }
 
 /// A monotone priority queue over integer levels, FIFO within a level.
@@ -266,6 +289,10 @@ impl BucketQueue {
     }
     fn push(&mut self, level: usize, i: usize) {
         self.buckets[level.max(self.current)].push_back(i as u32);
+    }
+    /// The pixel `n` pops ahead in the current level, if it is already queued there.
+    fn ahead(&self, n: usize) -> Option<usize> {
+        self.buckets.get(self.current)?.get(n).map(|&i| i as usize)
     }
     fn pop(&mut self) -> Option<(usize, usize)> {
         while self.current < self.buckets.len() {
