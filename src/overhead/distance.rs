@@ -12,8 +12,21 @@ const FAR: f64 = 1e20;
 
 /// Distances in metres from each `true` pixel to the nearest `false` pixel (0 on background).
 pub fn distance_transform(mask: &Grid<bool>, pixel_m: f64) -> Grid<f32> {
-    let d2 = squared_distance_px(mask);
-    d2.map(|&v| if v >= FAR { f32::MAX } else { (v.sqrt() * pixel_m) as f32 })
+    let (w, h) = (mask.width, mask.height);
+    let cols = column_distances_px(mask);
+    let mut out = vec![0.0f32; w * h];
+    let mut buf = Scratch::new(w.max(h));
+    let mut f = vec![0.0f64; w];
+    for (src, dst) in cols.chunks(w).zip(out.chunks_mut(w)) {
+        if src.iter().all(|&v| v == 0) {
+            continue; // a background row: 0 everywhere
+        }
+        f.iter_mut().zip(src).for_each(|(f, &v)| *f = squared(v, h));
+        for (d, &v) in dst.iter_mut().zip(buf.envelope(&f)) {
+            *d = if v >= FAR { f32::MAX } else { (v.sqrt() * pixel_m) as f32 };
+        }
+    }
+    Grid::from_vec(w, h, out)
 }
 
 /// Squared pixel distances to the nearest background pixel (`FAR` if there is none).
@@ -31,6 +44,25 @@ pub fn squared_distance_px(mask: &Grid<bool>) -> Grid<f64> {
 /// First pass: the squared distance along each column to the nearest background pixel
 /// (`FAR` if the column has none), by a downward and an upward sweep over whole rows.
 fn column_distances(mask: &Grid<bool>) -> Vec<f64> {
+    let h = mask.height;
+    column_distances_px(mask).into_iter().map(|v| squared(v, h)).collect()
+}
+
+/// The squared distance for a column distance of [`column_distances_px`] in an image `h`
+/// rows high (`FAR` for a column without background).
+#[inline]
+fn squared(v: u32, h: usize) -> f64 {
+    // Runs of NONE+1.. only arise in columns with no background at all.
+    if v >= (h as u32).saturating_add(1) {
+        FAR
+    } else {
+        (v as f64) * (v as f64)
+    }
+}
+
+/// The pixel distance along each column to the nearest background pixel (more than the
+/// height if the column has none), by a downward and an upward sweep over whole rows.
+fn column_distances_px(mask: &Grid<bool>) -> Vec<u32> {
     let (w, h) = (mask.width, mask.height);
     const NONE: u32 = u32::MAX;
     let mut d = vec![NONE; w * h];
@@ -49,9 +81,7 @@ fn column_distances(mask: &Grid<bool>) -> Vec<f64> {
             *out = (*out).min(*b);
         }
     }
-    // Runs of NONE+1.. only arise in columns with no background at all.
-    let far_from = (h as u32).saturating_add(1);
-    d.into_iter().map(|v| if v >= far_from { FAR } else { (v as f64) * (v as f64) }).collect()
+    d
 }
 
 /// Reusable buffers of the 1-D transform.
@@ -149,7 +179,10 @@ mod tests {
         #[test]
         fn matches_brute_force(w in 1usize..14, h in 1usize..14, bits in proptest::collection::vec(any::<bool>(), 196)) {
             let m = Grid::from_vec(w, h, bits[..w * h].to_vec());
-            prop_assert_eq!(squared_distance_px(&m).data, slow(&m));
+            let slow = slow(&m);
+            prop_assert_eq!(&squared_distance_px(&m).data, &slow);
+            let metres: Vec<f32> = slow.iter().map(|&v| if v >= FAR { f32::MAX } else { (v.sqrt() * 0.3) as f32 }).collect();
+            prop_assert_eq!(distance_transform(&m, 0.3).data, metres);
         }
     }
 }

@@ -7,7 +7,6 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::overhead::binary::neighbours8;
 use crate::raster::Grid;
 
 /// Merge stage parameters.
@@ -106,20 +105,38 @@ fn initial_regions(labels: &Grid<u32>, relief: &Grid<f32>, markers: &[(usize, us
 fn boundaries(labels: &Grid<u32>, relief: &Grid<f32>, regions: &[Region]) -> Vec<(usize, usize, f32)> {
     let mut saddle: std::collections::HashMap<(usize, usize), f32> = Default::default();
     let (w, h) = (labels.width, labels.height);
-    for i in 0..labels.len() {
-        let a = labels.data[i];
-        if a == 0 {
-            continue;
-        }
-        for j in neighbours8(i, w, h).filter(|&j| j > i) {
-            let b = labels.data[j];
-            if b == 0 || b == a {
+    // The forward neighbours (right, and the three below) of every labelled pixel: each
+    // touching pair once. The saddle is a max, so the visiting order does not matter.
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            let a = labels.data[i];
+            if a == 0 {
                 continue;
             }
-            let key = ((a.min(b) - 1) as usize, (a.max(b) - 1) as usize);
-            let level = relief.data[i].min(relief.data[j]);
-            let s = saddle.entry(key).or_insert(f32::MIN);
-            *s = s.max(level);
+            let mut visit = |j: usize| {
+                let b = labels.data[j];
+                if b == 0 || b == a {
+                    return;
+                }
+                let key = ((a.min(b) - 1) as usize, (a.max(b) - 1) as usize);
+                let level = relief.data[i].min(relief.data[j]);
+                let s = saddle.entry(key).or_insert(f32::MIN);
+                *s = s.max(level);
+            };
+            let right = x + 1 < w;
+            if right {
+                visit(i + 1);
+            }
+            if y + 1 < h {
+                if x > 0 {
+                    visit(i + w - 1);
+                }
+                visit(i + w);
+                if right {
+                    visit(i + w + 1);
+                }
+            }
         }
     }
     let mut out: Vec<(usize, usize, f32)> =
