@@ -107,7 +107,7 @@ fn union(p: &mut [u32], a: u32, b: u32) {
 }
 
 /// Indices of the up to 8 neighbours of pixel `i` in a `w x h` grid.
-#[inline]
+#[inline(always)]
 pub fn neighbours8(i: usize, w: usize, h: usize) -> Neighbours {
     // 32-bit division is several times cheaper than 64-bit on common CPUs.
     let (x, y) = if i <= u32::MAX as usize && w <= u32::MAX as usize {

@@ -162,8 +162,15 @@ fn box3_rows(img: &Grid<f32>, sigma_px: f64) -> Grid<f32> {
     let w = img.width;
     let mut out = img.data.clone();
     let radii = box_radii(sigma_px);
-    let mut padded = vec![0.0f32; w + 2 * radii.iter().max().copied().unwrap_or(0)];
-    for dst in out.chunks_mut(w) {
+    let len = w + 2 * radii.iter().max().copied().unwrap_or(0);
+    let mut padded = vec![0.0f32; ROWS_AT_ONCE * len];
+    let mut blocks = out.chunks_exact_mut(ROWS_AT_ONCE * w);
+    for block in &mut blocks {
+        for &r in &radii {
+            running_box_rows(block, w, r, &mut padded);
+        }
+    }
+    for dst in blocks.into_remainder().chunks_mut(w) {
         for &r in &radii {
             let p = &mut padded[..w + 2 * r];
             pad_clamped(dst, r, p);
@@ -171,6 +178,35 @@ fn box3_rows(img: &Grid<f32>, sigma_px: f64) -> Grid<f32> {
         }
     }
     Grid::from_vec(w, img.height, out)
+}
+
+/// Rows whose running sums advance together (independent chains of additions).
+const ROWS_AT_ONCE: usize = 4;
+
+/// [`running_box`] on `ROWS_AT_ONCE` rows of `w` pixels in place, the same additions for
+/// each row.
+fn running_box_rows(block: &mut [f32], w: usize, r: usize, padded: &mut [f32]) {
+    let (n, len) = (2 * r + 1, w + 2 * r);
+    let inv = 1.0 / n as f64;
+    let mut pads: [&mut [f32]; ROWS_AT_ONCE] = {
+        let mut it = padded.chunks_exact_mut(padded.len() / ROWS_AT_ONCE).map(|p| &mut p[..len]);
+        std::array::from_fn(|_| it.next().expect("ROWS_AT_ONCE pads"))
+    };
+    for (p, row) in pads.iter_mut().zip(block.chunks_exact(w)) {
+        pad_clamped(row, r, p);
+    }
+    let mut acc: [f64; ROWS_AT_ONCE] = std::array::from_fn(|k| pads[k][..n].iter().map(|&v| v as f64).sum());
+    let mut rows: Vec<&mut [f32]> = block.chunks_exact_mut(w).collect();
+    for x in 0..w {
+        for k in 0..ROWS_AT_ONCE {
+            rows[k][x] = (acc[k] * inv) as f32;
+        }
+        if x + n < len {
+            for k in 0..ROWS_AT_ONCE {
+                acc[k] += pads[k][x + n] as f64 - pads[k][x] as f64;
+            }
+        }
+    }
 }
 
 fn running_box(padded: &[f32], r: usize, dst: &mut [f32]) {
