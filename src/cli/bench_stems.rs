@@ -2,7 +2,8 @@
 //! peer on the same file.
 //!
 //! 1. Decode CLOUD (LAZ/LAS) and time it alone.
-//! 2. Time every stem stage on the decoded cloud, then `lidar::run` end to end (one thread).
+//! 2. Time every stem stage on the decoded cloud, then `lidar::run` end to end (one thread),
+//!    each the fastest of `--repeat` runs.
 //! 3. Tile the cloud `tiles x tiles` at `offset_m` spacing (7 x 7 at 30 m: ~20 M points for
 //!    TLS_Clip), write it as uncompressed LAS into a fresh temporary folder, decode it and time
 //!    the stages again.
@@ -39,6 +40,10 @@ pub struct BenchStemsArgs {
     /// the 10 s write).
     #[arg(long)]
     pub las: Option<PathBuf>,
+    /// Runs of every stage; the fastest (least CPU time) is printed, which on a shared machine
+    /// is the closest to the cost of the code itself.
+    #[arg(long, default_value_t = 3)]
+    pub repeat: usize,
 }
 
 /// Peak resident memory of this process (VmHWM), MB; `None` off Linux.
@@ -81,21 +86,35 @@ fn timed<T>(f: impl FnOnce() -> T) -> (T, Took) {
     (v, Took { wall: t.elapsed().as_secs_f64(), cpu: thread_cpu_secs() - c })
 }
 
-/// Times each stage and the whole run on a decoded cloud.
-fn stage_table(name: &str, cloud: &Cloud) -> Result<()> {
+/// `f` run `runs` times (at least once): the last result, and the run of least CPU time.
+fn fastest<T>(runs: usize, mut f: impl FnMut() -> T) -> (T, Took) {
+    let (mut v, mut best) = timed(&mut f);
+    for _ in 1..runs {
+        let (w, t) = timed(&mut f);
+        v = w;
+        if t.cpu < best.cpu || best.cpu.is_nan() {
+            best = t;
+        }
+    }
+    (v, best)
+}
+
+/// Times each stage and the whole run on a decoded cloud, each the fastest of `runs`.
+fn stage_table(name: &str, cloud: &Cloud, runs: usize) -> Result<()> {
     let p = StemParams::default();
     let n = cloud.len();
-    let (g, t_grid) = timed(|| grid::lowest_points(&cloud.xyz, p.ground.cell_m));
+    let (g, t_grid) = fastest(runs, || grid::lowest_points(&cloud.xyz, p.ground.cell_m));
     let g = g?;
-    let (gc, t_pmf) = timed(|| pmf::pmf_ground(&g, &p.ground.pmf));
-    let (d, t_dtm) = timed(|| dtm::build_dtm(&g, &cloud.xyz, &gc));
+    let (gc, t_pmf) = fastest(runs, || pmf::pmf_ground(&g, &p.ground.pmf));
+    let (d, t_dtm) = fastest(runs, || dtm::build_dtm(&g, &cloud.xyz, &gc));
     let d = d.ok_or_else(|| Error::Invalid(format!("{name}: no ground")))?;
-    let (sl, t_slice) = timed(|| slice::slice_and_cluster(&cloud.xyz, &g, &d, &p.slice));
-    let (cands, t_fit) = timed(|| reject::candidates(&sl, None, &p.reject));
-    let (st, t_all) = timed(|| lidar::run(cloud, &p));
+    let (sl, t_slice) = fastest(runs, || slice::slice_and_cluster(&cloud.xyz, &g, &d, &p.slice));
+    let (cands, t_fit) = fastest(runs, || reject::candidates(&sl, None, &p.reject));
+    let (st, t_all) = fastest(runs, || lidar::run(cloud, &p));
     let st = st?;
     let bh = p.slice.breast_height_m;
-    let (cyl, t_cyl) = timed(|| lidar::cylinder::cylinders(&cloud.xyz, &g, &d, &st.candidates, bh, &p.cylinder));
+    let (cyl, t_cyl) =
+        fastest(runs, || lidar::cylinder::cylinders(&cloud.xyz, &g, &d, &st.candidates, bh, &p.cylinder));
     let n_cyl = cyl.iter().filter(|c| c.reason.is_none()).count();
     println!(
         "{name}: {n} points, {} grid cells, {} slice points, {} candidates, {} stems",
@@ -210,7 +229,8 @@ pub fn run(a: BenchStemsArgs) -> Result<()> {
     let (cloud, t_dec) = timed(|| read_cloud_with(&a.cloud, &opts));
     let cloud = cloud?;
     println!("decode {}: {}", a.cloud.display(), t_dec.line(cloud.len()));
-    stage_table("small", &cloud)?;
+    println!("every stage below: the fastest of {} runs (least CPU time)", a.repeat.max(1));
+    stage_table("small", &cloud, a.repeat)?;
     if a.tiles == 0 {
         return Ok(());
     }
@@ -234,7 +254,7 @@ fn big(cloud: &Cloud, a: &BenchStemsArgs, dir: &Path, opts: &ReadOptions) -> Res
     let (big, t_dec) = timed(|| read_cloud_with(&las, opts));
     let big = big?;
     println!("decode tiled LAS: {} ({} MB of columns)", t_dec.line(big.len()), big.heap_bytes() / 1_000_000);
-    stage_table("tiled", &big)?;
+    stage_table("tiled", &big, a.repeat)?;
     drop(big);
     println!("bench process peak memory so far: {:.0} MB", peak_rss_mb().unwrap_or(f64::NAN));
     processes(&las, dir, &a.peers)

@@ -105,16 +105,120 @@ pub fn bbox(xyz: &[[f32; 3]]) -> Option<(f32, f32, f32, f32)> {
 /// Points per step of [`bbox`].
 const BBOX_LANES: usize = 8;
 
-/// One cell while the grid is built: the three columns side by side, so a point touches one
-/// cache line.
+/// Points per block of the two-phase passes of [`lowest_points`] (and of the slice): a
+/// vectorisable phase computes the cell of every point of the block, then a scalar phase
+/// does the lookups.
+pub(crate) const BLOCK: usize = 512;
+
+/// A z value as a key whose unsigned order is the order of the floats, or `u32::MAX` for
+/// `+inf` and NaN (never a minimum). `-0.0` is first made `+0.0`, the two being equal.
+#[inline(always)]
+fn z_key(z: f32) -> u32 {
+    let b = (z + 0.0).to_bits();
+    let flip = (((b as i32) >> 31) as u32) | 0x8000_0000;
+    if z < f32::INFINITY {
+        b ^ flip
+    } else {
+        u32::MAX
+    }
+}
+
+/// The float of a [`z_key`] (not `u32::MAX`).
+fn z_of_key(k: u32) -> f32 {
+    f32::from_bits(if k & 0x8000_0000 != 0 { k & 0x7fff_ffff } else { !k })
+}
+
+/// Where [`scan`] accumulates: per cell, `z_key << 32 | point index` of the lowest point (the
+/// smallest key: the lowest z, the first point among equals) and the point count.
+struct Acc {
+    key: Vec<u64>,
+    count: Vec<u32>,
+}
+
+/// Largest column or row index [`CellMap`] handles exactly (2^24, exact in f32).
+pub const MAX_SIDE_CELLS: usize = 1 << 24;
+
+/// The cell geometry of a grid pass: corner, inverse cell size, largest indices, in f32 as
+/// [`Grid::cell_of`] computes them.
 #[derive(Clone, Copy)]
-struct CellAcc {
-    min_z: f32,
-    min_idx: u32,
-    count: u32,
+pub(crate) struct CellMap {
+    x0: f32,
+    y0: f32,
+    inv: f32,
+    nx: i32,
+    mx: i32,
+    my: i32,
+}
+
+/// `(v as i32).clamp(0, m)` without the saturating conversion, which does not vectorise: the
+/// clamp is done in f32 first (NaN -> 0, as the saturating conversion), then the exact
+/// truncation of a value known to be in range.
+#[inline(always)]
+fn clamped_index(v: f32, m: i32) -> i32 {
+    let top = m.min(MAX_SIDE_CELLS as i32) as f32;
+    let c = v.max(0.0).min(top);
+    // SAFETY: `c` is in [0, 2^24] (`f32::max` returns 0.0 for a NaN `v`), so it fits an i32.
+    unsafe { c.to_int_unchecked::<i32>() }.min(m)
+}
+
+impl CellMap {
+    /// The cells of `grid` (the same arithmetic as [`Grid::cell_of`] for grids of at most
+    /// [`MAX_SIDE_CELLS`] per side, as [`lowest_points`] makes them).
+    pub(crate) fn of(grid: &Grid) -> CellMap {
+        let (nx, ny) = (grid.nx as i32, grid.ny as i32);
+        CellMap { x0: grid.x0 as f32, y0: grid.y0 as f32, inv: (1.0 / grid.cell_m) as f32, nx, mx: nx - 1, my: ny - 1 }
+    }
+    /// Cell index of a point, clamped into the grid (as [`Grid::cell_of`]).
+    #[inline(always)]
+    pub(crate) fn cell(&self, x: f32, y: f32) -> u32 {
+        let ix = clamped_index((x - self.x0) * self.inv, self.mx);
+        let iy = clamped_index((y - self.y0) * self.inv, self.my);
+        (iy * self.nx + ix) as u32
+    }
+}
+
+/// The grid pass over `xyz`, the body of [`lowest_points`], compiled once per instruction set.
+#[inline(always)]
+fn scan_body(xyz: &[[f32; 3]], m: CellMap, acc: &mut Acc) {
+    let (mut cell, mut zk) = ([0u32; BLOCK], [0u32; BLOCK]);
+    for (b, block) in xyz.chunks(BLOCK).enumerate() {
+        // phase 1, branch-free and vectorisable: cell and z key of each point
+        for ((c, k), p) in cell.iter_mut().zip(zk.iter_mut()).zip(block) {
+            *c = m.cell(p[0], p[1]);
+            *k = z_key(p[2]);
+        }
+        // phase 2: per point one minimum and one increment in its cell
+        let base = (b * BLOCK) as u64;
+        for (j, (&c, &k)) in cell.iter().zip(&zk).take(block.len()).enumerate() {
+            let key = ((k as u64) << 32) | (base + j as u64);
+            let a = &mut acc.key[c as usize];
+            *a = (*a).min(key);
+            acc.count[c as usize] += 1;
+        }
+    }
+}
+
+/// [`scan_body`] compiled with AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn scan_avx2(xyz: &[[f32; 3]], m: CellMap, acc: &mut Acc) {
+    scan_body(xyz, m, acc)
+}
+
+/// [`scan_body`] with the best instruction set this CPU has (the same results either way).
+fn scan(xyz: &[[f32; 3]], m: CellMap, acc: &mut Acc) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        return unsafe { scan_avx2(xyz, m, acc) };
+    }
+    scan_body(xyz, m, acc)
 }
 
 /// Builds the grid of lowest points with cells of `cell_m` metres.
+///
+/// The lowest point of a cell is found as the smallest `z_key << 32 | index` (one `min` per
+/// point, no branch), which is the first of the lowest points, as a strict `<` scan finds it.
 pub fn lowest_points(xyz: &[[f32; 3]], cell_m: f64) -> Result<Grid> {
     if !(cell_m.is_finite() && cell_m > 0.0) {
         return Err(Error::param(None, format!("grid cell_m must be > 0, got {cell_m}")));
@@ -124,31 +228,20 @@ pub fn lowest_points(xyz: &[[f32; 3]], cell_m: f64) -> Result<Grid> {
     };
     let nx = ((xmax - xmin) as f64 / cell_m).floor() as usize + 1;
     let ny = ((ymax - ymin) as f64 / cell_m).floor() as usize + 1;
-    if nx.saturating_mul(ny) > MAX_CELLS || nx.max(ny) > i32::MAX as usize {
+    if nx.saturating_mul(ny) > MAX_CELLS || nx.max(ny) > MAX_SIDE_CELLS || xyz.len() > u32::MAX as usize {
         return Err(Error::param(
             None,
             format!("a {cell_m} m grid over {:.0} x {:.0} m has more than {MAX_CELLS} cells", xmax - xmin, ymax - ymin),
         ));
     }
-    let mut acc = vec![CellAcc { min_z: f32::INFINITY, min_idx: NO_POINT, count: 0 }; nx * ny];
-    let (inv, x0, y0) = ((1.0 / cell_m) as f32, xmin, ymin);
-    let (mx, my) = (nx as i32 - 1, ny as i32 - 1);
-    for (i, p) in xyz.iter().enumerate() {
-        // the offsets are >= 0 (bounding box), so `as i32` only truncates
-        let ix = (((p[0] - x0) * inv) as i32).min(mx) as usize;
-        let iy = (((p[1] - y0) * inv) as i32).min(my) as usize;
-        let a = &mut acc[iy * nx + ix];
-        a.count += 1;
-        // branch-free: whether a point is a new minimum is unpredictable in scan order
-        let lower = p[2] < a.min_z;
-        a.min_z = if lower { p[2] } else { a.min_z };
-        a.min_idx = if lower { i as u32 } else { a.min_idx };
-    }
     let mut g = Grid::new(xmin as f64, ymin as f64, cell_m, 0, 0);
     (g.nx, g.ny) = (nx, ny);
-    g.min_z = acc.iter().map(|a| a.min_z).collect();
-    g.min_idx = acc.iter().map(|a| a.min_idx).collect();
-    g.count = acc.iter().map(|a| a.count).collect();
+    let mut acc = Acc { key: vec![u64::MAX; nx * ny], count: vec![0; nx * ny] };
+    scan(xyz, CellMap::of(&g), &mut acc);
+    let empty = |k: u64| (k >> 32) as u32 == u32::MAX;
+    g.min_z = acc.key.iter().map(|&k| if empty(k) { f32::INFINITY } else { z_of_key((k >> 32) as u32) }).collect();
+    g.min_idx = acc.key.iter().map(|&k| if empty(k) { NO_POINT } else { k as u32 }).collect();
+    g.count = acc.count;
     Ok(g)
 }
 

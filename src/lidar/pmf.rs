@@ -45,51 +45,106 @@ fn half_widths(cell_m: f64, max_window_m: f64) -> Vec<usize> {
     out
 }
 
-/// 1D running min (or max) of `v` over windows of half-width `h`; INFINITY marks missing
-/// values for min, NEG_INFINITY for max, and missing values stay missing.
-fn running(v: &[f32], h: usize, take_min: bool, out: &mut Vec<f32>) {
+/// 1D running min (or max, by `pick`) of `v` over windows of half-width `h`; `none` marks
+/// missing values (INFINITY for min, NEG_INFINITY for max), and missing values stay missing.
+/// `pre` and `suf` are scratch buffers.
+fn running_with(
+    v: &[f32],
+    h: usize,
+    pick: impl Fn(f32, f32) -> f32,
+    none: f32,
+    (pre, suf): (&mut Vec<f32>, &mut Vec<f32>),
+    out: &mut Vec<f32>,
+) {
     out.clear();
     let n = v.len();
     let w = 2 * h + 1;
-    let pick = |a: f32, b: f32| if take_min { a.min(b) } else { a.max(b) };
-    let none = if take_min { f32::INFINITY } else { f32::NEG_INFINITY };
     // van Herk / Gil-Werman: prefix and suffix extrema within blocks of width w.
     let padded = n + 2 * h;
     let at = |i: usize| if i < h || i >= h + n { none } else { v[i - h] };
-    let mut pre = vec![none; padded];
-    let mut suf = vec![none; padded];
+    pre.clear();
+    pre.resize(padded, none);
+    suf.clear();
+    suf.resize(padded, none);
     for i in 0..padded {
         pre[i] = if i % w == 0 { at(i) } else { pick(pre[i - 1], at(i)) };
     }
     for i in (0..padded).rev() {
         suf[i] = if i % w == w - 1 || i == padded - 1 { at(i) } else { pick(suf[i + 1], at(i)) };
     }
-    for i in 0..n {
-        // window [i, i + 2h] in padded coordinates
-        out.push(pick(suf[i], pre[i + 2 * h]));
+    // window [i, i + 2h] in padded coordinates
+    out.extend((0..n).map(|i| pick(suf[i], pre[i + 2 * h])));
+}
+
+/// 1D running min (or max) of `v` over windows of half-width `h` (see [`running_with`]).
+#[cfg(test)]
+fn running(v: &[f32], h: usize, take_min: bool, out: &mut Vec<f32>) {
+    let (mut pre, mut suf) = (Vec::new(), Vec::new());
+    if take_min {
+        running_with(v, h, f32::min, f32::INFINITY, (&mut pre, &mut suf), out)
+    } else {
+        running_with(v, h, f32::max, f32::NEG_INFINITY, (&mut pre, &mut suf), out)
     }
+}
+
+/// The running extremum of [`running_with`] down the columns of an `nx`-wide raster `z`, all
+/// columns at once: the same prefix and suffix recurrences, one contiguous row at a time.
+fn running_columns(z: &[f32], nx: usize, h: usize, pick: impl Fn(f32, f32) -> f32 + Copy, none: f32) -> Vec<f32> {
+    let ny = z.len() / nx;
+    let w = 2 * h + 1;
+    let padded = ny + 2 * h;
+    let row = |i: usize| (i >= h && i < h + ny).then(|| &z[(i - h) * nx..(i - h + 1) * nx]);
+    let combine = |dst: &mut [f32], prev: Option<&[f32]>, src: Option<&[f32]>| match (prev, src) {
+        (None, Some(s)) => dst.copy_from_slice(s),
+        (None, None) => dst.fill(none),
+        (Some(p), Some(s)) => dst.iter_mut().zip(p.iter().zip(s)).for_each(|(d, (&a, &b))| *d = pick(a, b)),
+        (Some(p), None) => dst.iter_mut().zip(p).for_each(|(d, &a)| *d = pick(a, none)),
+    };
+    let mut pre = vec![none; padded * nx];
+    for i in 0..padded {
+        let (done, rest) = pre.split_at_mut(i * nx);
+        let prev = (i % w != 0).then(|| &done[(i - 1) * nx..]);
+        combine(&mut rest[..nx], prev, row(i));
+    }
+    let mut suf = vec![none; padded * nx];
+    for i in (0..padded).rev() {
+        let (head, done) = suf.split_at_mut((i + 1) * nx);
+        let prev = (i % w != w - 1 && i != padded - 1).then(|| &done[..nx]);
+        combine(&mut head[i * nx..], prev, row(i));
+    }
+    let mut out = vec![0f32; z.len()];
+    for (iy, o) in out.chunks_exact_mut(nx).enumerate() {
+        let (s, p) = (&suf[iy * nx..(iy + 1) * nx], &pre[(iy + 2 * h) * nx..(iy + 2 * h + 1) * nx]);
+        o.iter_mut().zip(s.iter().zip(p)).for_each(|(d, (&a, &b))| *d = pick(a, b));
+    }
+    out
 }
 
 /// 2D separable min or max filter with half-width `h` over an `nx x ny` raster.
 fn filter2d(z: &[f32], nx: usize, ny: usize, h: usize, take_min: bool) -> Vec<f32> {
+    if take_min {
+        filter2d_with(z, nx, ny, h, f32::min, f32::INFINITY)
+    } else {
+        filter2d_with(z, nx, ny, h, f32::max, f32::NEG_INFINITY)
+    }
+}
+
+/// [`filter2d`] with the extremum `pick` and its missing value `none`.
+fn filter2d_with(
+    z: &[f32],
+    nx: usize,
+    ny: usize,
+    h: usize,
+    pick: impl Fn(f32, f32) -> f32 + Copy,
+    none: f32,
+) -> Vec<f32> {
     let mut rows = vec![0f32; z.len()];
-    let mut buf = Vec::with_capacity(nx.max(ny));
+    let (mut buf, mut pre, mut suf) = (Vec::with_capacity(nx), Vec::new(), Vec::new());
     for iy in 0..ny {
-        running(&z[iy * nx..(iy + 1) * nx], h, take_min, &mut buf);
+        running_with(&z[iy * nx..(iy + 1) * nx], h, pick, none, (&mut pre, &mut suf), &mut buf);
         rows[iy * nx..(iy + 1) * nx].copy_from_slice(&buf);
     }
-    let mut col = vec![0f32; ny];
-    let mut out = vec![0f32; z.len()];
-    for ix in 0..nx {
-        for iy in 0..ny {
-            col[iy] = rows[iy * nx + ix];
-        }
-        running(&col, h, take_min, &mut buf);
-        for iy in 0..ny {
-            out[iy * nx + ix] = buf[iy];
-        }
-    }
-    out
+    running_columns(&rows, nx, h, pick, none)
 }
 
 /// Opening of a surface with missing values (INFINITY): erosion then dilation.
@@ -139,6 +194,31 @@ mod tests {
                 let hi = (i + h).min(v.len() - 1);
                 let naive = v[lo..=hi].iter().cloned().fold(f32::INFINITY, f32::min);
                 assert_eq!(got, naive, "h={h} i={i}");
+            }
+        }
+    }
+
+    #[test]
+    fn column_pass_matches_the_1d_filter_per_column() {
+        let (nx, ny) = (7, 11);
+        let z: Vec<f32> =
+            (0..nx * ny).map(|i| if i % 5 == 3 { f32::INFINITY } else { ((i * 37) % 23) as f32 - 9.0 }).collect();
+        let mut col_out = Vec::new();
+        for h in 0..6 {
+            for take_min in [true, false] {
+                let got = filter2d(&z, 1, z.len(), 0, take_min);
+                assert_eq!(got, z);
+                let cols = if take_min {
+                    running_columns(&z, nx, h, f32::min, f32::INFINITY)
+                } else {
+                    running_columns(&z, nx, h, f32::max, f32::NEG_INFINITY)
+                };
+                for ix in 0..nx {
+                    let col: Vec<f32> = (0..ny).map(|iy| z[iy * nx + ix]).collect();
+                    running(&col, h, take_min, &mut col_out);
+                    let got: Vec<f32> = (0..ny).map(|iy| cols[iy * nx + ix]).collect();
+                    assert_eq!(got, col_out, "h={h} min={take_min} column {ix}");
+                }
             }
         }
     }

@@ -13,7 +13,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::dtm::Dtm;
-use super::grid::Grid;
+use super::grid::{CellMap, Grid, BLOCK};
 
 /// Parameters of the breast-height slice and the clustering.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -93,14 +93,51 @@ fn dtm_bounds(grid: &Grid, dtm: &Dtm) -> Vec<(f32, f32)> {
     out
 }
 
-/// Points examined per block of [`collect`].
-const BLOCK: usize = 2048;
+/// Indices of the points whose z lies in their cell's `window` (lower, upper bound): a
+/// superset of the slice, checked exactly afterwards. Per block of [`BLOCK`] points, a
+/// vectorisable phase finds each point's cell, then a branch-free phase keeps the indices that
+/// pass (whether a point passes is unpredictable in scan order, so a branch there mispredicts).
+#[inline(always)]
+fn prefilter_body(xyz: &[[f32; 3]], m: CellMap, window: &[(f32, f32)], out: &mut Vec<u32>) {
+    let (mut cell, mut kept) = ([0u32; BLOCK], [0u32; BLOCK]);
+    for (b, block) in xyz.chunks(BLOCK).enumerate() {
+        for (c, q) in cell.iter_mut().zip(block) {
+            *c = m.cell(q[0], q[1]);
+        }
+        let mut k = 0;
+        for (j, (q, &c)) in block.iter().zip(&cell).enumerate() {
+            let (lo, hi) = window[c as usize];
+            kept[k] = (b * BLOCK + j) as u32;
+            k += (q[2] >= lo && q[2] <= hi) as usize;
+        }
+        out.extend_from_slice(&kept[..k]);
+    }
+}
+
+/// [`prefilter_body`] compiled with AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn prefilter_avx2(xyz: &[[f32; 3]], m: CellMap, window: &[(f32, f32)], out: &mut Vec<u32>) {
+    prefilter_body(xyz, m, window, out)
+}
+
+/// [`prefilter_body`] with the best instruction set this CPU has (the same results either way).
+fn prefilter(xyz: &[[f32; 3]], m: CellMap, window: &[(f32, f32)]) -> Vec<u32> {
+    let mut out = Vec::new();
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        unsafe { prefilter_avx2(xyz, m, window, &mut out) };
+        return out;
+    }
+    prefilter_body(xyz, m, window, &mut out);
+    out
+}
 
 /// Points of the outer window, and the per-column count of first-window points.
 ///
-/// Per block of [`BLOCK`] points, a branch-free pass keeps the indices of the points whose z
-/// lies in their cell's [`dtm_bounds`] window (whether a point passes is unpredictable in scan
-/// order, so a branch there mispredicts often); only those get the exact bilinear height.
+/// Only the points of [`prefilter`] (z within their cell's [`dtm_bounds`] widened by the outer
+/// window) get the exact bilinear height.
 fn collect(xyz: &[[f32; 3]], grid: &Grid, dtm: &Dtm, p: &SliceParams) -> (Vec<SlicePoint>, Vec<u32>) {
     let bh = p.breast_height_m as f32;
     let (inner, outer) = (p.inner_half_window_m as f32, p.outer_half_window_m.max(p.inner_half_window_m) as f32);
@@ -108,25 +145,15 @@ fn collect(xyz: &[[f32; 3]], grid: &Grid, dtm: &Dtm, p: &SliceParams) -> (Vec<Sl
         dtm_bounds(grid, dtm).iter().map(|&(lo, hi)| (lo + bh - outer, hi + bh + outer)).collect();
     let mut pts = Vec::new();
     let mut inner_count = vec![0u32; grid.len()];
-    let mut kept = [0u32; BLOCK];
-    for (b, block) in xyz.chunks(BLOCK).enumerate() {
-        let mut k = 0;
-        for (j, q) in block.iter().enumerate() {
-            let (lo, hi) = window[grid.cell_of(q[0], q[1])];
-            kept[k] = j as u32;
-            k += (q[2] >= lo && q[2] <= hi) as usize;
-        }
-        for &j in &kept[..k] {
-            let i = b * BLOCK + j as usize;
-            let q = xyz[i];
-            let d = q[2] - dtm.height(q[0], q[1]) - bh;
-            if d.abs() <= outer {
-                let is_inner = d.abs() <= inner;
-                if is_inner {
-                    inner_count[grid.cell_of(q[0], q[1])] += 1;
-                }
-                pts.push(SlicePoint { x: q[0], y: q[1], hag: d + bh, index: i as u32, inner: is_inner });
+    for i in prefilter(xyz, CellMap::of(grid), &window) {
+        let q = xyz[i as usize];
+        let d = q[2] - dtm.height(q[0], q[1]) - bh;
+        if d.abs() <= outer {
+            let is_inner = d.abs() <= inner;
+            if is_inner {
+                inner_count[grid.cell_of(q[0], q[1])] += 1;
             }
+            pts.push(SlicePoint { x: q[0], y: q[1], hag: d + bh, index: i, inner: is_inner });
         }
     }
     (pts, inner_count)
