@@ -40,7 +40,7 @@ pub struct BenchStemsArgs {
     /// the 10 s write).
     #[arg(long)]
     pub las: Option<PathBuf>,
-    /// Runs of every stage; the fastest (least CPU time) is printed, which on a shared machine
+    /// Runs of every stage; the fastest (least wall time) is printed, which on a shared machine
     /// is the closest to the cost of the code itself.
     #[arg(long, default_value_t = 3)]
     pub repeat: usize,
@@ -86,13 +86,15 @@ fn timed<T>(f: impl FnOnce() -> T) -> (T, Took) {
     (v, Took { wall: t.elapsed().as_secs_f64(), cpu: thread_cpu_secs() - c })
 }
 
-/// `f` run `runs` times (at least once): the last result, and the run of least CPU time.
+/// `f` run `runs` times (at least once): the last result, and the run of least wall time (the
+/// least disturbed by other processes; its CPU time is printed beside it). Not the least CPU
+/// time: schedstat advances at scheduler ticks, so a stage of a few ms can read 0 in some runs.
 fn fastest<T>(runs: usize, mut f: impl FnMut() -> T) -> (T, Took) {
     let (mut v, mut best) = timed(&mut f);
     for _ in 1..runs {
         let (w, t) = timed(&mut f);
         v = w;
-        if t.cpu < best.cpu || best.cpu.is_nan() {
+        if t.wall < best.wall {
             best = t;
         }
     }
@@ -229,7 +231,7 @@ pub fn run(a: BenchStemsArgs) -> Result<()> {
     let (cloud, t_dec) = timed(|| read_cloud_with(&a.cloud, &opts));
     let cloud = cloud?;
     println!("decode {}: {}", a.cloud.display(), t_dec.line(cloud.len()));
-    println!("every stage below: the fastest of {} runs (least CPU time)", a.repeat.max(1));
+    println!("every stage below: the fastest of {} runs (least wall time)", a.repeat.max(1));
     stage_table("small", &cloud, a.repeat)?;
     if a.tiles == 0 {
         return Ok(());
