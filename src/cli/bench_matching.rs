@@ -20,7 +20,18 @@ use canopus::matching::synth::{self, ScanParams};
 use canopus::matching::{GlobalIndex, Localizer, MatchParams, Mode, Prior, Status};
 use canopus::{Error, Result};
 
-use super::bench_stems::thread_cpu_secs;
+/// CPU time of the calling thread, seconds (`CLOCK_THREAD_CPUTIME_ID`: exact, unlike the
+/// scheduler statistics, which advance by whole ticks between context switches).
+fn thread_cpu_secs() -> f64 {
+    let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `t` is a valid, writable timespec for the duration of the call.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    if rc == 0 {
+        t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+    } else {
+        f64::NAN
+    }
+}
 
 /// Which parts of the benchmark run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -113,15 +124,16 @@ fn thesis_vs_peer(a: &BenchArgs) -> Result<()> {
     .map_err(|e| Error::format(dir.join("truth.json"), e.to_string()))?;
     let pr = [truth["prior"][0].as_f64().unwrap_or(0.0), truth["prior"][1].as_f64().unwrap_or(0.0)];
     let te = [truth["easting"].as_f64().unwrap_or(0.0), truth["northing"].as_f64().unwrap_or(0.0)];
-    // Ours: read + match, like the peer's elapsed_s; median of `reps` runs.
-    let (mut ms, mut cpu_ms) = (Vec::new(), Vec::new());
+    // Ours: read + build + match, like the peer's elapsed_s; median of `reps` runs.
+    let (mut ms, mut cpu_ms, mut read_ms) = (Vec::new(), Vec::new(), Vec::new());
+    let p = MatchParams { mode: Mode::Thesis, ..MatchParams::default() };
+    let prior = Prior::new(pr[0], pr[1], Some(0.0));
     let mut fix = None;
     for _ in 0..a.reps.max(1) {
         let (t0, c0) = (Instant::now(), thread_cpu_secs());
         let map = read_constellation(&dir.join("MAP.csv"))?;
         let stems = read_stems(&dir.join("LOCAL.csv"))?;
-        let p = MatchParams { mode: Mode::Thesis, ..MatchParams::default() };
-        let prior = Prior::new(pr[0], pr[1], Some(0.0));
+        read_ms.push((thread_cpu_secs() - c0) * 1e3);
         let f = Localizer::new(&map, &p).localize(&stems, Some(&prior));
         ms.push(t0.elapsed().as_secs_f64() * 1e3);
         cpu_ms.push((thread_cpu_secs() - c0) * 1e3);
@@ -129,6 +141,13 @@ fn thesis_vs_peer(a: &BenchArgs) -> Result<()> {
     }
     let f = fix.expect("ran");
     let ours = median(ms);
+    let matcher = matcher_only(&dir, &p, &prior, a.reps.max(1))?;
+    let m = &matcher.fix;
+    if (m.easting, m.northing, m.heading_deg, m.rmse_m, &m.inliers)
+        != (f.easting, f.northing, f.heading_deg, f.rmse_m, &f.inliers)
+    {
+        return Err(Error::Invalid("thesis fix of a reused Localizer differs from a fresh one".into()));
+    }
     let peer = Command::new(&py)
         .arg(a.peers.join("icp2d_grid.py"))
         .arg(dir.join("MAP.csv"))
@@ -140,18 +159,30 @@ fn thesis_vs_peer(a: &BenchArgs) -> Result<()> {
     let peer_s = text.lines().find_map(|l| l.strip_prefix("elapsed_s=")).and_then(|v| v.trim().parse::<f64>().ok());
     let peer_json: Option<serde_json::Value> = text.lines().next().and_then(|l| serde_json::from_str(l).ok());
     let err = (f.easting - te[0]).hypot(f.northing - te[1]);
+    let (cpu, read) = (median(cpu_ms), median(read_ms));
     row(
         "thesis fix, 1296 starts (read+match)",
         format!("{ours:.2} ms"),
         &format!(
             "wall, median of {}; cpu {:.2} ms; error {err:.3} m; fix {:.6} {:.6} {:.6} deg, rmse {:.6} m, {} matched",
             a.reps.max(1),
-            median(cpu_ms),
+            cpu,
             f.easting,
             f.northing,
             f.heading_deg,
             f.rmse_m,
             f.matched
+        ),
+    );
+    row(
+        "thesis fix, matcher only (cpu)",
+        format!("{:.2} ms", median(matcher.cpu.clone())),
+        &format!(
+            "per fix, Localizer built once and reused, median of {}; wall {:.2} ms; reading the CSVs {read:.2} ms \
+             cpu = {:.0} % of read+build+match",
+            matcher.cpu.len(),
+            median(matcher.wall.clone()),
+            100.0 * read / cpu
         ),
     );
     if let (Some(s), Some(j)) = (peer_s, peer_json) {
@@ -162,12 +193,36 @@ fn thesis_vs_peer(a: &BenchArgs) -> Result<()> {
             format!("{:.2} ms", s * 1e3),
             &format!("1 run; error {pe:.3} m, {} starts", j["n_starts"]),
         );
-        row("speed-up vs peer", format!("{:.0}x", s * 1e3 / ours), "same input, same run");
+        row(
+            "speed-up vs peer",
+            format!("{:.0}x", s * 1e3 / ours),
+            &format!("same input, same run; wall vs wall (read+build+match); {:.0}x on our cpu", s * 1e3 / cpu),
+        );
     } else {
         row("python peer icp2d_grid.py", "failed".into(), &String::from_utf8_lossy(&peer.stderr));
     }
     let _ = std::fs::remove_dir_all(&dir);
     Ok(())
+}
+
+/// Thesis fixes of one reused [`Localizer`] (map read and indexed once, one warm-up fix).
+fn matcher_only(dir: &Path, p: &MatchParams, prior: &Prior, reps: usize) -> Result<MatcherTimes> {
+    let map = read_constellation(&dir.join("MAP.csv"))?;
+    let stems = read_stems(&dir.join("LOCAL.csv"))?;
+    let loc = Localizer::new(&map, p);
+    let fix = loc.localize(&stems, Some(prior));
+    let mut t = Times::default();
+    for _ in 0..reps {
+        t.time(|| loc.localize(&stems, Some(prior)));
+    }
+    Ok(MatcherTimes { fix, wall: t.wall, cpu: t.cpu })
+}
+
+/// The result of [`matcher_only`].
+struct MatcherTimes {
+    fix: canopus::matching::Fix,
+    wall: Vec<f64>,
+    cpu: Vec<f64>,
 }
 
 fn tempfile_dir() -> Result<PathBuf> {

@@ -102,7 +102,7 @@ impl NearestCells {
     }
 
     /// The nearest tree of `p` as `(index, squared distance)`, or `None` outside the raster.
-    #[inline]
+    #[inline(always)]
     pub fn nearest_sq(&self, p: [f64; 2]) -> Option<(usize, f64)> {
         let fx = (p[0] - self.origin[0]) * self.inv_cell;
         let fy = (p[1] - self.origin[1]) * self.inv_cell;

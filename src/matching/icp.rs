@@ -65,41 +65,87 @@ pub struct IcpResult {
     pub iterations: usize,
 }
 
-/// A word-wise multiply-xor hash of the pairing (the default SipHash dominates the cost of
-/// a cache probe).
+/// Multiplier of [`pairing_hash`] (the 64-bit golden ratio).
+const HASH_MUL: u64 = 0x9e37_79b9_7f4a_7c15;
+
+/// A word-wise multiply-xor hash of a pairing.
+fn pairing_hash(key: &[u32]) -> u64 {
+    let mut h = key.len() as u64;
+    for &k in key {
+        h = (h.rotate_left(23) ^ k as u64).wrapping_mul(HASH_MUL);
+    }
+    h ^ (h >> 29)
+}
+
+/// A hasher for keys that are already hashes ([`pairing_hash`]): passes them through.
 #[derive(Default)]
 pub struct KeyHasher(u64);
 
-/// Multiplier of [`KeyHasher`] (the 64-bit golden ratio).
-const HASH_MUL: u64 = 0x9e37_79b9_7f4a_7c15;
-
 impl Hasher for KeyHasher {
     fn finish(&self) -> u64 {
-        self.0 ^ (self.0 >> 29)
+        self.0
     }
     fn write(&mut self, bytes: &[u8]) {
-        let mut chunks = bytes.chunks_exact(8);
-        for c in &mut chunks {
-            let w = u64::from_le_bytes(c.try_into().expect("8 bytes"));
-            self.0 = (self.0.rotate_left(23) ^ w).wrapping_mul(HASH_MUL);
-        }
-        for &b in chunks.remainder() {
-            self.0 = (self.0.rotate_left(23) ^ b as u64).wrapping_mul(HASH_MUL);
+        for &b in bytes {
+            self.0 = (self.0.rotate_left(8) ^ b as u64).wrapping_mul(HASH_MUL);
         }
     }
-    fn write_usize(&mut self, v: usize) {
-        self.0 = (self.0.rotate_left(23) ^ v as u64).wrapping_mul(HASH_MUL);
+    fn write_u64(&mut self, v: u64) {
+        self.0 = v;
     }
 }
 
 /// Where each pairing leads (pairing -> final result), plus the scratch buffers of a run.
+///
+/// The pairings are stored one after the other in `keys` (no allocation per entry); `map`
+/// takes a pairing's hash to its first entry, and entries of equal hash are chained, so a
+/// look-up compares the pairings themselves and is exact.
 #[derive(Debug, Default)]
 pub struct IcpCache {
-    map: HashMap<Vec<u32>, u32, BuildHasherDefault<KeyHasher>>,
+    map: HashMap<u64, u32, BuildHasherDefault<KeyHasher>>,
+    /// The stored pairings, `width` entries each.
+    keys: Vec<u32>,
+    /// Per stored pairing: (its result, the next entry of the same hash or `u32::MAX`).
+    entries: Vec<(u32, u32)>,
+    width: usize,
     results: Vec<IcpResult>,
     /// Number of runs answered from the cache.
     pub hits: usize,
     scratch: Scratch,
+}
+
+impl IcpCache {
+    /// The result the pairing `key` leads to, if stored.
+    fn get(&self, key: &[u32]) -> Option<u32> {
+        if key.len() != self.width {
+            return None;
+        }
+        let mut e = *self.map.get(&pairing_hash(key))?;
+        while e != u32::MAX {
+            let (result, next) = self.entries[e as usize];
+            if self.keys[e as usize * self.width..(e as usize + 1) * self.width] == *key {
+                return Some(result);
+            }
+            e = next;
+        }
+        None
+    }
+
+    /// Stores `key -> result`. A pairing is stored twice only when one run visits it twice
+    /// (a cycle), with the same result both times, since every run looks its pairings up first.
+    fn insert(&mut self, key: &[u32], result: u32) {
+        if self.entries.is_empty() {
+            self.width = key.len();
+        }
+        if key.len() != self.width {
+            return;
+        }
+        let e = self.entries.len() as u32;
+        let head = self.map.entry(pairing_hash(key)).or_insert(u32::MAX);
+        self.entries.push((result, *head));
+        *head = e;
+        self.keys.extend_from_slice(key);
+    }
 }
 
 /// Buffers reused between ICP runs (no allocation per iteration).
@@ -257,7 +303,7 @@ pub(crate) fn icp_run(
         }
         let key: &[u32] = if plain { &sc.nn } else { &sc.key };
         if remember {
-            if let Some(&hit) = c.map.get(key) {
+            if let Some(hit) = c.get(key) {
                 c.hits += 1;
                 break Some(hit as usize);
             }
@@ -285,7 +331,7 @@ pub(crate) fn icp_run(
     });
     if remember {
         for k in sc.seen.chunks_exact(n.max(1)).take(n_seen) {
-            c.map.insert(k.to_vec(), result as u32);
+            c.insert(k, result as u32);
         }
     }
     c.scratch = sc;
