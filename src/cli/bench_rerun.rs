@@ -59,6 +59,8 @@ pub fn run(a: BenchRerunArgs) -> Result<()> {
             let mut rec = Recorder::save(&rrd)?;
             simulate_observed(&s, &l, &p, Some(&mut rec))?;
             rec.flush()?;
+            // With the SDK the recorder closes its sink when dropped; without it there is nothing to drop.
+            #[allow(clippy::drop_non_drop)]
             drop(rec);
             let bytes = std::fs::metadata(&rrd).map_err(|e| Error::io(&rrd, e))?.len();
             Ok(bytes as f64 / 1e6)

@@ -41,6 +41,8 @@ impl RerunArgs {
 pub fn finish(rec: Option<Recorder>, a: &RerunArgs) -> Result<()> {
     let Some(rec) = rec else { return Ok(()) };
     rec.flush()?;
+    // With the SDK the recorder closes its sink when dropped; without it there is nothing to drop.
+    #[allow(clippy::drop_non_drop)]
     drop(rec);
     if let Some(f) = &a.rrd {
         eprintln!("rerun: wrote {}", f.display());
