@@ -137,6 +137,11 @@ impl Rigid {
 
 /// Root mean square of `|pose(src_i) - dst_i|`.
 pub fn fit_rmse(pose: &Pose2, src: &[[f64; 2]], dst: &[[f64; 2]]) -> f64 {
+    rms_residual(|p| pose.apply(p), src, dst)
+}
+
+/// Root mean square of `|apply(src_i) - dst_i|` (0 for no pairs).
+pub fn rms_residual(apply: impl Fn([f64; 2]) -> [f64; 2], src: &[[f64; 2]], dst: &[[f64; 2]]) -> f64 {
     if src.is_empty() {
         return 0.0;
     }
@@ -144,7 +149,7 @@ pub fn fit_rmse(pose: &Pose2, src: &[[f64; 2]], dst: &[[f64; 2]]) -> f64 {
         .iter()
         .zip(dst)
         .map(|(s, d)| {
-            let w = pose.apply(*s);
+            let w = apply(*s);
             (w[0] - d[0]).powi(2) + (w[1] - d[1]).powi(2)
         })
         .sum();

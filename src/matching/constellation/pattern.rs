@@ -9,7 +9,7 @@
 //! 3. Two quads match when every key entry agrees within the side tolerance; the vertex
 //!    correspondence is then the permutation with the smallest rigid-fit residual.
 
-use crate::matching::geom::{fit_rmse, rigid_fit, rigid_fit_cs, Pose2, Rigid};
+use crate::matching::geom::{fit_rmse, rigid_fit, rigid_fit_cs, rms_residual, Pose2, Rigid};
 
 /// Entries per key.
 pub const KEY_LEN: usize = 6;
@@ -131,15 +131,7 @@ impl Prepared {
         let p = PERMS[best.1];
         let src = [self.pts[p[0]], self.pts[p[1]], self.pts[p[2]], self.pts[p[3]]];
         let t = rigid_fit_cs(&src, map)?;
-        let ss: f64 = src
-            .iter()
-            .zip(map)
-            .map(|(s, d)| {
-                let w = t.apply(*s);
-                (w[0] - d[0]).powi(2) + (w[1] - d[1]).powi(2)
-            })
-            .sum();
-        Some((t, (ss / 4.0).sqrt()))
+        Some((t, rms_residual(|p| t.apply(p), &src, map)))
     }
 }
 
