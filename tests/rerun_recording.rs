@@ -4,6 +4,7 @@
 
 mod common;
 
+#[cfg(feature = "rerun")]
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 use std::process::Command;
@@ -29,6 +30,7 @@ fn small_world(dir: &Path) {
 }
 
 /// Per entity path: archetype:component columns and the row count, from `rerun rrd print`.
+#[cfg(feature = "rerun")]
 fn chunks(print: &str) -> BTreeMap<String, (BTreeSet<String>, usize)> {
     let mut out: BTreeMap<String, (BTreeSet<String>, usize)> = BTreeMap::new();
     for line in print.lines().filter(|l| l.starts_with("Chunk(")) {
@@ -44,6 +46,7 @@ fn chunks(print: &str) -> BTreeMap<String, (BTreeSet<String>, usize)> {
 }
 
 /// Index (timeline) names of the chunks of `entity`, from `rerun rrd print -vv`.
+#[cfg(feature = "rerun")]
 fn indexes_of(print_vv: &str, entity: &str) -> BTreeSet<String> {
     let mut out = BTreeSet::new();
     let mut inside = false;
