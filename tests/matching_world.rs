@@ -190,12 +190,12 @@ fn thesis_vs_consensus_at_2_1m_map_error() {
 }
 
 /// The issue's acceptance setting: 1 km2, 350 trees/ha, 0.3 m map noise, 30 % missed and
-/// 30 % false stems, >= 8 stems. 1000 random poses with 20 m scans: < 1 % confident wrong and
-/// >= 98 % correct (measured 982/1000, 0 wrong: the issue asks 99 %; the misses are scans of
-/// 24-43 stems whose true pose the quad search never reaches — the best found has about half
-/// the true stems — with the budget raised 25-fold too). 15 m scans (300 poses): < 1 %
-/// confident wrong; many hold too few true stems for a confident fix anywhere in 1 km2, so
-/// only >= 75 % correct is asserted. Rates by stem count and every miss are printed.
+/// 30 % false stems, at least 8 stems. 1000 random poses with 20 m scans: under 1 % confident
+/// wrong, and at least 98 % correct (measured 982/1000, 0 wrong; the issue asks 99 %). The
+/// misses hold 23-43 stems but only 0-2 quads of four true stems, so the quad search has
+/// nothing to find. 15 m scans (300 poses): under 1 % confident wrong; many hold too few true
+/// stems for a confident fix anywhere in 1 km2, so only 75 % correct is asserted. Rates by
+/// stem count and every miss are printed.
 #[test]
 #[ignore = "slow: 1300 global fixes on a 1 km2 map (about 2-3 min in the dev profile)"]
 fn global_on_1km2_world() {
