@@ -52,8 +52,8 @@ pub struct GlobalParams {
     /// Vote cell size in heading, degrees (default 10).
     pub vote_cell_deg: f64,
     /// Each hypothesis also checks this many other stems (nearest the quad) against the map;
-    /// its vote weighs 1 + the number that hit a tree (default 6). A hypothesis none of whose
-    /// probes hits does not vote.
+    /// its vote weighs 1 + the number that hit a tree, counted until `probe_verify` hits can
+    /// no longer be reached (default 6). A hypothesis none of whose probes hits does not vote.
     pub probe_stems: usize,
     /// A hypothesis with at least this many probe hits is refined and tested at once; if it
     /// passes, look-ups stop (default 3).
