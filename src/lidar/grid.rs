@@ -189,11 +189,25 @@ fn scan_body(xyz: &[[f32; 3]], m: CellMap, acc: &mut Acc) {
         }
         // phase 2: per point one minimum and one increment in its cell
         let base = (b * BLOCK) as u64;
-        for (j, (&c, &k)) in cell.iter().zip(&zk).take(block.len()).enumerate() {
-            let key = ((k as u64) << 32) | (base + j as u64);
-            let a = &mut acc.key[c as usize];
-            *a = (*a).min(key);
-            acc.count[c as usize] += 1;
+        let add = |acc: &mut Acc, j: usize| {
+            let key = ((zk[j] as u64) << 32) | (base + j as u64);
+            let c = cell[j] as usize;
+            acc.key[c] = acc.key[c].min(key);
+            acc.count[c] += 1;
+        };
+        if block.len() == BLOCK {
+            // four interleaved quarters of the block: consecutive points mostly share a cell,
+            // and the quarters mostly do not, so the updates of one quarter wait less on the
+            // previous update of the same cell (the minimum and the sum ignore the order)
+            const Q: usize = BLOCK / 4;
+            for j in 0..Q {
+                add(acc, j);
+                add(acc, j + Q);
+                add(acc, j + 2 * Q);
+                add(acc, j + 3 * Q);
+            }
+        } else {
+            (0..block.len()).for_each(|j| add(acc, j));
         }
     }
 }
@@ -260,6 +274,25 @@ mod tests {
         assert_eq!(g.min_z[1], 9.0);
         assert_eq!(g.min_idx[8], 3);
         assert_eq!(g.n_occupied(), 3);
+    }
+
+    #[test]
+    fn full_blocks_match_a_plain_scan() {
+        // runs of points in one cell, equal z values, several full blocks and a partial one
+        let n = 5 * BLOCK + 77;
+        let pts: Vec<[f32; 3]> = (0..n)
+            .map(|i| {
+                let c = (i / 7) % 23;
+                [(c % 5) as f32 * 0.5 + 0.1, (c / 5) as f32 * 0.5 + 0.2, ((i * 37) % 11) as f32 * 0.25]
+            })
+            .collect();
+        let g = lowest_points(&pts, 0.5).unwrap();
+        for cell in 0..g.len() {
+            let mine: Vec<usize> = (0..n).filter(|&i| g.cell_of(pts[i][0], pts[i][1]) == cell).collect();
+            let low = mine.iter().copied().min_by(|&a, &b| pts[a][2].total_cmp(&pts[b][2]).then(a.cmp(&b)));
+            assert_eq!(g.count[cell] as usize, mine.len(), "cell {cell}");
+            assert_eq!(g.min_idx[cell], low.map_or(NO_POINT, |i| i as u32), "cell {cell}");
+        }
     }
 
     #[test]
