@@ -65,6 +65,10 @@ pub struct Cloud {
     pub crs: Option<Crs>,
     /// Points dropped while reading because a coordinate was NaN or infinite.
     pub dropped_non_finite: usize,
+    /// `[xmin, ymin, xmax, ymax]` of `xyz` when the reader computed it while decoding (as a
+    /// LAS header holds bounds), else `None`. Only a hint: the ground grid checks it during its
+    /// pass over the points, and a stale value costs one more pass, never a wrong grid.
+    pub xy_bounds: Option<[f32; 4]>,
 }
 
 /// What [`read_cloud_with`] loads besides coordinates.
@@ -116,6 +120,7 @@ impl Cloud {
         }
         let o = self.origin;
         self.xyz.push([(p[0] - o[0]) as f32, (p[1] - o[1]) as f32, (p[2] - o[2]) as f32]);
+        self.xy_bounds = None;
         self.classification.push(class);
         self.return_number.push(ret);
         self.number_of_returns.push(nret);
@@ -174,6 +179,7 @@ impl Cloud {
             gps_time: self.gps_time.as_ref().map(|g| g.iter().zip(keep).filter(|(_, &k)| k).map(|(a, _)| *a).collect()),
             crs: self.crs,
             dropped_non_finite: self.dropped_non_finite,
+            xy_bounds: None,
         }
     }
 }
@@ -316,12 +322,16 @@ fn i32_at(rec: &[u8], o: usize) -> i32 {
 }
 
 /// Appends one decoded chunk in a single pass over the raw records (coordinates, returns,
-/// class), dropping non-finite points; GPS time, when loaded, in a second pass.
+/// class, the running xy bounds), dropping non-finite points; GPS time, when loaded, in a
+/// second pass.
 fn append_chunk(c: &mut Cloud, pd: &las::PointData) {
     let o = c.origin;
     let t = *pd.transforms();
     let extended = pd.format().is_extended;
     let rl = pd.record_len();
+    let start = c.xyz.len();
+    // the xy bounds of this chunk, kept while the values are in registers (no extra pass)
+    let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
     for rec in pd.raw_bytes().chunks_exact(rl) {
         let x = t.x.direct(i32_at(rec, 0));
         let y = t.y.direct(i32_at(rec, 4));
@@ -331,7 +341,9 @@ fn append_chunk(c: &mut Cloud, pd: &las::PointData) {
             c.dropped_non_finite += 1;
             continue;
         }
-        c.xyz.push([(x - o[0]) as f32, (y - o[1]) as f32, (z - o[2]) as f32]);
+        let p = [(x - o[0]) as f32, (y - o[1]) as f32, (z - o[2]) as f32];
+        (lo[0], lo[1], hi[0], hi[1]) = (lo[0].min(p[0]), lo[1].min(p[1]), hi[0].max(p[0]), hi[1].max(p[1]));
+        c.xyz.push(p);
         let (ret, nret, class) = if extended {
             (rec[14] & 15, rec[14] >> 4, rec[16])
         } else {
@@ -340,6 +352,10 @@ fn append_chunk(c: &mut Cloud, pd: &las::PointData) {
         c.return_number.push(ret);
         c.number_of_returns.push(nret);
         c.classification.push(class);
+    }
+    if c.xyz.len() > start && (start == 0 || c.xy_bounds.is_some()) {
+        let b = c.xy_bounds.unwrap_or([f32::INFINITY, f32::INFINITY, f32::NEG_INFINITY, f32::NEG_INFINITY]);
+        c.xy_bounds = Some([b[0].min(lo[0]), b[1].min(lo[1]), b[2].max(hi[0]), b[3].max(hi[1])]);
     }
     if let (Some(out), Some(g)) = (c.gps_time.as_mut(), pd.gps_time()) {
         let (tx, ty, tz) = (t.x, t.y, t.z);
@@ -682,6 +698,8 @@ mod tests {
             assert_eq!(r.number_of_returns, c.number_of_returns);
             assert_eq!(r.gps_time, c.gps_time);
             assert_eq!(r.crs, c.crs);
+            let b = crate::lidar::grid::bbox(&r.xyz).unwrap();
+            assert_eq!(r.xy_bounds, Some([b.0, b.1, b.2, b.3]), "{name}: the bounds kept while decoding");
         }
     }
 

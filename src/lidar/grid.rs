@@ -81,6 +81,12 @@ impl Grid {
 /// a time into as many running extrema, which the compiler keeps in vector registers; the z
 /// lanes are computed and ignored. The coordinates are finite (readers drop NaN/inf points).
 pub fn bbox(xyz: &[[f32; 3]]) -> Option<(f32, f32, f32, f32)> {
+    bbox_body(xyz)
+}
+
+/// The body of [`bbox`], inlined into the grid pass too (where it is compiled with AVX2).
+#[inline(always)]
+fn bbox_body(xyz: &[[f32; 3]]) -> Option<(f32, f32, f32, f32)> {
     let first = xyz.first()?;
     const W: usize = 3 * BBOX_LANES;
     let init: [f32; W] = std::array::from_fn(|j| first[j % 3]);
@@ -178,10 +184,16 @@ impl CellMap {
 }
 
 /// The grid pass over `xyz`, the body of [`lowest_points`], compiled once per instruction set.
+/// With `check`, it also returns the bounding box of the points, block by block while the
+/// block is in the L1 cache; otherwise `None`.
 #[inline(always)]
-fn scan_body(xyz: &[[f32; 3]], m: CellMap, acc: &mut Acc) {
+fn scan_body(xyz: &[[f32; 3]], m: CellMap, acc: &mut Acc, check: bool) -> Option<Bounds> {
     let (mut cell, mut zk) = ([0u32; BLOCK], [0u32; BLOCK]);
+    let mut seen: Option<Bounds> = None;
     for (b, block) in xyz.chunks(BLOCK).enumerate() {
+        if check {
+            seen = union(seen, bbox_body(block));
+        }
         // phase 1, branch-free and vectorisable: cell and z key of each point
         for ((c, k), p) in cell.iter_mut().zip(zk.iter_mut()).zip(block) {
             *c = m.cell(p[0], p[1]);
@@ -210,23 +222,35 @@ fn scan_body(xyz: &[[f32; 3]], m: CellMap, acc: &mut Acc) {
             (0..block.len()).for_each(|j| add(acc, j));
         }
     }
+    seen
+}
+
+/// An xy bounding box `(xmin, ymin, xmax, ymax)`.
+type Bounds = (f32, f32, f32, f32);
+
+/// The box holding both boxes.
+fn union(a: Option<Bounds>, b: Option<Bounds>) -> Option<Bounds> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some((a.0.min(b.0), a.1.min(b.1), a.2.max(b.2), a.3.max(b.3))),
+        (a, b) => a.or(b),
+    }
 }
 
 /// [`scan_body`] compiled with AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn scan_avx2(xyz: &[[f32; 3]], m: CellMap, acc: &mut Acc) {
-    scan_body(xyz, m, acc)
+fn scan_avx2(xyz: &[[f32; 3]], m: CellMap, acc: &mut Acc, check: bool) -> Option<Bounds> {
+    scan_body(xyz, m, acc, check)
 }
 
 /// [`scan_body`] with the best instruction set this CPU has (the same results either way).
-fn scan(xyz: &[[f32; 3]], m: CellMap, acc: &mut Acc) {
+fn scan(xyz: &[[f32; 3]], m: CellMap, acc: &mut Acc, check: bool) -> Option<Bounds> {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2 (checked just above).
-        return unsafe { scan_avx2(xyz, m, acc) };
+        return unsafe { scan_avx2(xyz, m, acc, check) };
     }
-    scan_body(xyz, m, acc)
+    scan_body(xyz, m, acc, check)
 }
 
 /// Builds the grid of lowest points with cells of `cell_m` metres.
@@ -234,12 +258,41 @@ fn scan(xyz: &[[f32; 3]], m: CellMap, acc: &mut Acc) {
 /// The lowest point of a cell is found as the smallest `z_key << 32 | index` (one `min` per
 /// point, no branch), which is the first of the lowest points, as a strict `<` scan finds it.
 pub fn lowest_points(xyz: &[[f32; 3]], cell_m: f64) -> Result<Grid> {
+    lowest_points_within(xyz, cell_m, None)
+}
+
+/// [`lowest_points`] given the xy bounds `[xmin, ymin, xmax, ymax]` of `xyz` when they are
+/// known (a reader computed them while decoding): the pass over the points then checks them
+/// instead of a separate [`bbox`] pass. Wrong bounds cost a second pass, never a wrong grid
+/// or an error.
+pub fn lowest_points_within(xyz: &[[f32; 3]], cell_m: f64, bounds: Option<[f32; 4]>) -> Result<Grid> {
     if !(cell_m.is_finite() && cell_m > 0.0) {
         return Err(Error::param(None, format!("grid cell_m must be > 0, got {cell_m}")));
     }
-    let Some((xmin, ymin, xmax, ymax)) = bbox(xyz) else {
+    if let Some(b) = bounds.filter(|_| !xyz.is_empty()) {
+        let hint = (b[0], b[1], b[2], b[3]);
+        // bounds that make no grid (NaN, too many cells) are as wrong as stale ones
+        if let Ok((g, Some(seen))) = grid_over(xyz, cell_m, hint, true) {
+            if seen == hint {
+                return Ok(g);
+            }
+        }
+    }
+    let Some(b) = bbox(xyz) else {
         return Ok(Grid::new(0.0, 0.0, cell_m, 0, 0));
     };
+    Ok(grid_over(xyz, cell_m, b, false)?.0)
+}
+
+/// The grid over the box `b` and one pass over the points (returning their bounds with `check`).
+fn grid_over(xyz: &[[f32; 3]], cell_m: f64, b: Bounds, check: bool) -> Result<(Grid, Option<Bounds>)> {
+    let (xmin, ymin, xmax, ymax) = b;
+    if !(xmin <= xmax && ymin <= ymax) {
+        return Err(Error::param(
+            None,
+            format!("grid bounds ({xmin}, {ymin}, {xmax}, {ymax}) are empty or not finite"),
+        ));
+    }
     let nx = ((xmax - xmin) as f64 / cell_m).floor() as usize + 1;
     let ny = ((ymax - ymin) as f64 / cell_m).floor() as usize + 1;
     if nx.saturating_mul(ny) > MAX_CELLS || nx.max(ny) > MAX_SIDE_CELLS || xyz.len() > u32::MAX as usize {
@@ -251,12 +304,12 @@ pub fn lowest_points(xyz: &[[f32; 3]], cell_m: f64) -> Result<Grid> {
     let mut g = Grid::new(xmin as f64, ymin as f64, cell_m, 0, 0);
     (g.nx, g.ny) = (nx, ny);
     let mut acc = Acc { key: vec![u64::MAX; nx * ny], count: vec![0; nx * ny] };
-    scan(xyz, CellMap::of(&g), &mut acc);
+    let seen = scan(xyz, CellMap::of(&g), &mut acc, check);
     let empty = |k: u64| (k >> 32) as u32 == u32::MAX;
     g.min_z = acc.key.iter().map(|&k| if empty(k) { f32::INFINITY } else { z_of_key((k >> 32) as u32) }).collect();
     g.min_idx = acc.key.iter().map(|&k| if empty(k) { NO_POINT } else { k as u32 }).collect();
     g.count = acc.count;
-    Ok(g)
+    Ok((g, seen))
 }
 
 #[cfg(test)]
@@ -293,6 +346,21 @@ mod tests {
             assert_eq!(g.count[cell] as usize, mine.len(), "cell {cell}");
             assert_eq!(g.min_idx[cell], low.map_or(NO_POINT, |i| i as u32), "cell {cell}");
         }
+    }
+
+    #[test]
+    fn known_bounds_give_the_same_grid_and_wrong_ones_are_caught() {
+        let pts: Vec<[f32; 3]> =
+            (0..3 * BLOCK + 5).map(|i| [(i % 37) as f32 * 0.3 + 1.0, (i % 29) as f32 * 0.4 - 2.0, i as f32]).collect();
+        let plain = lowest_points(&pts, 0.5).unwrap();
+        let b = bbox(&pts).unwrap();
+        let exact = [b.0, b.1, b.2, b.3];
+        let wrong = [[b.0, b.1, b.2 - 1.0, b.3], [b.0 - 1.0, b.1, b.2, b.3], [0.0; 4], [f32::NAN; 4]];
+        assert_eq!(lowest_points_within(&pts, 0.5, Some(exact)).unwrap(), plain);
+        for w in wrong {
+            assert_eq!(lowest_points_within(&pts, 0.5, Some(w)).unwrap(), plain, "{w:?}");
+        }
+        assert!(lowest_points_within(&[], 0.5, Some(exact)).unwrap().is_empty());
     }
 
     #[test]

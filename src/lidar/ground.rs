@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::dtm::{build_dtm, Dtm};
 use super::features::{cell_features, CellFeatures, FeatureParams};
-use super::grid::{lowest_points, Grid};
+use super::grid::{lowest_points_within, Grid};
 use super::pmf::{pmf_ground, PmfParams};
 use super::svm::SvmModel;
 use crate::error::Result;
@@ -82,7 +82,7 @@ pub fn ground_stages(
     model: &SvmModel,
     sensor: Option<[f64; 3]>,
 ) -> Result<GroundStages> {
-    let grid = lowest_points(&cloud.xyz, p.cell_m)?;
+    let grid = lowest_points_within(&cloud.xyz, p.cell_m, cloud.xy_bounds)?;
     let (features, cell_ground) = match p.method {
         GroundMethod::Pmf => (None, pmf_ground(&grid, &p.pmf)),
         GroundMethod::Svm => {

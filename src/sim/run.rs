@@ -211,6 +211,7 @@ pub fn scan_to_cloud(p: &ScanPoints) -> Cloud {
         gps_time: Some(p.time_s.clone()),
         crs: None,
         dropped_non_finite: 0,
+        xy_bounds: None,
     }
 }
 
