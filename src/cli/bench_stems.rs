@@ -105,7 +105,7 @@ fn fastest<T>(runs: usize, mut f: impl FnMut() -> T) -> (T, Took) {
 fn stage_table(name: &str, cloud: &Cloud, runs: usize) -> Result<()> {
     let p = StemParams::default();
     let n = cloud.len();
-    let (g, t_grid) = fastest(runs, || grid::lowest_points(&cloud.xyz, p.ground.cell_m));
+    let (g, t_grid) = fastest(runs, || grid::lowest_points_within(&cloud.xyz, p.ground.cell_m, cloud.xy_bounds));
     let g = g?;
     let (gc, t_pmf) = fastest(runs, || pmf::pmf_ground(&g, &p.ground.pmf));
     let (d, t_dtm) = fastest(runs, || dtm::build_dtm(&g, &cloud.xyz, &gc));
