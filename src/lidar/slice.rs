@@ -75,20 +75,22 @@ pub struct Slice {
 
 /// Per grid cell, the lowest and highest DTM value the bilinear interpolation can return for
 /// a point in that cell (the 3 x 3 cell centres around it): a cheap test that rejects most
-/// points before the exact interpolation.
+/// points before the exact interpolation. Separable: the extremes over each cell and its row
+/// neighbours, then over three of those rows (the same values as over the 3 x 3 block; as
+/// `f32::min`/`max` there, NaN heights are ignored).
 fn dtm_bounds(grid: &Grid, dtm: &Dtm) -> Vec<(f32, f32)> {
     let (nx, ny) = (grid.nx, grid.ny);
-    let mut out = vec![(f32::INFINITY, f32::NEG_INFINITY); grid.len()];
+    fn extremes(s: impl Iterator<Item = (f32, f32)>) -> (f32, f32) {
+        s.fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), (a, b)| (lo.min(a), hi.max(b)))
+    }
+    let mut rows = Vec::with_capacity(nx * ny);
+    for r in dtm.z[..nx * ny].chunks_exact(nx.max(1)) {
+        rows.extend((0..nx).map(|ix| extremes(r[ix.saturating_sub(1)..(ix + 2).min(nx)].iter().map(|&z| (z, z)))));
+    }
+    let mut out = Vec::with_capacity(nx * ny);
     for iy in 0..ny {
-        for ix in 0..nx {
-            let b = &mut out[iy * nx + ix];
-            for jy in iy.saturating_sub(1)..=(iy + 1).min(ny - 1) {
-                for jx in ix.saturating_sub(1)..=(ix + 1).min(nx - 1) {
-                    let z = dtm.z[jy * nx + jx];
-                    *b = (b.0.min(z), b.1.max(z));
-                }
-            }
-        }
+        let (j0, j1) = (iy.saturating_sub(1), (iy + 1).min(ny - 1));
+        out.extend((0..nx).map(|ix| extremes((j0..=j1).map(|jy| rows[jy * nx + ix]))));
     }
     out
 }
@@ -345,14 +347,28 @@ pub fn cluster_points(pts: &[SlicePoint], cell_m: f64) -> (Vec<u32>, usize) {
     keys.sort_unstable();
     keys.dedup();
     let mut parent: Vec<u32> = (0..keys.len() as u32).collect();
+    let mut join = |a: usize, b: usize| {
+        let (a, b) = (find(&mut parent, a as u32), find(&mut parent, b as u32));
+        if a != b {
+            parent[a.max(b) as usize] = a.min(b);
+        }
+    };
+    // the keys are sorted by row, then column: the right neighbour can only be the next key,
+    // and the three neighbours in the row above are found by a cursor that only moves forward
+    // (the key `(ix - 1, iy + 1)` grows with the cell's key)
+    let mut up = 0;
     for (ci, &k) in keys.iter().enumerate() {
         let (ix, iy) = ((k & 0xffff_ffff) as i64 - (1 << 31), (k >> 32) as i64 - (1 << 31));
-        for (dx, dy) in [(1, 0), (-1, 1), (0, 1), (1, 1)] {
-            if let Ok(cj) = keys.binary_search(&key(ix + dx, iy + dy)) {
-                let (a, b) = (find(&mut parent, ci as u32), find(&mut parent, cj as u32));
-                if a != b {
-                    parent[a.max(b) as usize] = a.min(b);
-                }
+        if keys.get(ci + 1) == Some(&key(ix + 1, iy)) {
+            join(ci, ci + 1);
+        }
+        let first = key(ix - 1, iy + 1);
+        while up < keys.len() && keys[up] < first {
+            up += 1;
+        }
+        for (cj, &kj) in keys.iter().enumerate().skip(up).take(3) {
+            if (kj >> 32) == first >> 32 && kj <= key(ix + 1, iy + 1) {
+                join(ci, cj);
             }
         }
     }
@@ -377,8 +393,136 @@ pub fn cluster_points(pts: &[SlicePoint], cell_m: f64) -> (Vec<u32>, usize) {
 mod tests {
     use super::*;
 
+    /// The straightforward [`dtm_bounds`]: the extremes of each 3 x 3 block.
+    fn dtm_bounds_3x3(grid: &Grid, dtm: &Dtm) -> Vec<(f32, f32)> {
+        let (nx, ny) = (grid.nx, grid.ny);
+        let mut out = vec![(f32::INFINITY, f32::NEG_INFINITY); grid.len()];
+        for iy in 0..ny {
+            for ix in 0..nx {
+                let b = &mut out[iy * nx + ix];
+                for jy in iy.saturating_sub(1)..=(iy + 1).min(ny - 1) {
+                    for jx in ix.saturating_sub(1)..=(ix + 1).min(nx - 1) {
+                        let z = dtm.z[jy * nx + jx];
+                        *b = (b.0.min(z), b.1.max(z));
+                    }
+                }
+            }
+        }
+        out
+    }
+
     fn sp(x: f32, y: f32) -> SlicePoint {
         SlicePoint { x, y, hag: 2.0, index: 0, inner: true }
+    }
+
+    /// The straightforward [`cluster_points`] neighbour search: a binary search per neighbour.
+    fn cluster_points_bsearch(pts: &[SlicePoint], cell_m: f64) -> (Vec<u32>, usize) {
+        if pts.is_empty() {
+            return (Vec::new(), 0);
+        }
+        let inv = 1.0 / cell_m;
+        let cell = |s: &SlicePoint| ((s.x as f64 * inv).floor() as i64, (s.y as f64 * inv).floor() as i64);
+        let point_keys: Vec<u64> = pts.iter().map(|s| key(cell(s).0, cell(s).1)).collect();
+        let mut keys = point_keys.clone();
+        keys.sort_unstable();
+        keys.dedup();
+        let mut parent: Vec<u32> = (0..keys.len() as u32).collect();
+        for (ci, &k) in keys.iter().enumerate() {
+            let (ix, iy) = ((k & 0xffff_ffff) as i64 - (1 << 31), (k >> 32) as i64 - (1 << 31));
+            for (dx, dy) in [(1, 0), (-1, 1), (0, 1), (1, 1)] {
+                if let Ok(cj) = keys.binary_search(&key(ix + dx, iy + dy)) {
+                    let (a, b) = (find(&mut parent, ci as u32), find(&mut parent, cj as u32));
+                    if a != b {
+                        parent[a.max(b) as usize] = a.min(b);
+                    }
+                }
+            }
+        }
+        let mut id_of_root = vec![u32::MAX; keys.len()];
+        let mut next = 0u32;
+        let labels = point_keys
+            .iter()
+            .map(|k| {
+                let root = find(&mut parent, keys.binary_search(k).unwrap() as u32) as usize;
+                if id_of_root[root] == u32::MAX {
+                    id_of_root[root] = next;
+                    next += 1;
+                }
+                id_of_root[root]
+            })
+            .collect();
+        (labels, next as usize)
+    }
+
+    /// A grid and a DTM over it (`nx x ny` cells of 0.5 m from (-3, -2)) with heights from
+    /// `z` (cycled), every 7th NaN when `holes`.
+    fn grid_dtm(nx: usize, ny: usize, z: &[f32], holes: bool) -> (Grid, Dtm) {
+        let grid = Grid::new(-3.0, -2.0, 0.5, nx, ny);
+        let z = (0..nx * ny).map(|i| if holes && i % 7 == 3 { f32::NAN } else { z[i % z.len()] }).collect();
+        (grid, Dtm { x0: -3.0, y0: -2.0, cell_m: 0.5, nx, ny, z, n_ground: 0 })
+    }
+
+    use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn separable_bounds_are_the_3x3_bounds(
+            nx in 1usize..9, ny in 1usize..9, z in prop::collection::vec(-5.0f32..5.0, 1..40), holes: bool,
+        ) {
+            let (grid, dtm) = grid_dtm(nx, ny, &z, holes);
+            prop_assert_eq!(dtm_bounds(&grid, &dtm), dtm_bounds_3x3(&grid, &dtm));
+        }
+
+        #[test]
+        fn fast_prefilters_match_the_plain_one(
+            nx in 1usize..12, ny in 1usize..12, z in prop::collection::vec(-1.0f32..1.0, 1..30),
+            pts in prop::collection::vec((-5.0f32..5.0, -4.0f32..5.0, -1.0f32..4.0), 0..300),
+        ) {
+            // points also outside the grid (clamped into its border cells) and a window per
+            // cell about 1.5..2.5 m above the ground
+            let (grid, dtm) = grid_dtm(nx, ny, &z, false);
+            let window: Vec<(f32, f32)> = dtm_bounds(&grid, &dtm).iter().map(|&(lo, hi)| (lo + 1.5, hi + 2.5)).collect();
+            let xyz: Vec<[f32; 3]> = pts.iter().map(|&(x, y, z)| [x, y, z]).collect();
+            let mut plain = Vec::new();
+            prefilter_body(&xyz, 0, CellMap::of(&grid), &window, &mut plain);
+            prop_assert_eq!(&prefilter(&xyz, &grid, &window), &plain);
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                let mut v = Vec::new();
+                // SAFETY: the CPU has AVX2 (checked just above).
+                unsafe { prefilter_avx2(&xyz, CellMap::of(&grid), &window, &mut v) };
+                prop_assert_eq!(&v, &plain);
+            }
+        }
+
+        #[test]
+        fn cursor_clustering_matches_binary_searches(
+            pts in prop::collection::vec((-1.0f32..1.0, -1.0f32..1.0), 0..200), cell in 0.02f64..0.3,
+        ) {
+            let pts: Vec<SlicePoint> = pts.iter().map(|&(x, y)| sp(x, y)).collect();
+            prop_assert_eq!(cluster_points(&pts, cell), cluster_points_bsearch(&pts, cell));
+        }
+    }
+
+    #[test]
+    fn the_avx512_prefilter_runs_here_when_the_cpu_has_it() {
+        // the proptest above compares whatever `prefilter` picks; this names the CPU's path
+        // and checks it on a cloud of a few blocks with a ragged tail
+        let (grid, dtm) = grid_dtm(40, 30, &[0.0, 0.3, -0.2, 0.5], false);
+        let window: Vec<(f32, f32)> = dtm_bounds(&grid, &dtm).iter().map(|&(lo, hi)| (lo + 1.7, hi + 2.3)).collect();
+        let xyz: Vec<[f32; 3]> = (0..5000)
+            .map(|i| {
+                let t = i as f32;
+                [-3.5 + (t * 0.37) % 21.0, -2.5 + (t * 0.61) % 16.0, (t * 0.013) % 4.0 - 0.5]
+            })
+            .collect();
+        let mut plain = Vec::new();
+        prefilter_body(&xyz, 0, CellMap::of(&grid), &window, &mut plain);
+        let fast = prefilter(&xyz, &grid, &window);
+        assert!(plain.len() > 100 && plain.len() < 4000, "{}", plain.len());
+        assert_eq!(fast, plain);
+        #[cfg(target_arch = "x86_64")]
+        println!("avx512f: {}", std::arch::is_x86_feature_detected!("avx512f"));
     }
 
     #[test]
