@@ -130,21 +130,41 @@ pub fn fit_taubin(pts: &[[f64; 2]]) -> Option<Circle> {
     Some(Circle { cx, cy, r, rmse: rms_residual(pts, cx, cy, r), n: pts.len() })
 }
 
+/// Points per chunk of [`normal_equations`].
+const NORMAL_CHUNK: usize = 64;
+
 /// Normal equations `J^T J`, `J^T r` and the cost at `(a, b, r)`.
+///
+/// Per point the Jacobian row is `j = (-dx/d, -dy/d, -1)`; the sums are those of the
+/// straightforward version (`normal_equations_plain`, kept in the tests) (`J^T J += j j^T`, `J^T r += j res`), accumulated point by point
+/// in the same order, so the same to the last bit: the products with the constant `-1` are
+/// exact negations, `j0 j1 = j1 j0`, and the `(2, 2)` entry is a sum of ones, `n`. Per chunk,
+/// the square roots and divisions (independent per point) are done first, in a loop the
+/// compiler vectorises, then the sums.
 fn normal_equations(pts: &[[f64; 2]], a: f64, b: f64, r: f64) -> (Matrix3<f64>, Vector3<f64>, f64) {
-    let mut jtj = Matrix3::zeros();
-    let mut jtr = Vector3::zeros();
-    let mut cost = 0.0;
-    for p in pts {
-        let (dx, dy) = (p[0] - a, p[1] - b);
-        let d = dist(dx, dy).max(1e-12);
-        let res = d - r;
-        let j = Vector3::new(-dx / d, -dy / d, -1.0);
-        jtj += j * j.transpose();
-        jtr += j * res;
-        cost += res * res;
+    let (mut s00, mut s01, mut s02, mut s11, mut s12) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    let (mut t0, mut t1, mut t2, mut cost) = (0.0, 0.0, 0.0, 0.0);
+    let (mut j0, mut j1, mut rs) = ([0.0f64; NORMAL_CHUNK], [0.0f64; NORMAL_CHUNK], [0.0f64; NORMAL_CHUNK]);
+    for c in pts.chunks(NORMAL_CHUNK) {
+        for (((p, u), v), w) in c.iter().zip(&mut j0).zip(&mut j1).zip(&mut rs) {
+            let (dx, dy) = (p[0] - a, p[1] - b);
+            let d = dist(dx, dy).max(1e-12);
+            (*u, *v, *w) = (-dx / d, -dy / d, d - r);
+        }
+        for ((&u, &v), &res) in j0.iter().zip(&j1).zip(&rs).take(c.len()) {
+            s00 += u * u;
+            s01 += u * v;
+            s02 += -u;
+            s11 += v * v;
+            s12 += -v;
+            t0 += u * res;
+            t1 += v * res;
+            t2 += -res;
+            cost += res * res;
+        }
     }
-    (jtj, jtr, cost)
+    let n = pts.len() as f64;
+    (Matrix3::new(s00, s01, s02, s01, s11, s12, s02, s12, n), Vector3::new(t0, t1, t2), cost)
 }
 
 /// Geometric least-squares refinement of a circle by Levenberg-Marquardt.
@@ -197,15 +217,48 @@ fn circumcircle(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> Option<(f64, f64, f64)
     Some((a[0] + ux, a[1] + uy, dist(ux, uy)))
 }
 
-/// Points within `band` of the circle, compared on squared distances (no square roots).
-fn count_in_band(pts: &[[f64; 2]], cx: f64, cy: f64, r: f64, band: f64) -> usize {
+/// Points per chunk of [`count_in_band_over`]: how often it checks whether the rest of the
+/// points can still make the count exceed the best one.
+const COUNT_CHUNK: usize = 32;
+
+/// The number of points within `band` of the circle (compared on squared distances, no square
+/// roots) when it exceeds `best`, else `None`: a chunk at a time, it stops as soon as the
+/// points left could not lift the count above `best`. When it returns a count, it is the
+/// count of the straightforward version (`count_in_band`, kept in the tests).
+#[inline(always)]
+fn count_in_band_over_body(pts: &[[f64; 2]], cx: f64, cy: f64, r: f64, band: f64, best: usize) -> Option<usize> {
     let (lo, hi) = ((r - band).max(0.0).powi(2), (r + band).powi(2));
-    pts.iter()
-        .filter(|q| {
+    let (mut count, mut left) = (0usize, pts.len());
+    for c in pts.chunks(COUNT_CHUNK) {
+        if count + left <= best {
+            return None;
+        }
+        let in_band = |q: &[f64; 2]| {
             let d2 = (q[0] - cx).powi(2) + (q[1] - cy).powi(2);
-            d2 >= lo && d2 <= hi
-        })
-        .count()
+            (d2 >= lo && d2 <= hi) as usize
+        };
+        count += c.iter().map(in_band).sum::<usize>();
+        left -= c.len();
+    }
+    (count > best).then_some(count)
+}
+
+/// [`count_in_band_over_body`] compiled with AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn count_in_band_over_avx2(pts: &[[f64; 2]], cx: f64, cy: f64, r: f64, band: f64, best: usize) -> Option<usize> {
+    count_in_band_over_body(pts, cx, cy, r, band, best)
+}
+
+/// [`count_in_band_over_body`] with the best instruction set this CPU has (the same results:
+/// the same operations per point, and an integer sum).
+fn count_in_band_over(pts: &[[f64; 2]], cx: f64, cy: f64, r: f64, band: f64, best: usize) -> Option<usize> {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        return unsafe { count_in_band_over_avx2(pts, cx, cy, r, band, best) };
+    }
+    count_in_band_over_body(pts, cx, cy, r, band, best)
 }
 
 fn inliers(pts: &[[f64; 2]], cx: f64, cy: f64, r: f64, band: f64) -> Vec<[f64; 2]> {
@@ -228,8 +281,7 @@ pub fn fit_circle_robust(pts: &[[f64; 2]], p: &RobustFit) -> Option<(Circle, Vec
         if r > p.max_radius_m {
             continue;
         }
-        let count = count_in_band(pts, cx, cy, r, p.band_m);
-        if count > best.0 {
+        if let Some(count) = count_in_band_over(pts, cx, cy, r, p.band_m, best.0) {
             best = (count, cx, cy, r);
             if count as f64 >= RANSAC_GOOD_ENOUGH * n as f64 {
                 break;
@@ -252,6 +304,68 @@ pub fn fit_circle_robust(pts: &[[f64; 2]], p: &RobustFit) -> Option<(Circle, Vec
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The straightforward normal equations (the reference of [`normal_equations`]).
+    fn normal_equations_plain(pts: &[[f64; 2]], a: f64, b: f64, r: f64) -> (Matrix3<f64>, Vector3<f64>, f64) {
+        let mut jtj = Matrix3::zeros();
+        let mut jtr = Vector3::zeros();
+        let mut cost = 0.0;
+        for p in pts {
+            let (dx, dy) = (p[0] - a, p[1] - b);
+            let d = dist(dx, dy).max(1e-12);
+            let res = d - r;
+            let j = Vector3::new(-dx / d, -dy / d, -1.0);
+            jtj += j * j.transpose();
+            jtr += j * res;
+            cost += res * res;
+        }
+        (jtj, jtr, cost)
+    }
+
+    /// Points within `band` of the circle (the reference of [`count_in_band_over`]).
+    fn count_in_band(pts: &[[f64; 2]], cx: f64, cy: f64, r: f64, band: f64) -> usize {
+        let (lo, hi) = ((r - band).max(0.0).powi(2), (r + band).powi(2));
+        pts.iter()
+            .filter(|q| {
+                let d2 = (q[0] - cx).powi(2) + (q[1] - cy).powi(2);
+                d2 >= lo && d2 <= hi
+            })
+            .count()
+    }
+
+    use proptest::prelude::{prop, prop_assert_eq, proptest};
+
+    fn bits(m: &(Matrix3<f64>, Vector3<f64>, f64)) -> Vec<u64> {
+        m.0.iter().chain(m.1.iter()).chain([m.2].iter()).map(|v| v.to_bits()).collect()
+    }
+
+    proptest! {
+        #[test]
+        fn chunked_normal_equations_are_bit_identical(
+            pts in prop::collection::vec((-1.0f64..1.0, -1.0f64..1.0), 0..300),
+            a in -0.5f64..0.5, b in -0.5f64..0.5, r in 0.0f64..1.0,
+        ) {
+            let pts: Vec<[f64; 2]> = pts.iter().map(|&(x, y)| [x, y]).collect();
+            prop_assert_eq!(bits(&normal_equations(&pts, a, b, r)), bits(&normal_equations_plain(&pts, a, b, r)));
+            // a point at the centre (d clamped to 1e-12)
+            let mut with_centre = pts.clone();
+            with_centre.push([a, b]);
+            let (fast, plain) = (normal_equations(&with_centre, a, b, r), normal_equations_plain(&with_centre, a, b, r));
+            prop_assert_eq!(bits(&fast), bits(&plain));
+        }
+
+        #[test]
+        fn early_exit_count_is_the_count_when_it_wins(
+            pts in prop::collection::vec((-1.0f64..1.0, -1.0f64..1.0), 0..300),
+            cx in -0.5f64..0.5, cy in -0.5f64..0.5, r in 0.0f64..1.0, band in 0.0f64..0.3, best in 0usize..200,
+        ) {
+            let pts: Vec<[f64; 2]> = pts.iter().map(|&(x, y)| [x, y]).collect();
+            let n = count_in_band(&pts, cx, cy, r, band);
+            let fast = count_in_band_over(&pts, cx, cy, r, band, best);
+            prop_assert_eq!(fast, (n > best).then_some(n));
+            prop_assert_eq!(count_in_band_over_body(&pts, cx, cy, r, band, best), fast);
+        }
+    }
 
     /// `n` points on the arc `a0..a1` of circle `(cx, cy, r)`, radial noise up to `noise`.
     fn arc(c: (f64, f64, f64), a0: f64, a1: f64, n: usize, noise: f64) -> Vec<[f64; 2]> {

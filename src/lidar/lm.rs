@@ -34,7 +34,10 @@ where
             break;
         };
         let cand = x + step;
-        let (j2, r2, c2) = normal(&cand);
+        // a step too small to change x (bit for bit) would evaluate to the same cost: it is
+        // rejected without evaluating it
+        let same = cand.iter().zip(x.iter()).all(|(a, b)| a.to_bits() == b.to_bits());
+        let (j2, r2, c2) = if same { (jtj, jtr, cost) } else { normal(&cand) };
         if c2 < cost {
             let done = (cost - c2) <= tol * cost.max(1e-30);
             (x, jtj, jtr, cost) = (cand, j2, r2, c2);

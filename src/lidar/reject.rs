@@ -273,6 +273,18 @@ fn verdict(c: &mut Candidate, used: &[[f64; 2]], sensor: Option<[f64; 2]>, p: &R
     None
 }
 
+/// Whether two circles overlap: `hypot(dx, dy) < r1 + r2`. `hypot` (within an ulp of the true
+/// distance) is at least `max(|dx|, |dy|)` to far better than the 1e-9 margin, so circles
+/// farther apart than that along x or y are told apart without it: the same verdicts.
+#[inline]
+fn overlap(k: &Circle, c: &Circle) -> bool {
+    let (dx, dy, s) = (k.cx - c.cx, k.cy - c.cy, k.r + c.r);
+    if dx.abs().max(dy.abs()) * (1.0 - 1e-9) >= s {
+        return false;
+    }
+    dx.hypot(dy) < s
+}
+
 /// Thesis rule 3: among accepted candidates whose circles overlap, keep the smaller.
 pub fn reject_intersecting(cands: &mut [Candidate]) {
     let mut order: Vec<usize> = (0..cands.len()).filter(|&i| cands[i].reason.is_none()).collect();
@@ -283,7 +295,7 @@ pub fn reject_intersecting(cands: &mut [Candidate]) {
     let mut kept: Vec<Circle> = Vec::new();
     for i in order {
         let Some(c) = cands[i].circle else { continue };
-        if kept.iter().any(|k| (k.cx - c.cx).hypot(k.cy - c.cy) < k.r + c.r) {
+        if kept.iter().any(|k| overlap(k, &c)) {
             cands[i].reason = Some(RejectReason::Intersecting);
         } else {
             kept.push(c);
@@ -351,6 +363,30 @@ mod tests {
         let arc = ring(0.0, 0.0, 0.4, 0.0, 0.8, 60); // 46 deg of arc: 2R/d = 2.2
         let c = judge_one(&arc, &arc, None);
         assert_eq!(c.reason, Some(RejectReason::DiameterSpacing), "{c:?}");
+    }
+
+    #[test]
+    fn overlap_agrees_with_hypot() {
+        let mut rng_state = 12345u64;
+        let mut next = || {
+            rng_state = rng_state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (rng_state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut n_overlap = 0;
+        for _ in 0..20000 {
+            let k = Circle { cx: next() * 4.0, cy: next() * 4.0, r: next() * 0.6, rmse: 0.0, n: 0 };
+            let c = Circle { cx: next() * 4.0, cy: next() * 4.0, r: next() * 0.6, rmse: 0.0, n: 0 };
+            let plain = (k.cx - c.cx).hypot(k.cy - c.cy) < k.r + c.r;
+            assert_eq!(overlap(&k, &c), plain, "{k:?} {c:?}");
+            n_overlap += plain as usize;
+        }
+        // circles touching along an axis: distance exactly the sum of the radii
+        let (k, c) = (
+            Circle { cx: 0.0, cy: 0.0, r: 0.25, rmse: 0.0, n: 0 },
+            Circle { cx: 0.5, cy: 0.0, r: 0.25, rmse: 0.0, n: 0 },
+        );
+        assert!(!overlap(&k, &c) && !overlap(&c, &k));
+        assert!(n_overlap > 100 && n_overlap < 19000, "{n_overlap}");
     }
 
     #[test]

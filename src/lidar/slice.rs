@@ -336,16 +336,25 @@ pub fn cluster_points(pts: &[SlicePoint], cell_m: f64) -> (Vec<u32>, usize) {
     }
     let inv = 1.0 / cell_m;
     let cell = |s: &SlicePoint| ((s.x as f64 * inv).floor() as i64, (s.y as f64 * inv).floor() as i64);
-    let mut keys: Vec<u64> = pts
+    // (cell key, point) sorted: the distinct keys, and each point's position among them,
+    // without a search per point
+    let mut by_key: Vec<(u64, u32)> = pts
         .iter()
-        .map(|s| {
+        .enumerate()
+        .map(|(i, s)| {
             let (ix, iy) = cell(s);
-            key(ix, iy)
+            (key(ix, iy), i as u32)
         })
         .collect();
-    let point_keys = keys.clone();
-    keys.sort_unstable();
-    keys.dedup();
+    by_key.sort_unstable();
+    let mut keys: Vec<u64> = Vec::new();
+    let mut cell_of = vec![0u32; pts.len()];
+    for &(k, i) in &by_key {
+        if keys.last() != Some(&k) {
+            keys.push(k);
+        }
+        cell_of[i as usize] = keys.len() as u32 - 1;
+    }
     let mut parent: Vec<u32> = (0..keys.len() as u32).collect();
     let mut join = |a: usize, b: usize| {
         let (a, b) = (find(&mut parent, a as u32), find(&mut parent, b as u32));
@@ -374,10 +383,9 @@ pub fn cluster_points(pts: &[SlicePoint], cell_m: f64) -> (Vec<u32>, usize) {
     }
     let mut id_of_root = vec![u32::MAX; keys.len()];
     let mut next = 0u32;
-    let labels = point_keys
+    let labels = cell_of
         .iter()
-        .map(|k| {
-            let ci = keys.binary_search(k).unwrap_or(0) as u32;
+        .map(|&ci| {
             let root = find(&mut parent, ci) as usize;
             if id_of_root[root] == u32::MAX {
                 id_of_root[root] = next;
