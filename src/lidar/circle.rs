@@ -91,6 +91,13 @@ fn moments(pts: &[[f64; 2]], mx: f64, my: f64) -> Moments {
 
 /// Taubin's algebraic circle fit; `None` for fewer than 3 points or collinear points.
 pub fn fit_taubin(pts: &[[f64; 2]]) -> Option<Circle> {
+    let (cx, cy, r) = taubin_centre_radius(pts)?;
+    Some(Circle { cx, cy, r, rmse: rms_residual(pts, cx, cy, r), n: pts.len() })
+}
+
+/// Centre and radius of [`fit_taubin`] (without the residual pass, which the start of the
+/// geometric fit does not use).
+fn taubin_centre_radius(pts: &[[f64; 2]]) -> Option<(f64, f64, f64)> {
     if pts.len() < MIN_FIT_POINTS {
         return None;
     }
@@ -127,7 +134,7 @@ pub fn fit_taubin(pts: &[[f64; 2]]) -> Option<Circle> {
     if !(cx.is_finite() && cy.is_finite() && r.is_finite()) {
         return None;
     }
-    Some(Circle { cx, cy, r, rmse: rms_residual(pts, cx, cy, r), n: pts.len() })
+    Some((cx, cy, r))
 }
 
 /// Points per chunk of [`normal_equations`].
@@ -179,8 +186,8 @@ pub fn fit_geometric(pts: &[[f64; 2]], start: Circle) -> Circle {
 
 /// Taubin then Levenberg-Marquardt; `None` when the points define no circle.
 pub fn fit_circle(pts: &[[f64; 2]]) -> Option<Circle> {
-    let start = fit_taubin(pts)?;
-    let c = fit_geometric(pts, start);
+    let (cx, cy, r) = taubin_centre_radius(pts)?;
+    let c = fit_geometric(pts, Circle { cx, cy, r, rmse: 0.0, n: pts.len() });
     (c.r.is_finite() && c.cx.is_finite() && c.cy.is_finite()).then_some(c)
 }
 
@@ -250,9 +257,21 @@ fn count_in_band_over_avx2(pts: &[[f64; 2]], cx: f64, cy: f64, r: f64, band: f64
     count_in_band_over_body(pts, cx, cy, r, band, best)
 }
 
+/// [`count_in_band_over_body`] compiled with AVX-512.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn count_in_band_over_avx512(pts: &[[f64; 2]], cx: f64, cy: f64, r: f64, band: f64, best: usize) -> Option<usize> {
+    count_in_band_over_body(pts, cx, cy, r, band, best)
+}
+
 /// [`count_in_band_over_body`] with the best instruction set this CPU has (the same results:
 /// the same operations per point, and an integer sum).
 fn count_in_band_over(pts: &[[f64; 2]], cx: f64, cy: f64, r: f64, band: f64, best: usize) -> Option<usize> {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU has AVX-512F (checked just above).
+        return unsafe { count_in_band_over_avx512(pts, cx, cy, r, band, best) };
+    }
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2 (checked just above).
@@ -364,6 +383,11 @@ mod tests {
             let fast = count_in_band_over(&pts, cx, cy, r, band, best);
             prop_assert_eq!(fast, (n > best).then_some(n));
             prop_assert_eq!(count_in_band_over_body(&pts, cx, cy, r, band, best), fast);
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2 (checked just above).
+                prop_assert_eq!(unsafe { count_in_band_over_avx2(&pts, cx, cy, r, band, best) }, fast);
+            }
         }
     }
 

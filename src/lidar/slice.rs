@@ -169,7 +169,7 @@ impl CellGeometry {
 #[target_feature(enable = "avx512f")]
 fn prefilter_avx512(xyz: &[[f32; 3]], g: CellGeometry, m: CellMap, window: &[(f32, f32)], out: &mut Vec<Passed>) {
     use std::arch::x86_64::*;
-    const { assert!(BLOCK % 16 == 0) };
+    const { assert!(BLOCK.is_multiple_of(16)) };
     // x, y, z of 16 points from the 48 floats a | b | c: first from a | b, then the rest from c
     let x_ab = _mm512_setr_epi32(0, 3, 6, 9, 12, 15, 18, 21, 24, 27, 30, 0, 0, 0, 0, 0);
     let x_c = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 17, 20, 23, 26, 29);
