@@ -148,12 +148,12 @@ pub const MAX_SIDE_CELLS: usize = 1 << 24;
 /// [`Grid::cell_of`] computes them.
 #[derive(Clone, Copy)]
 pub(crate) struct CellMap {
-    x0: f32,
-    y0: f32,
-    inv: f32,
-    nx: i32,
-    mx: i32,
-    my: i32,
+    pub(crate) x0: f32,
+    pub(crate) y0: f32,
+    pub(crate) inv: f32,
+    pub(crate) nx: i32,
+    pub(crate) mx: i32,
+    pub(crate) my: i32,
 }
 
 /// `(v as i32).clamp(0, m)` without the saturating conversion, which does not vectorise: the

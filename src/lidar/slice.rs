@@ -128,32 +128,6 @@ fn prefilter_avx2(xyz: &[[f32; 3]], m: CellMap, window: &[(f32, f32)], out: &mut
     prefilter_body(xyz, 0, m, window, out)
 }
 
-/// The cell arithmetic of [`CellMap::cell`] (f32 corner and inverse cell size, clamp in f32,
-/// truncation, clamp of the index), 16 points at a time in the AVX-512 pass.
-#[derive(Clone, Copy)]
-struct CellGeometry {
-    x0: f32,
-    y0: f32,
-    inv: f32,
-    nx: i32,
-    mx: i32,
-    my: i32,
-}
-
-impl CellGeometry {
-    fn of(grid: &Grid) -> CellGeometry {
-        let (nx, ny) = (grid.nx as i32, grid.ny as i32);
-        CellGeometry {
-            x0: grid.x0 as f32,
-            y0: grid.y0 as f32,
-            inv: (1.0 / grid.cell_m) as f32,
-            nx,
-            mx: nx - 1,
-            my: ny - 1,
-        }
-    }
-}
-
 /// [`prefilter_body`] with AVX-512, in two stages per block of [`BLOCK`] points.
 ///
 /// 1. 16 points per step: the z of the points (de-interleaved by two permutations) against the
@@ -167,7 +141,7 @@ impl CellGeometry {
 /// [`prefilter_body`]. Needs `window.len() == nx * ny < 2^31` (checked by the caller).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-fn prefilter_avx512(xyz: &[[f32; 3]], g: CellGeometry, m: CellMap, window: &[(f32, f32)], out: &mut Vec<Passed>) {
+fn prefilter_avx512(xyz: &[[f32; 3]], m: CellMap, window: &[(f32, f32)], out: &mut Vec<Passed>) {
     use std::arch::x86_64::*;
     const { assert!(BLOCK.is_multiple_of(16)) };
     // x, y, z of 16 points from the 48 floats a | b | c: first from a | b, then the rest from c
@@ -180,10 +154,10 @@ fn prefilter_avx512(xyz: &[[f32; 3]], g: CellGeometry, m: CellMap, window: &[(f3
     let iota = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
     let z_lo = _mm512_set1_ps(window.iter().map(|w| w.0).fold(f32::INFINITY, f32::min));
     let z_hi = _mm512_set1_ps(window.iter().map(|w| w.1).fold(f32::NEG_INFINITY, f32::max));
-    let (x0, y0, inv) = (_mm512_set1_ps(g.x0), _mm512_set1_ps(g.y0), _mm512_set1_ps(g.inv));
+    let (x0, y0, inv) = (_mm512_set1_ps(m.x0), _mm512_set1_ps(m.y0), _mm512_set1_ps(m.inv));
     let side = MAX_SIDE_CELLS as i32;
-    let (top_x, top_y) = (_mm512_set1_ps(g.mx.min(side) as f32), _mm512_set1_ps(g.my.min(side) as f32));
-    let (mx, my, nx) = (_mm512_set1_epi32(g.mx), _mm512_set1_epi32(g.my), _mm512_set1_epi32(g.nx));
+    let (top_x, top_y) = (_mm512_set1_ps(m.mx.min(side) as f32), _mm512_set1_ps(m.my.min(side) as f32));
+    let (mx, my, nx) = (_mm512_set1_epi32(m.mx), _mm512_set1_epi32(m.my), _mm512_set1_epi32(m.nx));
     let zero = _mm512_setzero_ps();
     let pair_base: *const f64 = window.as_ptr().cast();
     let even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
@@ -261,7 +235,7 @@ fn prefilter(xyz: &[[f32; 3]], grid: &Grid, window: &[(f32, f32)]) -> Vec<Passed
         if std::arch::is_x86_feature_detected!("avx512f") && !window.is_empty() && window.len() < i32::MAX as usize {
             // SAFETY: the CPU has AVX-512F (checked just above), the grid is not empty and its
             // cell indices fit an i32.
-            unsafe { prefilter_avx512(xyz, CellGeometry::of(grid), m, window, &mut out) };
+            unsafe { prefilter_avx512(xyz, m, window, &mut out) };
             return out;
         }
         if std::arch::is_x86_feature_detected!("avx2") {
