@@ -355,12 +355,18 @@ pub fn cluster_points(pts: &[SlicePoint], cell_m: f64) -> (Vec<u32>, usize) {
             }
         }
     }
-    let mut id_of_root = vec![u32::MAX; keys.len()];
+    labels_of(&mut parent, cell_of)
+}
+
+/// Cluster ids `0, 1, ...` in the order the points first reach each union-find root, from the
+/// cell of every point; and the number of clusters.
+fn labels_of(parent: &mut [u32], cells: impl IntoIterator<Item = u32>) -> (Vec<u32>, usize) {
+    let mut id_of_root = vec![u32::MAX; parent.len()];
     let mut next = 0u32;
-    let labels = cell_of
-        .iter()
-        .map(|&ci| {
-            let root = find(&mut parent, ci) as usize;
+    let labels = cells
+        .into_iter()
+        .map(|ci| {
+            let root = find(parent, ci) as usize;
             if id_of_root[root] == u32::MAX {
                 id_of_root[root] = next;
                 next += 1;
@@ -420,20 +426,8 @@ mod tests {
                 }
             }
         }
-        let mut id_of_root = vec![u32::MAX; keys.len()];
-        let mut next = 0u32;
-        let labels = point_keys
-            .iter()
-            .map(|k| {
-                let root = find(&mut parent, keys.binary_search(k).unwrap() as u32) as usize;
-                if id_of_root[root] == u32::MAX {
-                    id_of_root[root] = next;
-                    next += 1;
-                }
-                id_of_root[root]
-            })
-            .collect();
-        (labels, next as usize)
+        let cells: Vec<u32> = point_keys.iter().map(|k| keys.binary_search(k).unwrap() as u32).collect();
+        labels_of(&mut parent, cells)
     }
 
     /// A grid and a DTM over it (`nx x ny` cells of 0.5 m from (-3, -2)) with heights from
