@@ -143,8 +143,8 @@ const NORMAL_CHUNK: usize = 64;
 /// Normal equations `J^T J`, `J^T r` and the cost at `(a, b, r)`.
 ///
 /// Per point the Jacobian row is `j = (-dx/d, -dy/d, -1)`; the sums are those of the
-/// straightforward version (`normal_equations_plain`, kept in the tests) (`J^T J += j j^T`, `J^T r += j res`), accumulated point by point
-/// in the same order, so the same to the last bit: the products with the constant `-1` are
+/// straightforward version (`normal_equations_plain`, kept in the tests: `J^T J += j j^T`,
+/// `J^T r += j res`), accumulated point by point in the same order, so the same to the last bit: the products with the constant `-1` are
 /// exact negations, `j0 j1 = j1 j0`, and the `(2, 2)` entry is a sum of ones, `n`. Per chunk,
 /// the square roots and divisions (independent per point) are done first, in a loop the
 /// compiler vectorises, then the sums.
