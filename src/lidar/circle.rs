@@ -144,10 +144,10 @@ const NORMAL_CHUNK: usize = 64;
 ///
 /// Per point the Jacobian row is `j = (-dx/d, -dy/d, -1)`; the sums are those of the
 /// straightforward version (`normal_equations_plain`, kept in the tests: `J^T J += j j^T`,
-/// `J^T r += j res`), accumulated point by point in the same order, so the same to the last bit: the products with the constant `-1` are
-/// exact negations, `j0 j1 = j1 j0`, and the `(2, 2)` entry is a sum of ones, `n`. Per chunk,
-/// the square roots and divisions (independent per point) are done first, in a loop the
-/// compiler vectorises, then the sums.
+/// `J^T r += j res`), accumulated point by point in the same order, so the same to the last
+/// bit: the products with the constant `-1` are exact negations, `j0 j1 = j1 j0`, and the
+/// `(2, 2)` entry is a sum of ones, `n`. Per chunk, the square roots and divisions
+/// (independent per point) are done first, in a loop the compiler vectorises, then the sums.
 fn normal_equations(pts: &[[f64; 2]], a: f64, b: f64, r: f64) -> (Matrix3<f64>, Vector3<f64>, f64) {
     let (mut s00, mut s01, mut s02, mut s11, mut s12) = (0.0, 0.0, 0.0, 0.0, 0.0);
     let (mut t0, mut t1, mut t2, mut cost) = (0.0, 0.0, 0.0, 0.0);
