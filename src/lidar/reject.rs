@@ -367,11 +367,9 @@ mod tests {
 
     #[test]
     fn overlap_agrees_with_hypot() {
-        let mut rng_state = 12345u64;
-        let mut next = || {
-            rng_state = rng_state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (rng_state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12345);
+        let mut next = || rng.gen::<f64>();
         let mut n_overlap = 0;
         for _ in 0..20000 {
             let k = Circle { cx: next() * 4.0, cy: next() * 4.0, r: next() * 0.6, rmse: 0.0, n: 0 };
