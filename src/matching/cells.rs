@@ -11,8 +11,11 @@
 //! 3. Query: the candidates in ascending tree order, squared distances exactly as the k-d
 //!    tree computes them, the first strict minimum wins; a point outside the raster returns
 //!    `None` (the caller asks the k-d tree).
-//! 4. Storage: cell offsets (`u32`) and, per candidate, its id and position side by side,
-//!    so a query touches one short run of memory.
+//! 4. Storage: per cell, its first [`SLOTS`] candidates inline (positions and ids, unused
+//!    slots at infinity), so most queries read one cell and compare a fixed number of
+//!    distances without branches; the rest of a longer list goes to a shared overflow run.
+
+use std::hint::select_unpredictable;
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
@@ -27,12 +30,42 @@ const SLACK_M: f64 = 1e-6;
 /// At most this many cells (the side grows to fit).
 const MAX_CELLS: f64 = 4.0e6;
 
+/// Candidates stored inline in a cell (97 % of the thesis test's queries need no more).
+const SLOTS: usize = 4;
+
 /// One candidate tree of a cell.
 #[derive(Debug, Clone, Copy)]
 struct Cand {
     x: f64,
     y: f64,
     id: u32,
+}
+
+/// One raster cell: its first [`SLOTS`] candidates in ascending id (unused slots at infinity,
+/// which never win), and the range of the rest in the overflow run.
+#[derive(Debug, Clone, Copy)]
+struct Cell {
+    x: [f64; SLOTS],
+    y: [f64; SLOTS],
+    id: [u32; SLOTS],
+    more: [u32; 2],
+}
+
+impl Cell {
+    /// A cell of the candidates `c` (ascending id); those beyond [`SLOTS`] are appended to `more`.
+    fn new(c: &[Cand], more: &mut Vec<Cand>) -> Cell {
+        let mut cell =
+            Cell { x: [f64::INFINITY; SLOTS], y: [f64::INFINITY; SLOTS], id: [u32::MAX; SLOTS], more: [0; 2] };
+        for (k, cand) in c.iter().take(SLOTS).enumerate() {
+            (cell.x[k], cell.y[k], cell.id[k]) = (cand.x, cand.y, cand.id);
+        }
+        let rest = c.get(SLOTS..).unwrap_or(&[]);
+        if !rest.is_empty() {
+            cell.more = [more.len() as u32, (more.len() + rest.len()) as u32];
+            more.extend_from_slice(rest);
+        }
+        cell
+    }
 }
 
 /// The look-up raster; see the module docs.
@@ -43,8 +76,11 @@ pub struct NearestCells {
     inv_cell: f64,
     nx: usize,
     ny: usize,
-    start: Vec<u32>,
-    cands: Vec<Cand>,
+    cells: Vec<Cell>,
+    /// The candidates beyond [`SLOTS`] of every cell.
+    more: Vec<Cand>,
+    /// Total number of candidates.
+    n_cands: usize,
 }
 
 /// Squared distance from `p` to the axis-aligned box `[lo, hi]` (0 inside) and to its
@@ -87,18 +123,19 @@ impl NearestCells {
         cell_m = cell_m.max((span[0] * span[1] / MAX_CELLS).sqrt());
         let nx = (span[0] / cell_m).ceil().max(1.0) as usize;
         let ny = (span[1] / cell_m).ceil().max(1.0) as usize;
-        let mut start = Vec::with_capacity(nx * ny + 1);
-        let mut cands = Vec::with_capacity(nx * ny * 2);
+        let mut cells = Vec::with_capacity(nx * ny);
+        let (mut more, mut cands, mut n_cands) = (Vec::new(), Vec::new(), 0);
         for iy in 0..ny {
             for ix in 0..nx {
-                start.push(cands.len() as u32);
                 let clo = [origin[0] + ix as f64 * cell_m - SLACK_M, origin[1] + iy as f64 * cell_m - SLACK_M];
                 let chi = [clo[0] + cell_m + 2.0 * SLACK_M, clo[1] + cell_m + 2.0 * SLACK_M];
+                cands.clear();
                 cell_candidates(pts, kd, clo, chi, &mut cands);
+                n_cands += cands.len();
+                cells.push(Cell::new(&cands, &mut more));
             }
         }
-        start.push(cands.len() as u32);
-        Some(NearestCells { origin, cell_m, inv_cell: 1.0 / cell_m, nx, ny, start, cands })
+        Some(NearestCells { origin, cell_m, inv_cell: 1.0 / cell_m, nx, ny, cells, more, n_cands })
     }
 
     /// The nearest tree of `p` as `(index, squared distance)`, or `None` outside the raster.
@@ -109,17 +146,29 @@ impl NearestCells {
         if !(fx >= 0.0 && fy >= 0.0 && fx < self.nx as f64 && fy < self.ny as f64) {
             return None;
         }
-        let c = fy as usize * self.nx + fx as usize;
-        let (a, b) = (self.start[c] as usize, self.start[c + 1] as usize);
-        let mut best = (u32::MAX, f64::INFINITY);
-        for k in &self.cands[a..b] {
-            let (dx, dy) = (p[0] - k.x, p[1] - k.y);
-            let d2 = dx * dx + dy * dy;
-            if d2 < best.1 {
-                best = (k.id, d2);
+        let cell = &self.cells[fy as usize * self.nx + fx as usize];
+        // The first strict minimum in ascending id, as a select per slot (no branch); slot 0
+        // always holds a tree (every cell has a nearest one).
+        let d2 = |x: f64, y: f64| {
+            let (dx, dy) = (p[0] - x, p[1] - y);
+            dx * dx + dy * dy
+        };
+        let (mut best, mut best_d2) = (cell.id[0], d2(cell.x[0], cell.y[0]));
+        for k in 1..SLOTS {
+            let dk = d2(cell.x[k], cell.y[k]);
+            let closer = dk < best_d2;
+            best = select_unpredictable(closer, cell.id[k], best);
+            best_d2 = select_unpredictable(closer, dk, best_d2);
+        }
+        if cell.more[1] != 0 {
+            for k in &self.more[cell.more[0] as usize..cell.more[1] as usize] {
+                let dk = d2(k.x, k.y);
+                if dk < best_d2 {
+                    (best, best_d2) = (k.id, dk);
+                }
             }
         }
-        Some((best.0 as usize, best.1))
+        Some((best as usize, best_d2))
     }
 
     /// Cell side, metres.
@@ -129,7 +178,7 @@ impl NearestCells {
 
     /// Number of cells and of stored candidates.
     pub fn sizes(&self) -> (usize, usize) {
-        (self.nx * self.ny, self.cands.len())
+        (self.nx * self.ny, self.n_cands)
     }
 }
 

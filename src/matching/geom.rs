@@ -66,12 +66,87 @@ pub fn wrap_angle(a: f64) -> f64 {
 /// The rigid transform minimising `sum |R src_i + t - dst_i|^2`; `None` when fewer than two
 /// pairs or all source points coincide (rotation undefined).
 pub fn rigid_fit(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Option<Pose2> {
+    rigid_fit_sc(src, dst).map(|f| f.0)
+}
+
+/// [`rigid_fit`] and the sine and cosine of its heading (computed by the fit anyway).
+pub fn rigid_fit_sc(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Option<(Pose2, (f64, f64))> {
     let (ms, md, dot, cross) = centred_sums(src, dst)?;
+    Some(pose_from_sums(ms, md, dot, cross))
+}
+
+/// Step 2 of the module docs from the means and the sums of the centred pairs.
+#[inline]
+fn pose_from_sums(ms: [f64; 2], md: [f64; 2], dot: f64, cross: f64) -> (Pose2, (f64, f64)) {
     let theta = cross.atan2(dot);
     let (s, c) = theta.sin_cos();
     let e = md[0] - (c * ms[0] - s * ms[1]);
     let nn = md[1] - (s * ms[0] + c * ms[1]);
-    Some(Pose2::new(e, nn, theta))
+    (Pose2::new(e, nn, theta), (s, c))
+}
+
+/// The source points of many rigid fits with their mean and centred copies computed once
+/// (for [`rigid_fit_centred`]).
+#[derive(Debug, Clone, Default)]
+pub struct CentredSrc {
+    mean: [f64; 2],
+    centred: Vec<[f64; 2]>,
+}
+
+impl CentredSrc {
+    /// Sets the source points to `src`, reusing the buffer.
+    pub fn set(&mut self, src: &[[f64; 2]]) {
+        self.centred.clear();
+        if src.len() < 2 {
+            return;
+        }
+        self.mean = mean(src);
+        self.centred.extend(src.iter().map(|p| [p[0] - self.mean[0], p[1] - self.mean[1]]));
+    }
+    /// Number of source points (0 for fewer than two).
+    pub fn len(&self) -> usize {
+        self.centred.len()
+    }
+    /// True without source points.
+    pub fn is_empty(&self) -> bool {
+        self.centred.is_empty()
+    }
+}
+
+/// [`rigid_fit_sc`] of the points given to [`CentredSrc::set`], bit for bit (the same
+/// operations in the same order, with the source side done once); `None` also when `dst`
+/// has another length.
+pub fn rigid_fit_centred(src: &CentredSrc, dst: &[[f64; 2]]) -> Option<(Pose2, (f64, f64))> {
+    if dst.len() != src.centred.len() || dst.len() < 2 {
+        return None;
+    }
+    let md = mean(dst);
+    let (dot, cross) = centred_products(dst.len(), |k| src.centred[k], |k| [dst[k][0] - md[0], dst[k][1] - md[1]]);
+    (dot * dot + cross * cross >= MIN_ROTATION_SIGNAL).then(|| pose_from_sums(src.mean, md, dot, cross))
+}
+
+/// Mean of at least one point, as a sum scaled by the reciprocal of the count.
+#[inline]
+fn mean(p: &[[f64; 2]]) -> [f64; 2] {
+    let inv = 1.0 / p.len() as f64;
+    let mut m = [0.0; 2];
+    for q in p {
+        m[0] += q[0];
+        m[1] += q[1];
+    }
+    [m[0] * inv, m[1] * inv]
+}
+
+/// Sums of the dot and cross products of `n` centred pairs `(s(k), d(k))`.
+#[inline]
+fn centred_products(n: usize, s: impl Fn(usize) -> [f64; 2], d: impl Fn(usize) -> [f64; 2]) -> (f64, f64) {
+    let (mut dot, mut cross) = (0.0, 0.0);
+    for k in 0..n {
+        let ([sx, sy], [dx, dy]) = (s(k), d(k));
+        dot += sx * dx + sy * dy;
+        cross += sx * dy - sy * dx;
+    }
+    (dot, cross)
 }
 
 /// [`rigid_fit`] without trigonometry: the rotation as cosine and sine.
@@ -89,23 +164,9 @@ fn centred_sums(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Option<([f64; 2], [f64; 2
     if n < 2 {
         return None;
     }
-    let inv = 1.0 / n as f64;
-    let (mut ms, mut md) = ([0.0; 2], [0.0; 2]);
-    for k in 0..n {
-        ms[0] += src[k][0];
-        ms[1] += src[k][1];
-        md[0] += dst[k][0];
-        md[1] += dst[k][1];
-    }
-    ms = [ms[0] * inv, ms[1] * inv];
-    md = [md[0] * inv, md[1] * inv];
-    let (mut dot, mut cross) = (0.0, 0.0);
-    for k in 0..n {
-        let (sx, sy) = (src[k][0] - ms[0], src[k][1] - ms[1]);
-        let (dx, dy) = (dst[k][0] - md[0], dst[k][1] - md[1]);
-        dot += sx * dx + sy * dy;
-        cross += sx * dy - sy * dx;
-    }
+    let (ms, md) = (mean(&src[..n]), mean(&dst[..n]));
+    let (dot, cross) =
+        centred_products(n, |k| [src[k][0] - ms[0], src[k][1] - ms[1]], |k| [dst[k][0] - md[0], dst[k][1] - md[1]]);
     (dot * dot + cross * cross >= MIN_ROTATION_SIGNAL).then_some((ms, md, dot, cross))
 }
 

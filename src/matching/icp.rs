@@ -16,7 +16,7 @@ use std::hash::{BuildHasherDefault, Hasher};
 
 use serde::{Deserialize, Serialize};
 
-use super::geom::{rigid_fit, Pose2};
+use super::geom::{rigid_fit_centred, rigid_fit_sc, CentredSrc, Pose2};
 use super::kd::TreeIndex;
 
 /// Marks a stem left out of the fit by trimming.
@@ -68,13 +68,16 @@ pub struct IcpResult {
 /// Multiplier of [`pairing_hash`] (the 64-bit golden ratio).
 const HASH_MUL: u64 = 0x9e37_79b9_7f4a_7c15;
 
-/// A word-wise multiply-xor hash of a pairing.
+/// A hash of a pairing: the sum of a multiply-xor mix of every (position, tree) word, so
+/// the words are mixed independently of each other (no serial chain of multiplies).
 fn pairing_hash(key: &[u32]) -> u64 {
-    let mut h = key.len() as u64;
-    for &k in key {
-        h = (h.rotate_left(23) ^ k as u64).wrapping_mul(HASH_MUL);
+    let mut h = (key.len() as u64).wrapping_mul(HASH_MUL);
+    for (i, &k) in key.iter().enumerate() {
+        let w = (k as u64 | (i as u64) << 32).wrapping_mul(HASH_MUL);
+        h = h.wrapping_add(w ^ (w >> 31));
     }
-    h ^ (h >> 29)
+    h = (h ^ (h >> 29)).wrapping_mul(HASH_MUL);
+    h ^ (h >> 32)
 }
 
 /// A hasher for keys that are already hashes ([`pairing_hash`]): passes them through.
@@ -158,25 +161,30 @@ struct Scratch {
     root: Vec<f64>,
     key: Vec<u32>,
     order: Vec<usize>,
-    src: Vec<[f64; 2]>,
-    dst: Vec<[f64; 2]>,
+    fit: FitBuffers,
     /// The pairings of the current run, `stems.len()` entries each.
     seen: Vec<u32>,
 }
 
-/// Nearest trees and *squared* distances of the stems moved by `pose`, into `nn` and `d2`.
-fn pair_into(index: &TreeIndex, stems: &[[f64; 2]], pose: &Pose2, nn: &mut Vec<u32>, d2: &mut Vec<f64>) {
-    nn.clear();
-    d2.clear();
+/// Nearest trees and *squared* distances of the stems moved by `pose`, into `nn` and `d2`;
+/// `sc` is `pose.theta.sin_cos()`.
+fn pair_into(
+    index: &TreeIndex,
+    stems: &[[f64; 2]],
+    pose: &Pose2,
+    sc: (f64, f64),
+    nn: &mut Vec<u32>,
+    d2: &mut Vec<f64>,
+) {
+    nn.resize(stems.len(), 0);
+    d2.resize(stems.len(), 0.0);
     let cells = index.prepare_nearest();
     // Pose2::apply with the sine and cosine computed once.
-    let (s, c) = pose.theta.sin_cos();
-    for p in stems {
+    let (s, c) = sc;
+    for ((p, i), dd) in stems.iter().zip(nn.iter_mut()).zip(d2.iter_mut()) {
         let w = [c * p[0] - s * p[1] + pose.e, s * p[0] + c * p[1] + pose.n];
         let hit = cells.and_then(|g| g.nearest_sq(w)).or_else(|| index.nearest_kd(w));
-        let (i, dd) = hit.map_or((UNPAIRED, f64::INFINITY), |(i, dd)| (i as u32, dd));
-        nn.push(i);
-        d2.push(dd);
+        (*i, *dd) = hit.map_or((UNPAIRED, f64::INFINITY), |(i, dd)| (i as u32, dd));
     }
 }
 
@@ -207,29 +215,44 @@ fn select_into(nn: &[u32], d: &[f64], p: &IcpParams, key: &mut Vec<u32>, order: 
     }
 }
 
-/// Rigid fit of the paired stems, through the buffers `src` and `dst`.
-fn fit_into(
-    index: &TreeIndex,
-    stems: &[[f64; 2]],
-    key: &[u32],
-    src: &mut Vec<[f64; 2]>,
-    dst: &mut Vec<[f64; 2]>,
-) -> Option<Pose2> {
-    src.clear();
-    dst.clear();
+/// The buffers of a rigid fit.
+#[derive(Debug, Default)]
+struct FitBuffers {
+    src: Vec<[f64; 2]>,
+    dst: Vec<[f64; 2]>,
+    /// The stems, centred once per run, for fits with every stem paired.
+    centred: CentredSrc,
+}
+
+/// Rigid fit of the paired stems and the sine and cosine of its heading; with every stem
+/// paired, against `b.centred` when it holds the stems.
+fn fit_into(index: &TreeIndex, stems: &[[f64; 2]], key: &[u32], b: &mut FitBuffers) -> Option<(Pose2, (f64, f64))> {
+    b.dst.clear();
+    if b.centred.len() == key.len() && !key.contains(&UNPAIRED) {
+        b.dst.extend(key.iter().map(|&k| index.point(k as usize)));
+        return rigid_fit_centred(&b.centred, &b.dst);
+    }
+    b.src.clear();
     for (s, &k) in stems.iter().zip(key) {
         if k != UNPAIRED {
-            src.push(*s);
-            dst.push(index.point(k as usize));
+            b.src.push(*s);
+            b.dst.push(index.point(k as usize));
         }
     }
-    rigid_fit(src, dst)
+    rigid_fit_sc(&b.src, &b.dst)
+}
+
+/// Did the pose move less than the tolerances from `pose` to `next`?
+fn converged(next: &Pose2, pose: &Pose2, p: &IcpParams) -> bool {
+    // hypot >= max(|de|, |dn|): a component at twice the tolerance decides without it.
+    let far = (next.e - pose.e).abs() >= 2.0 * p.tolerance_m || (next.n - pose.n).abs() >= 2.0 * p.tolerance_m;
+    !far && next.distance(pose) < p.tolerance_m && next.heading_diff(pose).to_degrees() < p.tolerance_deg
 }
 
 /// Nearest trees and distances of the stems moved by `pose` (the steps of [`icp`], allocating).
 pub(crate) fn pair(index: &TreeIndex, stems: &[[f64; 2]], pose: &Pose2) -> (Vec<u32>, Vec<f64>) {
     let (mut nn, mut d2) = (Vec::new(), Vec::new());
-    pair_into(index, stems, pose, &mut nn, &mut d2);
+    pair_into(index, stems, pose, pose.theta.sin_cos(), &mut nn, &mut d2);
     (nn, d2.iter().map(|d| d.sqrt()).collect())
 }
 
@@ -242,7 +265,7 @@ pub(crate) fn select(nn: &[u32], d: &[f64], p: &IcpParams) -> Vec<u32> {
 
 /// Rigid fit of the paired stems.
 pub(crate) fn fit(index: &TreeIndex, stems: &[[f64; 2]], key: &[u32]) -> Option<Pose2> {
-    fit_into(index, stems, key, &mut Vec::new(), &mut Vec::new())
+    fit_into(index, stems, key, &mut FitBuffers::default()).map(|f| f.0)
 }
 
 fn finish(pose: Pose2, nearest: &[u32], dist2: &[f64], iterations: usize) -> IcpResult {
@@ -293,7 +316,10 @@ pub(crate) fn icp_run(
     let mut sc = std::mem::take(&mut c.scratch);
     sc.seen.clear();
     let mut n_seen = 0usize;
-    pair_into(index, stems, &pose, &mut sc.nn, &mut sc.dist);
+    if plain {
+        sc.fit.centred.set(stems);
+    }
+    pair_into(index, stems, &pose, pose.theta.sin_cos(), &mut sc.nn, &mut sc.dist);
     let mut it = 0;
     let found: Option<usize> = loop {
         if !plain {
@@ -312,15 +338,15 @@ pub(crate) fn icp_run(
         if repeat || it >= p.max_iterations {
             break None;
         }
-        let Some(next) = fit_into(index, stems, key, &mut sc.src, &mut sc.dst) else {
+        let Some((next, rot)) = fit_into(index, stems, key, &mut sc.fit) else {
             break None;
         };
         sc.seen.extend_from_slice(key);
         n_seen += 1;
         it += 1;
-        let small = next.distance(&pose) < p.tolerance_m && next.heading_diff(&pose).to_degrees() < p.tolerance_deg;
+        let small = converged(&next, &pose, p);
         pose = next;
-        pair_into(index, stems, &pose, &mut sc.nn, &mut sc.dist);
+        pair_into(index, stems, &pose, rot, &mut sc.nn, &mut sc.dist);
         if small {
             break None;
         }
