@@ -141,12 +141,58 @@ impl NearestCells {
     /// The nearest tree of `p` as `(index, squared distance)`, or `None` outside the raster.
     #[inline(always)]
     pub fn nearest_sq(&self, p: [f64; 2]) -> Option<(usize, f64)> {
+        self.view().nearest_sq(p)
+    }
+
+    /// The raster's fields for many queries (copied into locals, so a loop keeps them in registers).
+    #[inline(always)]
+    pub fn view(&self) -> CellsView<'_> {
+        CellsView {
+            origin: self.origin,
+            inv_cell: self.inv_cell,
+            extent: [self.nx as f64, self.ny as f64],
+            nx: self.nx,
+            cells: &self.cells,
+            more: &self.more,
+        }
+    }
+
+    /// Cell side, metres.
+    pub fn cell_m(&self) -> f64 {
+        self.cell_m
+    }
+
+    /// Number of cells and of stored candidates.
+    pub fn sizes(&self) -> (usize, usize) {
+        (self.nx * self.ny, self.n_cands)
+    }
+}
+
+/// The fields of a [`NearestCells`] that a query reads ([`NearestCells::view`]).
+#[derive(Debug, Clone, Copy)]
+pub struct CellsView<'a> {
+    origin: [f64; 2],
+    inv_cell: f64,
+    /// `nx` and `ny` as floats.
+    extent: [f64; 2],
+    nx: usize,
+    cells: &'a [Cell],
+    more: &'a [Cand],
+}
+
+impl CellsView<'_> {
+    /// [`NearestCells::nearest_sq`].
+    #[inline(always)]
+    pub fn nearest_sq(&self, p: [f64; 2]) -> Option<(usize, f64)> {
         let fx = (p[0] - self.origin[0]) * self.inv_cell;
         let fy = (p[1] - self.origin[1]) * self.inv_cell;
-        if !(fx >= 0.0 && fy >= 0.0 && fx < self.nx as f64 && fy < self.ny as f64) {
+        if !(fx >= 0.0 && fy >= 0.0 && fx < self.extent[0] && fy < self.extent[1]) {
             return None;
         }
-        let cell = &self.cells[fy as usize * self.nx + fx as usize];
+        // SAFETY: 0 <= fx < nx and 0 <= fy < ny (checked above, so neither is NaN), and both
+        // counts are below 2^32 (at most MAX_CELLS cells), so the truncations fit a u32.
+        let (ix, iy) = unsafe { (fx.to_int_unchecked::<u32>() as usize, fy.to_int_unchecked::<u32>() as usize) };
+        let cell = &self.cells[iy * self.nx + ix];
         // The first strict minimum in ascending id, as a select per slot (no branch); slot 0
         // always holds a tree (every cell has a nearest one).
         let d2 = |x: f64, y: f64| {
@@ -169,16 +215,6 @@ impl NearestCells {
             }
         }
         Some((best as usize, best_d2))
-    }
-
-    /// Cell side, metres.
-    pub fn cell_m(&self) -> f64 {
-        self.cell_m
-    }
-
-    /// Number of cells and of stored candidates.
-    pub fn sizes(&self) -> (usize, usize) {
-        (self.nx * self.ny, self.n_cands)
     }
 }
 

@@ -178,7 +178,7 @@ fn pair_into(
 ) {
     nn.resize(stems.len(), 0);
     d2.resize(stems.len(), 0.0);
-    let cells = index.prepare_nearest();
+    let cells = index.prepare_nearest().map(|g| g.view());
     // Pose2::apply with the sine and cosine computed once.
     let (s, c) = sc;
     for ((p, i), dd) in stems.iter().zip(nn.iter_mut()).zip(d2.iter_mut()) {
