@@ -193,28 +193,74 @@ impl CellsView<'_> {
         // counts are below 2^32 (at most MAX_CELLS cells), so the truncations fit a u32.
         let (ix, iy) = unsafe { (fx.to_int_unchecked::<u32>() as usize, fy.to_int_unchecked::<u32>() as usize) };
         let cell = &self.cells[iy * self.nx + ix];
-        // The first strict minimum in ascending id, as a select per slot (no branch); slot 0
-        // always holds a tree (every cell has a nearest one).
-        let d2 = |x: f64, y: f64| {
-            let (dx, dy) = (p[0] - x, p[1] - y);
-            dx * dx + dy * dy
-        };
-        let (mut best, mut best_d2) = (cell.id[0], d2(cell.x[0], cell.y[0]));
-        for k in 1..SLOTS {
-            let dk = d2(cell.x[k], cell.y[k]);
-            let closer = dk < best_d2;
-            best = select_unpredictable(closer, cell.id[k], best);
-            best_d2 = select_unpredictable(closer, dk, best_d2);
-        }
+        let (mut best, mut best_d2) = cell.first_min(p);
         if cell.more[1] != 0 {
             for k in &self.more[cell.more[0] as usize..cell.more[1] as usize] {
-                let dk = d2(k.x, k.y);
+                let dk = sq_dist(p, k.x, k.y);
                 if dk < best_d2 {
                     (best, best_d2) = (k.id, dk);
                 }
             }
         }
         Some((best as usize, best_d2))
+    }
+}
+
+/// Squared distance from `p` to `(x, y)`, as the k-d tree computes it.
+#[inline(always)]
+fn sq_dist(p: [f64; 2], x: f64, y: f64) -> f64 {
+    let (dx, dy) = (p[0] - x, p[1] - y);
+    dx * dx + dy * dy
+}
+
+impl Cell {
+    /// The first strict minimum of the squared distances from `p` over the slots (in ascending
+    /// id): `(id, squared distance)`. Slot 0 always holds a tree (every cell has a nearest one).
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "sse2")))]
+    #[inline(always)]
+    fn first_min(&self, p: [f64; 2]) -> (u32, f64) {
+        self.first_min_scalar(p)
+    }
+
+    /// [`Cell::first_min`] as a select per slot (no branch).
+    #[cfg(any(test, not(all(target_arch = "x86_64", target_feature = "sse2"))))]
+    #[inline(always)]
+    fn first_min_scalar(&self, p: [f64; 2]) -> (u32, f64) {
+        let (mut best, mut best_d2) = (self.id[0], sq_dist(p, self.x[0], self.y[0]));
+        for k in 1..SLOTS {
+            let dk = sq_dist(p, self.x[k], self.y[k]);
+            let closer = dk < best_d2;
+            best = select_unpredictable(closer, self.id[k], best);
+            best_d2 = select_unpredictable(closer, dk, best_d2);
+        }
+        (best, best_d2)
+    }
+
+    /// [`Cell::first_min`] with SSE2 (part of every x86-64): the four squared distances as two
+    /// pairs, their minimum (exact, so equal to the running one), and the first slot equal to
+    /// it. Each lane does the operations of [`sq_dist`], so the distances are bit-identical.
+    #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+    #[inline(always)]
+    fn first_min(&self, p: [f64; 2]) -> (u32, f64) {
+        use std::arch::x86_64::*;
+        // SAFETY: the intrinsics need SSE2, which this build enables (the cfg above); they
+        // only compute on registers.
+        unsafe {
+            let (px, py) = (_mm_set1_pd(p[0]), _mm_set1_pd(p[1]));
+            let pair = |x: [f64; 2], y: [f64; 2]| {
+                let dx = _mm_sub_pd(px, _mm_set_pd(x[1], x[0]));
+                let dy = _mm_sub_pd(py, _mm_set_pd(y[1], y[0]));
+                _mm_add_pd(_mm_mul_pd(dx, dx), _mm_mul_pd(dy, dy))
+            };
+            let d01 = pair([self.x[0], self.x[1]], [self.y[0], self.y[1]]);
+            let d23 = pair([self.x[2], self.x[3]], [self.y[2], self.y[3]]);
+            // No NaN arises (p is inside the raster, unused slots give +inf), so min is exact.
+            let m = _mm_min_pd(d01, d23);
+            let m = _mm_min_pd(m, _mm_unpackhi_pd(m, m));
+            let mm = _mm_unpacklo_pd(m, m);
+            let hit = _mm_movemask_pd(_mm_cmpeq_pd(d01, mm)) | _mm_movemask_pd(_mm_cmpeq_pd(d23, mm)) << 2;
+            (self.id[hit.trailing_zeros() as usize & (SLOTS - 1)], _mm_cvtsd_f64(m))
+        }
     }
 }
 
@@ -297,5 +343,52 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A cell holding trees `t` (ids 0, 1, ...), as the raster stores them.
+    fn cell_of(t: &[[f64; 2]]) -> (Cell, Vec<Cand>) {
+        let cands: Vec<Cand> = t.iter().enumerate().map(|(i, p)| Cand { x: p[0], y: p[1], id: i as u32 }).collect();
+        let mut more = Vec::new();
+        (Cell::new(&cands, &mut more), more)
+    }
+
+    #[test]
+    fn slot_minimum_is_the_first_strict_minimum_bit_for_bit() {
+        let mut x = 11u64;
+        let mut next = || {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for case in 0..20_000 {
+            let n = 1 + case % SLOTS;
+            // Coarse coordinates make exact ties (equal distances, duplicate trees) common.
+            let mut q = || [404_200.0 + (next() * 8.0).floor() * 0.5, 3_285_100.0 + (next() * 8.0).floor() * 0.5];
+            let t: Vec<[f64; 2]> = (0..n).map(|_| q()).collect();
+            let p = q();
+            let (cell, _) = cell_of(&t);
+            let want =
+                t.iter().map(|c| sq_dist(p, c[0], c[1])).enumerate().fold((u32::MAX, f64::INFINITY), |b, (i, d)| {
+                    if d < b.1 {
+                        (i as u32, d)
+                    } else {
+                        b
+                    }
+                });
+            let (got, scalar) = (cell.first_min(p), cell.first_min_scalar(p));
+            assert_eq!((got.0, got.1.to_bits()), (want.0, want.1.to_bits()), "{t:?} {p:?}");
+            assert_eq!((scalar.0, scalar.1.to_bits()), (want.0, want.1.to_bits()));
+        }
+    }
+
+    #[test]
+    fn candidates_beyond_the_slots_go_to_the_overflow_run_in_order() {
+        let t: Vec<[f64; 2]> = (0..7).map(|i| [i as f64, 0.0]).collect();
+        let (cell, more) = cell_of(&t);
+        assert_eq!(cell.id, [0, 1, 2, 3]);
+        assert_eq!(cell.more, [0, 3]);
+        assert_eq!(more.iter().map(|c| c.id).collect::<Vec<_>>(), [4, 5, 6]);
+        let (short, none) = cell_of(&t[..2]);
+        assert_eq!((short.id, short.more, none.len()), ([0, 1, u32::MAX, u32::MAX], [0, 0], 0));
+        assert!(short.x[2].is_infinite() && short.y[3].is_infinite());
     }
 }

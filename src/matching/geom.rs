@@ -295,4 +295,28 @@ mod tests {
         assert!((cov[0][0] - 0.0025).abs() < 1e-12, "{cov:?}");
         assert!((cov[0][1] - cov[1][0]).abs() < 1e-15 && cov[2][2] > 0.0);
     }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(256))]
+        /// The fit against sources centred once is the plain fit, bit for bit.
+        #[test]
+        fn centred_fit_is_the_plain_fit_bit_for_bit(
+            src in proptest::collection::vec((-30.0f64..30.0, -30.0f64..30.0), 0..40),
+            noise in proptest::collection::vec((-2.0f64..2.0, -2.0f64..2.0), 40),
+            pose in (400_000.0f64..410_000.0, 3_280_000.0f64..3_290_000.0, -3.2f64..3.2),
+        ) {
+            let src: Vec<[f64; 2]> = src.into_iter().map(|(x, y)| [x, y]).collect();
+            let t = Pose2::new(pose.0, pose.1, pose.2);
+            let dst: Vec<[f64; 2]> =
+                src.iter().zip(&noise).map(|(p, n)| { let w = t.apply(*p); [w[0] + n.0, w[1] + n.1] }).collect();
+            let mut c = CentredSrc::default();
+            c.set(&src);
+            let bits = |f: Option<(Pose2, (f64, f64))>| f.map(|(p, (s, co))| [p.e, p.n, p.theta, s, co].map(f64::to_bits));
+            proptest::prop_assert_eq!(bits(rigid_fit_centred(&c, &dst)), bits(rigid_fit_sc(&src, &dst)));
+            proptest::prop_assert_eq!(rigid_fit_sc(&src, &dst).map(|f| f.0), rigid_fit(&src, &dst));
+            if dst.len() > 2 {
+                proptest::prop_assert!(rigid_fit_centred(&c, &dst[1..]).is_none());
+            }
+        }
+    }
 }

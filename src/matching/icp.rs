@@ -111,13 +111,80 @@ pub struct IcpCache {
     /// Per stored pairing: (its result, the next entry of the same hash or `u32::MAX`).
     entries: Vec<(u32, u32)>,
     width: usize,
-    results: Vec<IcpResult>,
+    /// The results of the runs, indexed as [`icp_run`] returns them.
+    results: Vec<RunEnd>,
+    /// The nearest trees and distances of every result, one after the other.
+    nearest: Vec<u32>,
+    dist: Vec<f64>,
     /// Number of runs answered from the cache.
     pub hits: usize,
     scratch: Scratch,
 }
 
+/// A stored result: an [`IcpResult`] whose `nearest` and `dist` are `len` entries at `at`
+/// in [`IcpCache`]'s flat buffers (no allocation per result).
+#[derive(Debug, Clone, Copy)]
+struct RunEnd {
+    pose: Pose2,
+    mean_error: f64,
+    iterations: usize,
+    at: usize,
+    len: usize,
+}
+
 impl IcpCache {
+    /// Forgets every pairing and result, keeping the buffers.
+    pub fn clear(&mut self) {
+        self.map.clear();
+        self.keys.clear();
+        self.entries.clear();
+        self.width = 0;
+        self.results.clear();
+        self.nearest.clear();
+        self.dist.clear();
+        self.hits = 0;
+    }
+
+    /// Bytes held by the buffers (their capacity).
+    pub fn capacity_bytes(&self) -> usize {
+        use std::mem::size_of;
+        self.map.capacity() * (size_of::<(u64, u32)>() + 1)
+            + self.keys.capacity() * size_of::<u32>()
+            + self.entries.capacity() * size_of::<(u32, u32)>()
+            + self.results.capacity() * size_of::<RunEnd>()
+            + self.nearest.capacity() * size_of::<u32>()
+            + self.dist.capacity() * size_of::<f64>()
+            + self.scratch.seen.capacity() * size_of::<u32>()
+    }
+
+    /// Stores the final state of a run (`dist2` squared distances); its index.
+    fn push_result(&mut self, pose: Pose2, nearest: &[u32], dist2: &[f64], iterations: usize) -> usize {
+        let at = self.dist.len();
+        self.nearest.extend_from_slice(nearest);
+        self.dist.extend(dist2.iter().map(|d| d.sqrt()));
+        let dist = &self.dist[at..];
+        let mean_error = if dist.is_empty() { 0.0 } else { dist.iter().sum::<f64>() / dist.len() as f64 };
+        self.results.push(RunEnd { pose, mean_error, iterations, at, len: dist.len() });
+        self.results.len() - 1
+    }
+
+    /// The final pose and E of result `i` (as [`icp_run`] returns it).
+    pub(crate) fn end(&self, i: usize) -> (Pose2, f64) {
+        (self.results[i].pose, self.results[i].mean_error)
+    }
+
+    /// Result `i` in full.
+    pub(crate) fn result(&self, i: usize) -> IcpResult {
+        let r = &self.results[i];
+        IcpResult {
+            pose: r.pose,
+            nearest: self.nearest[r.at..r.at + r.len].to_vec(),
+            dist: self.dist[r.at..r.at + r.len].to_vec(),
+            mean_error: r.mean_error,
+            iterations: r.iterations,
+        }
+    }
+
     /// The result the pairing `key` leads to, if stored.
     fn get(&self, key: &[u32]) -> Option<u32> {
         if key.len() != self.width {
@@ -268,12 +335,6 @@ pub(crate) fn fit(index: &TreeIndex, stems: &[[f64; 2]], key: &[u32]) -> Option<
     fit_into(index, stems, key, &mut FitBuffers::default()).map(|f| f.0)
 }
 
-fn finish(pose: Pose2, nearest: &[u32], dist2: &[f64], iterations: usize) -> IcpResult {
-    let dist: Vec<f64> = dist2.iter().map(|d| d.sqrt()).collect();
-    let mean_error = if dist.is_empty() { 0.0 } else { dist.iter().sum::<f64>() / dist.len() as f64 };
-    IcpResult { pose, nearest: nearest.to_vec(), dist, mean_error, iterations }
-}
-
 /// Runs ICP from `start`; see the module docs.
 pub fn icp(index: &TreeIndex, stems: &[[f64; 2]], start: Pose2, p: &IcpParams) -> IcpResult {
     icp_cached(index, stems, start, p, None)
@@ -290,17 +351,21 @@ pub fn icp_cached(
     match cache {
         Some(c) => {
             let i = icp_run(index, stems, start, p, c, true);
-            c.results[i].clone()
+            c.result(i)
         }
-        None => {
-            let mut c = IcpCache::default();
-            let i = icp_run(index, stems, start, p, &mut c, false);
-            c.results.swap_remove(i)
-        }
+        None => icp_reusing(index, stems, start, p, &mut IcpCache::default()),
     }
 }
 
-/// One ICP run; the index of its result in `c.results`. With `remember`, the run's pairings
+/// [`icp`] through the buffers of `c`, which it clears first (no pairing is remembered, so
+/// `c` may have served other stems).
+pub fn icp_reusing(index: &TreeIndex, stems: &[[f64; 2]], start: Pose2, p: &IcpParams, c: &mut IcpCache) -> IcpResult {
+    c.clear();
+    let i = icp_run(index, stems, start, p, c, false);
+    c.result(i)
+}
+
+/// One ICP run; the index of its result in `c` ([`IcpCache::end`]). With `remember`, the run's pairings
 /// are entered into the cache (and looked up in it).
 pub(crate) fn icp_run(
     index: &TreeIndex,
@@ -351,10 +416,7 @@ pub(crate) fn icp_run(
             break None;
         }
     };
-    let result = found.unwrap_or_else(|| {
-        c.results.push(finish(pose, &sc.nn, &sc.dist, it));
-        c.results.len() - 1
-    });
+    let result = found.unwrap_or_else(|| c.push_result(pose, &sc.nn, &sc.dist, it));
     if remember {
         for k in sc.seen.chunks_exact(n.max(1)).take(n_seen) {
             c.insert(k, result as u32);
@@ -362,11 +424,6 @@ pub(crate) fn icp_run(
     }
     c.scratch = sc;
     result
-}
-
-/// The results of the runs so far, indexed as [`icp_run`] returns them.
-pub(crate) fn cached_results(c: &IcpCache) -> &[IcpResult] {
-    &c.results
 }
 
 #[cfg(test)]
@@ -436,5 +493,56 @@ mod tests {
         let idx = TreeIndex::new(world());
         let r = icp(&idx, &[], Pose2::new(0.0, 0.0, 0.0), &IcpParams::default());
         assert_eq!(r.mean_error, 0.0);
+    }
+
+    #[test]
+    fn converged_is_the_plain_tolerance_test() {
+        let p = IcpParams::default();
+        let plain =
+            |a: &Pose2, b: &Pose2| a.distance(b) < p.tolerance_m && a.heading_diff(b).to_degrees() < p.tolerance_deg;
+        let base = Pose2::new(404_232.0, 3_285_126.0, 0.4);
+        let t = p.tolerance_m;
+        for de in [0.0, 0.3 * t, 0.7 * t, t, 1.0000001 * t, 2.0 * t, 5.0 * t, 1.0, f64::NAN] {
+            for dn in [0.0, -0.7 * t, t, -2.0 * t, 3.0] {
+                for dh in [0.0, 1e-9, 1e-8, 1.0] {
+                    let next = Pose2::new(base.e + de, base.n + dn, base.theta + dh);
+                    assert_eq!(converged(&next, &base, &p), plain(&next, &base), "{de} {dn} {dh}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_cleared_or_reused_cache_gives_identical_results() {
+        let trees = world();
+        let idx = TreeIndex::new(trees.clone());
+        let truth = Pose2::new(18.3, 17.9, -0.2);
+        let stems: Vec<_> = trees[10..30].iter().map(|t| truth.inverse_apply(*t)).collect();
+        let other: Vec<_> = trees[3..12].iter().map(|t| truth.inverse_apply(*t)).collect();
+        let p = IcpParams::default();
+        let trimmed = IcpParams { trim_fraction: 0.8, ..IcpParams::default() };
+        let mut shared = IcpCache::default();
+        for k in 0..12 {
+            let s = Pose2::new(15.0 + k as f64 * 0.5, 20.0 - k as f64 * 0.3, -0.1 - 0.02 * k as f64);
+            for q in [&p, &trimmed] {
+                // `icp_reusing` after other stems (other widths) through the same buffers.
+                let _ = icp_reusing(&idx, &other, s, q, &mut shared);
+                assert_eq!(icp_reusing(&idx, &stems, s, q, &mut shared), icp(&idx, &stems, s, q));
+            }
+        }
+        let mut c = IcpCache::default();
+        let first: Vec<IcpResult> = (0..12)
+            .map(|k| icp_cached(&idx, &stems, Pose2::new(15.0 + k as f64, 18.0, -0.1), &p, Some(&mut c)))
+            .collect();
+        assert!(c.hits > 0 && c.capacity_bytes() > 0);
+        c.clear();
+        assert_eq!(c.hits, 0);
+        for (k, want) in first.iter().enumerate() {
+            let got = icp_cached(&idx, &stems, Pose2::new(15.0 + k as f64, 18.0, -0.1), &p, Some(&mut c));
+            assert_eq!(
+                (got.pose, &got.nearest, &got.dist, got.mean_error),
+                (want.pose, &want.nearest, &want.dist, want.mean_error)
+            );
+        }
     }
 }

@@ -7,7 +7,7 @@
 //! 4. Stop when E < `outlier_stop_error_m`, after `outlier_max_iterations` rounds, or when
 //!    only the minimum number of stems is left.
 
-use super::icp::{icp, IcpParams, IcpResult};
+use super::icp::{icp_reusing, IcpCache, IcpParams, IcpResult};
 use super::kd::TreeIndex;
 use super::search::ThesisParams;
 
@@ -36,6 +36,8 @@ pub fn outlier_loop(
     let mut kept: Vec<usize> = (0..stems.len()).collect();
     let mut cur = start;
     let mut removed = 0;
+    // One set of ICP buffers for every trial.
+    let (mut cache, mut pts) = (IcpCache::default(), Vec::with_capacity(stems.len()));
     for _ in 0..p.outlier_max_iterations {
         if cur.mean_error < p.outlier_stop_error_m || kept.len() <= MIN_KEPT {
             break;
@@ -45,8 +47,9 @@ pub fn outlier_loop(
         let mut improved = None;
         for o in order {
             let trial: Vec<usize> = kept.iter().enumerate().filter(|x| x.0 != o).map(|x| *x.1).collect();
-            let pts: Vec<[f64; 2]> = trial.iter().map(|&k| stems[k]).collect();
-            let r = icp(index, &pts, cur.pose, icp_p);
+            pts.clear();
+            pts.extend(trial.iter().map(|&k| stems[k]));
+            let r = icp_reusing(index, &pts, cur.pose, icp_p, &mut cache);
             if r.mean_error < cur.mean_error {
                 improved = Some((trial, r));
                 break;

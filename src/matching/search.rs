@@ -10,11 +10,20 @@
 use serde::{Deserialize, Serialize};
 
 use super::geom::Pose2;
-use super::icp::{cached_results, icp_cached, icp_run, IcpCache, IcpParams, IcpResult};
+use std::cell::RefCell;
+
+use super::icp::{icp_cached, icp_run, IcpCache, IcpParams, IcpResult};
 use super::kd::TreeIndex;
 
 /// Slack against floating-point error in the grid counts.
 const GRID_EPS: f64 = 1e-9;
+/// A thread keeps the buffers of its last search's cache up to this size, bytes.
+const KEEP_CACHE_BYTES: usize = 16 << 20;
+
+thread_local! {
+    /// The cache of [`best_start`], kept between searches so its buffers are reused.
+    static CACHE: RefCell<IcpCache> = RefCell::default();
+}
 
 /// Thesis-mode parameters (section 5.3 and Table 6).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -122,18 +131,23 @@ pub fn best_start(
     starts: &[Pose2],
     p: &IcpParams,
 ) -> (Option<IcpResult>, Vec<StartEnd>) {
-    let mut cache = IcpCache::default();
+    let mut cache = CACHE.with_borrow_mut(std::mem::take);
+    cache.clear();
     let mut ends = Vec::with_capacity(starts.len());
     let mut best: Option<(usize, f64)> = None;
     for s in starts {
         let i = icp_run(index, stems, *s, p, &mut cache, true);
-        let r = &cached_results(&cache)[i];
-        if best.is_none_or(|b| r.mean_error < b.1) {
-            best = Some((i, r.mean_error));
+        let (pose, mean_error) = cache.end(i);
+        if best.is_none_or(|b| mean_error < b.1) {
+            best = Some((i, mean_error));
         }
-        ends.push(StartEnd { pose: r.pose, mean_error: r.mean_error });
+        ends.push(StartEnd { pose, mean_error });
     }
-    (best.map(|b| cached_results(&cache)[b.0].clone()), ends)
+    let best = best.map(|b| cache.result(b.0));
+    if cache.capacity_bytes() <= KEEP_CACHE_BYTES {
+        CACHE.with_borrow_mut(|c| *c = cache);
+    }
+    (best, ends)
 }
 
 #[cfg(test)]
@@ -217,5 +231,40 @@ mod tests {
         assert!((hmax - 40.0).abs() < 1e-9);
         let free = grid_starts([0.0, 0.0], None, 35.0, &ThesisParams::default());
         assert_eq!(free.len(), 12 * 12 * 36);
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(6))]
+        /// The search (its cache kept between searches on one thread) equals the plain one on
+        /// random forests and scans, searched twice in a row.
+        #[test]
+        fn reused_search_cache_equals_the_straightforward_search(
+            trees in proptest::collection::vec((0.0f64..50.0, 0.0f64..50.0), 30..80),
+            truth in (15.0f64..35.0, 15.0f64..35.0, -3.1f64..3.1),
+            keep in proptest::collection::vec(0.0f64..1.0, 80),
+            jitter in proptest::collection::vec((-0.3f64..0.3, -0.3f64..0.3), 80),
+        ) {
+            let trees: Vec<[f64; 2]> = trees.into_iter().map(|(x, y)| [404_200.0 + x, 3_285_100.0 + y]).collect();
+            let index = TreeIndex::new(trees.clone());
+            let truth = Pose2::new(404_200.0 + truth.0, 3_285_100.0 + truth.1, truth.2);
+            let stems: Vec<[f64; 2]> = trees
+                .iter()
+                .zip(keep.iter().zip(&jitter))
+                .filter(|(t, (k, _))| (t[0] - truth.e).hypot(t[1] - truth.n) < 14.0 && **k < 0.8)
+                .map(|(t, (_, j))| { let l = truth.inverse_apply(*t); [l[0] + j.0, l[1] + j.1] })
+                .collect();
+            proptest::prop_assume!(stems.len() >= 3);
+            let starts = grid_starts([truth.e + 4.0, truth.n - 3.0], Some(truth.theta.to_degrees()), 20.0, &ThesisParams::default());
+            let p = IcpParams::default();
+            let want = reference_search(&index, &stems, &starts, &p);
+            for _ in 0..2 {
+                let (best, ends) = best_start(&index, &stems, &starts, &p);
+                let best = best.unwrap();
+                proptest::prop_assert_eq!((best.pose, best.mean_error), want);
+                let (old, all) = best_of_starts(&index, &stems, &starts, &p);
+                proptest::prop_assert_eq!(old.unwrap(), best);
+                proptest::prop_assert!(all.iter().zip(&ends).all(|(a, e)| a.pose == e.pose && a.mean_error == e.mean_error));
+            }
+        }
     }
 }
