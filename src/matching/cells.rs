@@ -15,8 +15,6 @@
 //!    slots at infinity), so most queries read one cell and compare a fixed number of
 //!    distances without branches; the rest of a longer list goes to a shared overflow run.
 
-use std::hint::select_unpredictable;
-
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
 /// The raster reaches this far beyond the outermost trees, metres.
@@ -226,6 +224,7 @@ impl Cell {
     #[cfg(any(test, not(all(target_arch = "x86_64", target_feature = "sse2"))))]
     #[inline(always)]
     fn first_min_scalar(&self, p: [f64; 2]) -> (u32, f64) {
+        use std::hint::select_unpredictable;
         let (mut best, mut best_d2) = (self.id[0], sq_dist(p, self.x[0], self.y[0]));
         for k in 1..SLOTS {
             let dk = sq_dist(p, self.x[k], self.y[k]);
