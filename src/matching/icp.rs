@@ -3,7 +3,9 @@
 //! 1. Move the stems with the current pose; pair each with its nearest map tree.
 //! 2. Trimmed variant: keep only the `trim_fraction` closest pairs (and those within
 //!    `max_pair_distance_m` when that is > 0).
-//! 3. Fit the rigid transform of the kept pairs in closed form ([`rigid_fit`]).
+//! 3. Fit the rigid transform of the kept pairs in closed form ([`super::geom::rigid_fit`]);
+//!    with every stem paired, against the stems centred once per run
+//!    ([`super::geom::rigid_fit_centred`], bit-identical).
 //! 4. Stop when the pairing repeats (the fit would be identical: an exact fixed point), when
 //!    the pose moves less than the tolerances, or after `max_iterations`.
 //!

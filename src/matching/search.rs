@@ -4,8 +4,8 @@
 //!    3 m steps: 12 per axis, +-16.5 m).
 //! 2. Headings: the prior heading +- `heading_range_deg` in `heading_step_deg` steps (9 for
 //!    +-40 deg by 10); without a prior heading the whole circle in the same steps.
-//! 3. ICP from every start (sharing one [`IcpCache`]); the best start has the lowest mean
-//!    nearest-neighbour error E.
+//! 3. ICP from every start (sharing one [`IcpCache`], whose buffers a thread keeps for its
+//!    next search); the best start has the lowest mean nearest-neighbour error E.
 
 use serde::{Deserialize, Serialize};
 
