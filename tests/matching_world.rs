@@ -191,17 +191,17 @@ fn thesis_vs_consensus_at_2_1m_map_error() {
 
 /// The issue's acceptance setting: 1 km2, 350 trees/ha, 0.3 m map noise, 30 % missed and
 /// 30 % false stems, at least 8 stems. 1000 random poses with 20 m scans: under 1 % confident
-/// wrong, and at least 98 % correct (measured 982/1000, 0 wrong; the issue asks 99 %). The
-/// misses hold 23-43 stems but only 0-2 quads of four true stems, so the quad search has
-/// nothing to find. 15 m scans (300 poses): under 1 % confident wrong; many hold too few true
-/// stems for a confident fix anywhere in 1 km2, so only 75 % correct is asserted. Rates by
-/// stem count and every miss are printed.
+/// wrong and at least 99 % correct (measured 990/1000, 0 wrong). The misses are sparse scans
+/// (24-27 stems, 17-19 of them true) whose true pose no scan quad leads to. 15 m scans (300
+/// poses): under 1 % confident wrong; many hold too few true stems for a confident fix
+/// anywhere in 1 km2, so only 80 % correct is asserted (measured 248/300). Rates by stem count
+/// and every miss are printed.
 #[test]
 #[ignore = "slow: 1300 global fixes on a 1 km2 map (about 2-3 min in the dev profile)"]
 fn global_on_1km2_world() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let w = synth::world([1000.0, 1000.0], DENSITY, 0.3, &mut rng);
-    for (radius, n, min_correct) in [(20.0, 1000, 0.98), (15.0, 300, 0.75)] {
+    for (radius, n, min_correct) in [(20.0, 1000, 0.99), (15.0, 300, 0.80)] {
         let t = global_rates(&w, n, radius, 2);
         t.print(&format!("global 1km2 r{radius}"));
         let correct = t.fixes - t.wrong_fix;

@@ -81,7 +81,8 @@ fn kd_order(keys: &mut [Key], quads: &mut [[u32; 4]], depth: usize) {
     kd_order(&mut kr[1..], &mut qr[1..], depth + 1);
 }
 
-fn in_box(k: &Key, lo: &Key, hi: &Key) -> bool {
+/// Does key `k` lie in `[lo, hi]` (inclusive, per entry)?
+pub fn in_box(k: &Key, lo: &Key, hi: &Key) -> bool {
     (0..KEY_LEN).all(|d| k[d] >= lo[d] && k[d] <= hi[d])
 }
 

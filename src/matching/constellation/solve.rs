@@ -3,7 +3,10 @@
 //! 1. Enumerate the scan's quads (sides up to `max_side_m` plus the side tolerance), in a
 //!    fixed pseudo-random order so that consecutive quads share few stems.
 //! 2. Look each up in the index: all map quads whose sorted sides agree within
-//!    `side_tolerance_m` entry by entry.
+//!    `side_tolerance_m` entry by entry. This runs in two passes over the scan quads: first
+//!    within the tighter `first_pass_tolerance_m` (a few times fewer map quads per look-up,
+//!    and most scans are solved there), then, if nothing passed, within the full tolerance,
+//!    skipping the map quads the first pass already tried.
 //! 3. Align each match (best of the 24 vertex orderings); a residual above
 //!    `pattern_fit_m` rejects it, otherwise it is one pose hypothesis.
 //! 4. Probe: move the `probe_stems` stems nearest the quad with the hypothesis and count
@@ -14,7 +17,12 @@
 //! 5. Vote: hypotheses with a probe hit fall into cells of `vote_cell_m` x `vote_cell_m` x
 //!    `vote_cell_deg`, weighing 1 + their probe hits; a cell reaching `early_stop_votes`
 //!    is refined and tested the same way.
-//! 6. If nothing passed (or `max_hypotheses` was reached), the refined hypotheses and the
+//! 6. Rescue: if nothing passed, every aligned hypothesis not yet refined is ranked by how many of all the
+//!    stems land within `rescue_gate_m` of a tree (counting stops once it cannot reach the
+//!    best `rescue_verify` so far), and those best are refined and tested, most hits first.
+//!    A true match whose few nearest stems happen to be false or missed is found here, at a
+//!    cost paid only by the scans the probes could not solve.
+//! 7. If nothing passed (or `max_hypotheses` was reached), the refined hypotheses and the
 //!    most voted cells compete (at most `max_verify` distinct solutions refined); the caller
 //!    tests the winner.
 
@@ -24,7 +32,7 @@ use std::hash::{BuildHasherDefault, Hasher};
 
 use serde::{Deserialize, Serialize};
 
-use super::index::{GlobalIndex, IndexParams};
+use super::index::{in_box, GlobalIndex, IndexParams};
 use super::pattern::{key_of, quads_brute, sides, Key, Prepared, KEY_LEN};
 use crate::matching::geom::{Pose2, Rigid};
 use crate::matching::kd::TreeIndex;
@@ -40,6 +48,9 @@ pub struct GlobalParams {
     pub gate_m: f64,
     /// Key entries match within this, metres (default 0.9).
     pub side_tolerance_m: f64,
+    /// The first pass over the scan quads matches key entries within this, metres (default
+    /// 0.45); 0, or a value not below `side_tolerance_m`, makes a single pass.
+    pub first_pass_tolerance_m: f64,
     /// Largest RMS residual of an aligned quad pair, metres (default 0.7).
     pub pattern_fit_m: f64,
     /// At most this many scan quads are looked up (default 3000).
@@ -61,6 +72,11 @@ pub struct GlobalParams {
     /// A vote cell reaching this weight is verified at once; if it passes, look-ups stop
     /// (default 8).
     pub early_stop_votes: usize,
+    /// Step 6: the gate of the rescue's ranking, metres (default 2; wider than `gate_m`, as
+    /// an unrefined pose is off by up to a metre or two at the far stems).
+    pub rescue_gate_m: f64,
+    /// Step 6: this many of the best ranked are refined and tested (default 200).
+    pub rescue_verify: usize,
     /// Distinct solutions verified at most (default 48).
     pub max_verify: usize,
     /// Fewest inliers for a fix (default 6).
@@ -75,6 +91,7 @@ impl Default for GlobalParams {
             index: IndexParams::default(),
             gate_m: 0.8,
             side_tolerance_m: 0.9,
+            first_pass_tolerance_m: 0.45,
             pattern_fit_m: 0.7,
             max_scan_quads: 3000,
             max_hypotheses: 200_000,
@@ -83,6 +100,8 @@ impl Default for GlobalParams {
             probe_stems: 6,
             probe_verify: 3,
             early_stop_votes: 8,
+            rescue_gate_m: 2.0,
+            rescue_verify: 200,
             max_verify: 48,
             min_inliers: 6,
             max_false_alarm: 0.01,
@@ -126,14 +145,47 @@ pub fn solve(
     spread_order(&mut sq);
     sq.truncate(p.max_scan_quads);
     let mut st = Search::new(p);
-    for s in &sq {
-        if st.done || st.hypotheses >= p.max_hypotheses {
-            break;
+    for pass in passes(p) {
+        for s in &sq {
+            if st.done || st.hypotheses >= p.max_hypotheses {
+                break;
+            }
+            st.looked += 1;
+            st.scan_quad(idx, trees, stems, s, pass, good);
         }
-        st.looked += 1;
-        st.scan_quad(idx, trees, stems, s, good);
     }
+    st.rescue(trees, stems, good);
     st.finish(trees, stems)
+}
+
+/// One pass over the scan quads: match key entries within `tol` metres, skipping the map
+/// quads within `skip` metres (those an earlier pass tried).
+#[derive(Debug, Clone, Copy)]
+struct Pass {
+    tol: f64,
+    skip: Option<f64>,
+}
+
+/// The map quads pass `pass` tries for a scan quad of sorted sides `sd`, into `out`; false
+/// when the sides do not fit a key.
+fn pass_hits(idx: &GlobalIndex, sd: &[f64; KEY_LEN], pass: Pass, out: &mut Vec<usize>) -> bool {
+    let q = idx.params.quantum_m;
+    let Some((lo, hi)) = key_box(sd, pass.tol, q) else { return false };
+    idx.query(&lo, &hi, out);
+    if let Some((tlo, thi)) = pass.skip.and_then(|t| key_box(sd, t, q)) {
+        out.retain(|&h| !in_box(&idx.keys[h], &tlo, &thi));
+    }
+    true
+}
+
+/// The passes of step 2.
+fn passes(p: &GlobalParams) -> Vec<Pass> {
+    let (first, full) = (p.first_pass_tolerance_m, p.side_tolerance_m);
+    if first > 0.0 && first < full {
+        vec![Pass { tol: first, skip: None }, Pass { tol: full, skip: Some(first) }]
+    } else {
+        vec![Pass { tol: full, skip: None }]
+    }
 }
 
 /// Orders scan quads so that consecutive ones share few stems (a fixed pseudo-random order):
@@ -159,6 +211,8 @@ struct Search<'a> {
     mine: Vec<(Cell, Pose2, usize)>,
     /// Refined hypotheses: (score, pose); an accepted one scores `usize::MAX`.
     refined: Vec<(usize, Pose2)>,
+    /// The aligned hypotheses whose probes fell short, in look-up order, for step 6.
+    waiting: Vec<Rigid>,
     hypotheses: usize,
     looked: usize,
     verified: usize,
@@ -176,6 +230,7 @@ impl<'a> Search<'a> {
             hits: Vec::new(),
             mine: Vec::new(),
             refined: Vec::new(),
+            waiting: Vec::new(),
             hypotheses: 0,
             looked: 0,
             verified: 0,
@@ -190,14 +245,16 @@ impl<'a> Search<'a> {
         trees: &TreeIndex,
         stems: &[[f64; 2]],
         s: &[u32; 4],
+        pass: Pass,
         good: &dyn Fn(&Hypothesis, usize) -> bool,
     ) {
         let p = self.p;
         let sp = s.map(|i| stems[i as usize]);
-        let Some((lo, hi)) = key_box(&sides(sp), p.side_tolerance_m, idx.params.quantum_m) else { return };
+        if !pass_hits(idx, &sides(sp), pass, &mut self.hits) {
+            return;
+        }
         let prep = Prepared::new(sp);
         let probes = probe_stems(stems, s, p.probe_stems);
-        idx.query(&lo, &hi, &mut self.hits);
         self.mine.clear();
         for k in 0..self.hits.len() {
             let mp = idx.quads[self.hits[k]].map(|i| idx.trees[i as usize]);
@@ -207,8 +264,12 @@ impl<'a> Search<'a> {
             }
             self.hypotheses += 1;
             let hit = probe_hits(trees, &t, &probes, p.gate_m, p.probe_verify.max(1));
-            if hit >= p.probe_verify.max(1) && self.verify(trees, stems, t.pose(), good) {
-                return;
+            if hit >= p.probe_verify.max(1) {
+                if self.verify(trees, stems, t.pose(), good) {
+                    return;
+                }
+            } else {
+                self.waiting.push(t);
             }
             if hit > 0 {
                 self.soft_vote(&t.pose(), 1 + hit);
@@ -264,7 +325,20 @@ impl<'a> Search<'a> {
         self.mine = mine;
     }
 
-    /// Step 6: the best of the refined hypotheses and the most voted cells.
+    /// Step 6 of the module docs.
+    fn rescue(&mut self, trees: &TreeIndex, stems: &[[f64; 2]], good: &dyn Fn(&Hypothesis, usize) -> bool) {
+        if self.done {
+            return;
+        }
+        let waiting = std::mem::take(&mut self.waiting);
+        for k in best_ranked(trees, stems, &waiting, self.p.rescue_gate_m, self.p.rescue_verify) {
+            if self.verify(trees, stems, waiting[k].pose(), good) {
+                return;
+            }
+        }
+    }
+
+    /// Step 7: the best of the refined hypotheses and the most voted cells.
     fn finish(self, trees: &TreeIndex, stems: &[[f64; 2]]) -> Outcome {
         let p = self.p;
         let mut candidates: Vec<(usize, Pose2)> = self.votes.into_values().collect();
@@ -314,6 +388,45 @@ fn probe_hits(trees: &TreeIndex, t: &Rigid, probes: &[[f64; 2]], gate: f64, need
     hits
 }
 
+/// The indices of the (at most) `n` hypotheses of `hyps` under which most `stems` land within
+/// `gate` of a map tree, most hits first, the earlier hypothesis on ties.
+fn best_ranked(trees: &TreeIndex, stems: &[[f64; 2]], hyps: &[Rigid], gate: f64, n: usize) -> Vec<usize> {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+    if n == 0 {
+        return Vec::new();
+    }
+    // The worst of the best `n` so far on top: fewest hits, then the latest.
+    let mut heap: BinaryHeap<Reverse<(usize, Reverse<usize>)>> = BinaryHeap::with_capacity(n + 1);
+    for (k, t) in hyps.iter().enumerate() {
+        // A later hypothesis must beat the bar with strictly more hits.
+        let bar = if heap.len() == n { heap.peek().map_or(0, |w| w.0 .0 + 1) } else { 0 };
+        if let Some(h) = hits_reaching(trees, t, stems, gate, bar) {
+            heap.push(Reverse((h, Reverse(k))));
+            if heap.len() > n {
+                heap.pop();
+            }
+        }
+    }
+    let mut best: Vec<(usize, usize)> = heap.into_iter().map(|Reverse((h, Reverse(k)))| (h, k)).collect();
+    best.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+    best.into_iter().map(|x| x.1).collect()
+}
+
+/// How many of `stems` land within `gate` of a map tree under `t`, or `None` as soon as
+/// fewer than `need` can.
+fn hits_reaching(trees: &TreeIndex, t: &Rigid, stems: &[[f64; 2]], gate: f64, need: usize) -> Option<usize> {
+    let g2 = gate * gate;
+    let mut hits = 0;
+    for (k, s) in stems.iter().enumerate() {
+        if hits + (stems.len() - k) < need {
+            return None;
+        }
+        hits += usize::from(trees.nearest_sq(t.apply(*s)).is_some_and(|(_, d2)| d2 <= g2));
+    }
+    (hits >= need).then_some(hits)
+}
+
 /// A multiply-rotate hasher for vote cells (the default SipHash is needlessly slow here).
 #[derive(Default)]
 struct CellHasher(u64);
@@ -332,5 +445,73 @@ impl Hasher for CellHasher {
     }
     fn write_u64(&mut self, v: u64) {
         self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn forest(n: usize, side: f64, seed: u64) -> Vec<[f64; 2]> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        (0..n).map(|_| [rng.gen::<f64>() * side, rng.gen::<f64>() * side]).collect()
+    }
+
+    #[test]
+    fn the_second_pass_tries_exactly_what_the_first_did_not() {
+        let trees = forest(350, 100.0, 5);
+        let idx = GlobalIndex::build(&trees, 0, &IndexParams::default());
+        let ps = passes(&GlobalParams::default());
+        assert_eq!(ps.len(), 2);
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        let (mut first, mut second, mut full) = (Vec::new(), Vec::new(), Vec::new());
+        let mut tried = 0;
+        for q in idx.quads.iter().step_by(97) {
+            let mut sd = sides(q.map(|i| trees[i as usize]));
+            for v in &mut sd {
+                *v += rng.gen_range(-0.5..0.5);
+            }
+            sd.sort_by(f64::total_cmp);
+            let single = Pass { tol: GlobalParams::default().side_tolerance_m, skip: None };
+            assert!(pass_hits(&idx, &sd, single, &mut full));
+            assert!(pass_hits(&idx, &sd, ps[0], &mut first) && pass_hits(&idx, &sd, ps[1], &mut second));
+            assert!(first.len() < full.len() || full.is_empty());
+            let mut both = [first.clone(), second.clone()].concat();
+            both.sort_unstable();
+            let n = both.len();
+            both.dedup();
+            assert_eq!(both.len(), n, "a map quad tried twice");
+            full.sort_unstable();
+            assert_eq!(both, full);
+            tried += 1;
+        }
+        assert!(tried > 10);
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(40))]
+        #[test]
+        fn best_ranked_equals_a_full_sort(seed in 0u64..1000, n in 0usize..12, gate in 0.5f64..3.0) {
+            let trees = forest(120, 60.0, seed);
+            let index = TreeIndex::new(trees.clone());
+            let mut rng = ChaCha8Rng::seed_from_u64(seed + 1);
+            let stems: Vec<[f64; 2]> = (0..25).map(|_| [rng.gen_range(-15.0..15.0), rng.gen_range(-15.0..15.0)]).collect();
+            let hyps: Vec<Rigid> = (0..60)
+                .map(|_| {
+                    let th: f64 = rng.gen_range(0.0..TAU);
+                    Rigid { c: th.cos(), s: th.sin(), e: rng.gen_range(10.0..50.0), n: rng.gen_range(10.0..50.0) }
+                })
+                .collect();
+            let count = |t: &Rigid| {
+                stems.iter().filter(|s| index.nearest_sq(t.apply(**s)).is_some_and(|(_, d2)| d2 <= gate * gate)).count()
+            };
+            let mut all: Vec<(usize, usize)> = hyps.iter().enumerate().map(|(k, t)| (count(t), k)).collect();
+            all.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+            let want: Vec<usize> = all.iter().take(n).map(|x| x.1).collect();
+            prop_assert_eq!(best_ranked(&index, &stems, &hyps, gate, n), want);
+        }
     }
 }
