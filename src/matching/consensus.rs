@@ -153,31 +153,51 @@ fn arcs_for_anchor(rel: &[(usize, f64, f64)], nb: &Neighbours, gate: f64, out: &
     }
 }
 
+/// Buffers of [`sweep`], reused between anchors.
+#[derive(Default)]
+struct SweepBuf {
+    /// Events: (bits of the angle, stem * 2 + 1 for a start or stem * 2 for an end). Angles
+    /// are >= +0 (a -0 is made +0), so their bits sort as the angles do.
+    ev: Vec<(u64, u32)>,
+    /// Active arcs per stem. It may dip below zero while the events of one angle are taken
+    /// in any order; it is exact again once all of them are.
+    cnt: Vec<i32>,
+}
+
+impl SweepBuf {
+    fn push(&mut self, angle: f64, j: usize, start: bool) {
+        self.ev.push(((angle + 0.0).to_bits(), (j as u32) << 1 | u32::from(start)));
+    }
+}
+
 /// Sweeps the arcs; returns the best (count incl. the anchor, heading) with `valid(theta)`.
-fn sweep(arcs: &[Arc], n_stems: usize, valid: impl Fn(f64) -> bool) -> Option<(usize, f64)> {
-    let mut ev: Vec<(f64, i32, usize)> = Vec::with_capacity(arcs.len() * 2 + 2);
-    let mut cnt = vec![0u32; n_stems];
+fn sweep(arcs: &[Arc], n_stems: usize, buf: &mut SweepBuf, valid: impl Fn(f64) -> bool) -> Option<(usize, f64)> {
+    buf.ev.clear();
+    buf.cnt.clear();
+    buf.cnt.resize(n_stems, 0);
     let mut distinct = 0usize;
     for a in arcs {
         let end = a.start + a.len;
-        ev.push((a.start, 1, a.j));
+        buf.push(a.start, a.j, true);
         if end >= TAU {
             // Wraps past 2pi: active at 0, ends at end - 2pi.
-            ev.push((end - TAU, -1, a.j));
-            if cnt[a.j] == 0 {
+            buf.push(end - TAU, a.j, false);
+            if buf.cnt[a.j] == 0 {
                 distinct += 1;
             }
-            cnt[a.j] += 1;
+            buf.cnt[a.j] += 1;
         } else {
-            ev.push((end, -1, a.j));
+            buf.push(end, a.j, false);
         }
     }
-    ev.sort_by(|x, y| x.0.total_cmp(&y.0).then(y.1.cmp(&x.1)));
+    let SweepBuf { ev, cnt } = buf;
+    // Counts are read only between distinct angles, so the order within an angle is free.
+    ev.sort_unstable_by_key(|e| e.0);
     let mut best: Option<(usize, f64)> = None;
     let mut k = 0;
     let mut prev = 0.0;
     while k <= ev.len() {
-        let next = ev.get(k).map_or(TAU, |e| e.0);
+        let next = ev.get(k).map_or(TAU, |e| f64::from_bits(e.0));
         let count = distinct + 1;
         if next > prev && best.is_none_or(|b| count > b.0) {
             let mid = 0.5 * (prev + next);
@@ -185,19 +205,19 @@ fn sweep(arcs: &[Arc], n_stems: usize, valid: impl Fn(f64) -> bool) -> Option<(u
                 best = Some((count, mid));
             }
         }
-        let Some(&(ang, _, _)) = ev.get(k) else { break };
-        while k < ev.len() && ev[k].0 == ang {
-            let (_, d, j) = ev[k];
-            if d > 0 {
-                distinct += usize::from(cnt[j] == 0);
-                cnt[j] += 1;
-            } else {
-                cnt[j] -= 1;
-                distinct -= usize::from(cnt[j] == 0);
+        let Some(&(bits, _)) = ev.get(k) else { break };
+        while k < ev.len() && ev[k].0 == bits {
+            let (j, start) = ((ev[k].1 >> 1) as usize, ev[k].1 & 1 == 1);
+            let before = cnt[j];
+            cnt[j] += if start { 1 } else { -1 };
+            if start && before == 0 {
+                distinct += 1;
+            } else if !start && cnt[j] == 0 {
+                distinct -= 1;
             }
             k += 1;
         }
-        prev = ang;
+        prev = f64::from_bits(bits);
     }
     best
 }
@@ -215,6 +235,7 @@ pub fn consensus(index: &TreeIndex, stems: &[[f64; 2]], region: &Region, p: &Con
     let nbs: Vec<Neighbours> = anchors.iter().map(|&a| neighbours(index, a, max_pair + gate)).collect();
     let mut candidates: Vec<(usize, Pose2)> = Vec::new();
     let mut arcs = Vec::new();
+    let mut buf = SweepBuf::default();
     let mut hypotheses = 0usize;
     let mut best_count = 0usize;
     for (i, s) in stems.iter().enumerate() {
@@ -241,7 +262,7 @@ pub fn consensus(index: &TreeIndex, stems: &[[f64; 2]], region: &Region, p: &Con
                 let (sn, c) = th.sin_cos();
                 Pose2::new(pa[0] - (c * s[0] - sn * s[1]), pa[1] - (sn * s[0] + c * s[1]), wrap_angle(th))
             };
-            if let Some((count, th)) = sweep(&arcs, stems.len(), |th| region.contains(&pose_at(th), 0.0)) {
+            if let Some((count, th)) = sweep(&arcs, stems.len(), &mut buf, |th| region.contains(&pose_at(th), 0.0)) {
                 best_count = best_count.max(count);
                 candidates.push((count, pose_at(th)));
             }
@@ -310,10 +331,62 @@ mod tests {
             Arc { start: 0.2, len: 0.3, j: 2 },
             Arc { start: 0.25, len: 0.1, j: 1 },
         ];
-        let (count, th) = sweep(&arcs, 3, |_| true).unwrap();
+        let (count, th) = sweep(&arcs, 3, &mut SweepBuf::default(), |_| true).unwrap();
         assert_eq!(count, 3);
         assert!(th > 0.2 && th < 0.5 - TAU + 6.0 + 1.0);
-        let none = sweep(&arcs, 3, |_| false);
+        let none = sweep(&arcs, 3, &mut SweepBuf::default(), |_| false);
         assert!(none.is_none());
+    }
+
+    /// The plain sweep: every interval between consecutive arc ends (computed as [`sweep`]
+    /// does), in angle order, counted from scratch; the first with the most distinct stems.
+    fn reference_sweep(arcs: &[Arc]) -> Option<(usize, f64)> {
+        let spans: Vec<(f64, f64, bool, usize)> = arcs
+            .iter()
+            .map(|a| {
+                let end = a.start + a.len;
+                if end >= TAU {
+                    (a.start, end - TAU, true, a.j)
+                } else {
+                    (a.start, end, false, a.j)
+                }
+            })
+            .collect();
+        let mut ends: Vec<f64> = vec![0.0, TAU];
+        ends.extend(spans.iter().flat_map(|s| [s.0, s.1]));
+        ends.sort_by(f64::total_cmp);
+        ends.dedup();
+        let mut best: Option<(usize, f64)> = None;
+        for w in ends.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            let covers = |&(s, e, wraps, _): &(f64, f64, bool, usize)| {
+                if wraps {
+                    b <= e || a >= s
+                } else {
+                    s <= a && b <= e
+                }
+            };
+            let mut js: Vec<usize> = spans.iter().filter(|s| covers(s)).map(|s| s.3).collect();
+            js.sort_unstable();
+            js.dedup();
+            if best.is_none_or(|x| js.len() + 1 > x.0) {
+                best = Some((js.len() + 1, 0.5 * (a + b)));
+            }
+        }
+        best
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn sweep_equals_the_plain_sweep_with_shared_arc_ends(
+            arcs in proptest::collection::vec((0u32..16, 0u32..9, 0usize..6), 0..14)
+        ) {
+            // Ends on a coarse grid of angles, so many arcs start and end at the same angle.
+            let step = TAU / 16.0;
+            let arcs: Vec<Arc> =
+                arcs.into_iter().map(|(s, l, j)| Arc { start: s as f64 * step, len: l as f64 * step, j }).collect();
+            let mut buf = SweepBuf::default();
+            proptest::prop_assert_eq!(sweep(&arcs, 6, &mut buf, |_| true), reference_sweep(&arcs));
+        }
     }
 }
