@@ -353,15 +353,13 @@ mod tests {
 
     #[test]
     fn slot_minimum_is_the_first_strict_minimum_bit_for_bit() {
-        let mut x = 11u64;
-        let mut next = || {
-            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (x >> 11) as f64 / (1u64 << 53) as f64
-        };
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         for case in 0..20_000 {
             let n = 1 + case % SLOTS;
             // Coarse coordinates make exact ties (equal distances, duplicate trees) common.
-            let mut q = || [404_200.0 + (next() * 8.0).floor() * 0.5, 3_285_100.0 + (next() * 8.0).floor() * 0.5];
+            let mut q =
+                || [404_200.0 + rng.gen_range(0..8) as f64 * 0.5, 3_285_100.0 + rng.gen_range(0..8) as f64 * 0.5];
             let t: Vec<[f64; 2]> = (0..n).map(|_| q()).collect();
             let p = q();
             let (cell, _) = cell_of(&t);

@@ -457,12 +457,18 @@ mod tests {
         assert!(r.pose.heading_diff(&truth) < 1e-9 && r.mean_error < 1e-9);
     }
 
-    #[test]
-    fn cache_gives_identical_results() {
+    /// The map, its index, the true pose and 20 stems seen from it, for the cache tests.
+    fn cache_scene() -> (Vec<[f64; 2]>, TreeIndex, Pose2, Vec<[f64; 2]>) {
         let trees = world();
         let idx = TreeIndex::new(trees.clone());
         let truth = Pose2::new(18.3, 17.9, -0.2);
         let stems: Vec<_> = trees[10..30].iter().map(|t| truth.inverse_apply(*t)).collect();
+        (trees, idx, truth, stems)
+    }
+
+    #[test]
+    fn cache_gives_identical_results() {
+        let (_, idx, _, stems) = cache_scene();
         let mut cache = IcpCache::default();
         for k in 0..20 {
             let s = Pose2::new(15.0 + k as f64 * 0.3, 20.0 - k as f64 * 0.2, -0.1 - 0.01 * k as f64);
@@ -516,10 +522,7 @@ mod tests {
 
     #[test]
     fn a_cleared_or_reused_cache_gives_identical_results() {
-        let trees = world();
-        let idx = TreeIndex::new(trees.clone());
-        let truth = Pose2::new(18.3, 17.9, -0.2);
-        let stems: Vec<_> = trees[10..30].iter().map(|t| truth.inverse_apply(*t)).collect();
+        let (trees, idx, truth, stems) = cache_scene();
         let other: Vec<_> = trees[3..12].iter().map(|t| truth.inverse_apply(*t)).collect();
         let p = IcpParams::default();
         let trimmed = IcpParams { trim_fraction: 0.8, ..IcpParams::default() };
