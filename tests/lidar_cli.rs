@@ -100,3 +100,37 @@ fn bad_inputs_are_errors_naming_the_file() {
     let (ok, _, err) = canopus(&["stems", cloud.to_str().unwrap(), "-o", "/dev/null", "--sensor", "1,2"]);
     assert!(!ok && err.contains("X,Y,Z"), "{err}");
 }
+
+#[test]
+fn chm_command_writes_a_georeferenced_height_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let cloud = dir.path().join("forest.laz");
+    forest(&cloud);
+    let tif = dir.path().join("chm.tif");
+    let (c, t) = (cloud.to_str().unwrap(), tif.to_str().unwrap());
+    // The synthetic cloud declares no CRS: a clear error naming the file, and no output.
+    let (ok, _, err) = canopus(&["chm", c, "-o", t]);
+    assert!(!ok && err.contains("forest.laz") && err.contains("CRS") && !tif.exists(), "{err}");
+    let preset = dir.path().join("canopy.json");
+    let (ok, json, _) = canopus(&["params", "canopy"]);
+    assert!(ok && json.contains("\"cell_m\": 0.5"), "{json}");
+    std::fs::write(&preset, json.replace("\"cell_m\": 0.5", "\"cell_m\": 0.5, \"cel_m\": 1")).unwrap();
+    let (ok, _, err) = canopus(&["chm", c, "-o", t, "--epsg", "32612", "--params", preset.to_str().unwrap()]);
+    assert!(!ok && err.contains("cel_m") && err.contains("canopy.json"), "unknown key: {err}");
+    let (ok, out, err) = canopus(&["chm", c, "-o", t, "--epsg", "32612", "--cell", "0.5"]);
+    assert!(ok, "{out}{err}");
+    let r = canopus::io::geotiff::read_raster(&tif).unwrap();
+    assert_eq!(r.georef.map_crs, canopus::geo::Crs::from_epsg(32612).unwrap());
+    assert_eq!((r.nodata, r.georef.pixel_m), (Some(-9999.0), 0.5));
+    let (x0, y0) = r.georef.transform.apply(0.0, 0.0);
+    assert_eq!((x0, y0), (1000.0, 2015.0), "cell edges on whole multiples of the cell");
+    // Heights above the flat ground at 50 m: 0 on open ground, the 1 m roof, stem tops 4.4 m.
+    let at = |e: f64, n: f64| {
+        let (col, row) = r.georef.transform.invert(e, n).unwrap();
+        r.bands[0].data[row as usize * r.width() + col as usize]
+    };
+    assert!(at(1001.1, 2001.1).abs() < 1e-3 && (at(1010.6, 2010.6) - 1.0).abs() < 1e-3);
+    assert!((at(1004.1, 2004.1) - 4.4).abs() < 0.05, "{}", at(1004.1, 2004.1));
+    let (ok, out, err) = canopus(&["crowns", t, "--source", "chm", "-o", dir.path().join("m.csv").to_str().unwrap()]);
+    assert!(ok, "{out}{err}");
+}

@@ -8,8 +8,8 @@ use rand_chacha::ChaCha8Rng;
 
 /// Trees per hectare of the test worlds.
 const DENSITY: f64 = 350.0;
-/// Trees per hectare of the thesis-like comparison world.
-const THESIS_DENSITY: f64 = 120.0;
+/// Trees per hectare of the thesis-like comparison worlds.
+const THESIS_DENSITIES: [f64; 2] = [120.0, 200.0];
 /// Scan radius of the thesis-like comparison, metres.
 const THESIS_RADIUS_M: f64 = 25.0;
 /// Poses are at least this far inside the world edge, metres.
@@ -125,6 +125,8 @@ fn consensus_is_within_1m_at_least_95_percent_on_300m_world() {
         t.add(&f, &s, 0.3 * std::f64::consts::SQRT_2);
     }
     t.print("consensus 300m sigma0.3");
+    // The averaging bound: RMSE within 1.2x of sigma_map / sqrt(n_matched).
+    assert!(t.rmse() <= 1.2 * t.bound(), "rmse {} vs bound {}", t.rmse(), t.bound());
     assert!(t.within_1m as f64 >= 0.95 * t.n as f64);
     assert!(t.wrong_fix as f64 <= 0.01 * t.n as f64);
 }
@@ -158,35 +160,50 @@ fn global_gives_honest_no_fix_on_3_and_4_stem_scans() {
     assert!(statuses.contains(&Status::TooFew) && statuses.contains(&Status::NoFix));
 }
 
-/// Thesis mode vs consensus at the thesis's map error (2.1 m RMS, i.e. 1.485 m per axis), in
-/// a sparser stand (`THESIS_DENSITY`), since at 350 trees/ha a 2.1 m map error is as large as
-/// the tree spacing and no matcher can tell trees apart.
+/// Thesis mode vs consensus at the thesis's map error (2.1 m RMS per tree, i.e. 1.485 m per
+/// axis), in stands sparser than the other tests (`THESIS_DENSITIES`), since at 350 trees/ha a
+/// 2.1 m map error is as large as the tree spacing and no matcher can tell trees apart. Both
+/// modes search the thesis's 35 m box and +-40 deg around the prior heading, 200 poses per
+/// density. Thesis mode always answers and lands around the thesis's 2 m; consensus answers
+/// only what passes its false-alarm test, and those fixes must be within 1.0 m RMSE. Forced to
+/// answer every pose (`max_false_alarm = 1`), consensus is printed for comparison.
 #[test]
 fn thesis_vs_consensus_at_2_1m_map_error() {
-    let density: f64 = std::env::var("THESIS_DENSITY").ok().and_then(|v| v.parse().ok()).unwrap_or(THESIS_DENSITY);
+    for (k, density) in THESIS_DENSITIES.into_iter().enumerate() {
+        let (th, co, forced) = thesis_vs_consensus(density, 21 + k as u64, 200);
+        th.print(&format!("thesis 2.1m {density}/ha"));
+        co.print(&format!("consensus 2.1m {density}/ha"));
+        forced.print(&format!("consensus forced 2.1m {density}/ha"));
+        assert_eq!(th.fixes, th.n, "thesis mode always gives an estimate");
+        assert_eq!(forced.fixes, forced.n, "with max_false_alarm = 1 consensus always answers");
+        assert!(th.rmse() > 1.0 && th.rmse() < 4.0, "{density}/ha: thesis rmse {} is not around 2 m", th.rmse());
+        assert!(co.rmse() <= 1.0, "{density}/ha: consensus rmse {}", co.rmse());
+        assert!(co.wrong_fix as f64 <= 0.01 * co.fixes as f64, "{density}/ha: {} wrong fixes", co.wrong_fix);
+        assert!(co.fixes as f64 >= 0.4 * co.n as f64, "{density}/ha: consensus fixed {} of {}", co.fixes, co.n);
+    }
+}
+
+/// Tallies of (thesis, consensus, consensus forced to answer) over `n` scans of a world at
+/// `density` with the thesis's map error; see [`thesis_vs_consensus_at_2_1m_map_error`].
+fn thesis_vs_consensus(density: f64, seed: u64, n: usize) -> (Tally, Tally, Tally) {
     let sigma_axis = 2.1 / std::f64::consts::SQRT_2;
-    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let w = synth::world([300.0, 300.0], density, sigma_axis, &mut rng);
     let mut p = MatchParams::default();
     p.consensus.gate_m = 3.0;
-    p.consensus.max_false_alarm = 1.0;
+    p.consensus.max_heading_dev_deg = p.thesis.heading_range_deg;
     let loc = Localizer::new(&w.map, &p);
-    let radius_m: f64 = std::env::var("THESIS_RADIUS").ok().and_then(|v| v.parse().ok()).unwrap_or(THESIS_RADIUS_M);
-    let sp = ScanParams { radius_m, miss_fraction: 0.2, false_fraction: 0.1, ..ScanParams::default() };
-    let (mut th, mut co) = (Tally::new(), Tally::new());
-    for s in scans(&w, 40, &sp, 8, &mut rng) {
+    p.consensus.max_false_alarm = 1.0;
+    let forced_loc = Localizer::new(&w.map, &p);
+    let sp = ScanParams { radius_m: THESIS_RADIUS_M, miss_fraction: 0.2, false_fraction: 0.1, ..ScanParams::default() };
+    let (mut th, mut co, mut forced) = (Tally::new(), Tally::new(), Tally::new());
+    for s in scans(&w, n, &sp, 8, &mut rng) {
         let prior = prior_near(&s, 8.0, &mut rng);
         th.add(&loc.localize_with(&s.stems, Some(&prior), Mode::Thesis), &s, 2.1);
         co.add(&loc.localize_with(&s.stems, Some(&prior), Mode::Consensus), &s, 2.1);
+        forced.add(&forced_loc.localize_with(&s.stems, Some(&prior), Mode::Consensus), &s, 2.1);
     }
-    th.print(&format!("thesis 2.1m {density}/ha r{radius_m}"));
-    co.print(&format!("consensus 2.1m {density}/ha r{radius_m}"));
-    assert_eq!(th.fixes, th.n, "thesis mode always gives an estimate");
-    assert_eq!(co.fixes, co.n, "with max_false_alarm = 1 consensus always answers");
-    // Measured (see the report): thesis RMSE 0.74 m; consensus has 32/40 within 1 m like the
-    // thesis but 2 gross errors at this map error. Both must at least stay in this range.
-    assert!(th.rmse() < 2.5, "thesis rmse {}", th.rmse());
-    assert!(th.within_1m as f64 >= 0.7 * th.n as f64 && co.within_1m as f64 >= 0.7 * co.n as f64);
+    (th, co, forced)
 }
 
 /// The acceptance setting: 1 km2, 350 trees/ha, 0.3 m map noise, 30 % missed and

@@ -11,6 +11,7 @@ mod bench_matching;
 mod bench_rerun;
 mod bench_stems;
 mod bench_synth;
+mod chm;
 mod crowns;
 mod demo;
 mod doe;
@@ -41,6 +42,8 @@ pub struct Cli {
 pub enum Command {
     /// Benchmarks that print speed and memory figures.
     Bench(bench::BenchArgs),
+    /// Canopy height model GeoTIFF of an airborne or drone point cloud.
+    Chm(chm::ChmArgs),
     /// Detect tree crowns in an orthophoto or canopy height model -> constellation map.
     Crowns(crowns::CrownsArgs),
     /// Score detections against truth.
@@ -76,6 +79,7 @@ pub enum Command {
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Bench(a) => bench::run(a),
+        Command::Chm(a) => chm::run(a),
         Command::Crowns(a) => crowns::run(a),
         Command::Eval(a) => eval::run(a),
         Command::Params(a) => params::run(a),

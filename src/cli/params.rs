@@ -21,6 +21,8 @@ pub enum Stage {
     Stems,
     /// Matching / localization (`MatchParams`).
     Matching,
+    /// Canopy height model of a cloud (`CanopyParams`, for `canopus chm`).
+    Canopy,
 }
 
 /// Prints the defaults.
@@ -29,6 +31,7 @@ pub fn run(a: ParamsArgs) -> Result<()> {
         Stage::Crowns => to_json(&canopus::overhead::CrownParams::default()),
         Stage::Stems => to_json(&canopus::lidar::StemParams::default()),
         Stage::Matching => to_json(&canopus::matching::MatchParams::default()),
+        Stage::Canopy => to_json(&canopus::lidar::canopy::CanopyParams::default()),
     };
     println!("{json}");
     Ok(())

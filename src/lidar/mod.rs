@@ -13,6 +13,7 @@
 //! 8. Accepted circles (or cylinders) -> [`StemMap`] in the robot frame; every intermediate is kept in
 //!    [`StemStages`], rejected candidates with their reason.
 
+pub mod canopy;
 pub mod circle;
 pub mod cylinder;
 pub mod dtm;

@@ -12,7 +12,8 @@
 //! 3. The best anchors (highest counts, one per distinct solution) are refined by iterated
 //!    least squares on their inliers ([`super::verify::refine`]); the winner has the most
 //!    inliers, ties broken by the smaller RMSE. The order of the stems, and the prior
-//!    inside the box, do not matter.
+//!    inside the box, do not matter. The winner's final fit down-weights the chance pairs
+//!    inside the gate ([`super::polish`]).
 //! 4. The winner is accepted when it has enough inliers and the binomial false-alarm
 //!    probability (given 2 pairs, over all arcs tried) is below the threshold.
 
@@ -48,6 +49,9 @@ pub struct ConsensusParams {
     pub min_half_box_m: f64,
     /// Smallest half width of a sigma-sized heading window, degrees (default 5).
     pub min_heading_dev_deg: f64,
+    /// EM rounds of the final fit that down-weights chance pairs in the gate
+    /// ([`super::polish`]); 0 keeps plain least squares (default 10).
+    pub polish_rounds: usize,
 }
 
 impl Default for ConsensusParams {
@@ -61,6 +65,7 @@ impl Default for ConsensusParams {
             sigma_box_k: 3.0,
             min_half_box_m: 3.0,
             min_heading_dev_deg: 5.0,
+            polish_rounds: 10,
         }
     }
 }

@@ -75,6 +75,27 @@ pub fn rigid_fit_sc(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Option<(Pose2, (f64, 
     Some(pose_from_sums(ms, md, dot, cross))
 }
 
+/// The rigid transform minimising `sum w_i |R src_i + t - dst_i|^2` (weights >= 0); `None`
+/// when the weights sum to (almost) nothing or the weighted source points coincide.
+pub fn rigid_fit_weighted(src: &[[f64; 2]], dst: &[[f64; 2]], w: &[f64]) -> Option<Pose2> {
+    let n = src.len().min(dst.len()).min(w.len());
+    let sw: f64 = w[..n].iter().sum();
+    if n < 2 || sw <= 1e-12 {
+        return None;
+    }
+    let wmean = |p: &[[f64; 2]]| {
+        let m = (0..n).fold([0.0; 2], |m, k| [m[0] + w[k] * p[k][0], m[1] + w[k] * p[k][1]]);
+        [m[0] / sw, m[1] / sw]
+    };
+    let (ms, md) = (wmean(src), wmean(dst));
+    let (dot, cross) = centred_products(
+        n,
+        |k| [w[k] * (src[k][0] - ms[0]), w[k] * (src[k][1] - ms[1])],
+        |k| [dst[k][0] - md[0], dst[k][1] - md[1]],
+    );
+    (dot * dot + cross * cross >= MIN_ROTATION_SIGNAL).then(|| pose_from_sums(ms, md, dot, cross).0)
+}
+
 /// Step 2 of the module docs from the means and the sums of the centred pairs.
 #[inline]
 fn pose_from_sums(ms: [f64; 2], md: [f64; 2], dot: f64, cross: f64) -> (Pose2, (f64, f64)) {
@@ -262,6 +283,23 @@ mod tests {
         let f = rigid_fit(&src, &dst).unwrap();
         assert!((f.e - truth.e).abs() < 1e-9 && (f.n - truth.n).abs() < 1e-9);
         assert!(wrap_angle(f.theta - truth.theta).abs() < 1e-9);
+    }
+
+    #[test]
+    fn weighted_fit_equals_plain_fit_and_ignores_zero_weights() {
+        let src = [[1.0, 2.0], [-3.0, 0.5], [4.0, -7.0], [0.0, 9.0], [6.0, 6.0]];
+        let mut dst: Vec<_> = src.iter().map(|p| Pose2::new(300.0, -20.0, 0.4).apply(*p)).collect();
+        dst[1][0] += 0.3;
+        dst[3][1] -= 0.2;
+        let plain = rigid_fit(&src, &dst).unwrap();
+        let w = rigid_fit_weighted(&src, &dst, &[2.0; 5]).unwrap();
+        assert!(w.distance(&plain) < 1e-9 && w.heading_diff(&plain) < 1e-12);
+        // A pair of weight 0 is as if it were not there, however far off.
+        dst[4] = [1e4, -1e4];
+        let w = rigid_fit_weighted(&src, &dst, &[1.0, 1.0, 1.0, 1.0, 0.0]).unwrap();
+        let four = rigid_fit(&src[..4], &dst[..4]).unwrap();
+        assert!(w.distance(&four) < 1e-9 && w.heading_diff(&four) < 1e-12);
+        assert!(rigid_fit_weighted(&src, &dst, &[0.0; 5]).is_none());
     }
 
     #[test]

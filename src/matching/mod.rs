@@ -33,6 +33,7 @@ pub mod constellation;
 pub mod geom;
 pub mod icp;
 pub mod kd;
+pub mod polish;
 pub mod robust;
 pub mod search;
 pub mod synth;
@@ -450,10 +451,20 @@ impl Localizer {
     fn consensus_fix(&self, scan: &Scan, prior: &Prior) -> Fix {
         let p = &self.params.consensus;
         let region = consensus::region(prior, self.params.search_box_m, p);
-        let out = consensus::consensus(&self.trees, &scan.pts, &region, p);
+        let mut out = consensus::consensus(&self.trees, &scan.pts, &region, p);
+        if let Some(best) = out.selection.best.as_mut() {
+            self.polish(scan, best, p.gate_m, p.polish_rounds);
+        }
         let hyps = consensus::effective_hypotheses(&region, &scan.pts, p.gate_m);
         let limits = (p.gate_m, p.min_inliers, p.max_false_alarm, 0);
         self.accept(scan, Mode::Consensus, &out.selection, hyps, limits)
+    }
+
+    /// The robust final fit of `h` on its own pairs ([`polish::polish`]).
+    fn polish(&self, scan: &Scan, h: &mut Hypothesis, gate: f64, rounds: usize) {
+        let (src, dst) = pair_points(&self.trees, &scan.pts, &h.inliers);
+        h.pose = polish::polish(&h.pose, &src, &dst, gate, rounds);
+        h.rmse_m = geom::fit_rmse(&h.pose, &src, &dst);
     }
 
     fn global_fix(&self, scan: &Scan) -> Fix {
