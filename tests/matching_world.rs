@@ -1,6 +1,8 @@
 //! Rates of the matchers on synthetic worlds built here (Poisson forests, noisy overhead
 //! maps, scans with missed and false stems), asserted over many random poses.
 
+use canopus::eval::metrics;
+use canopus::matching::geom::Pose2;
 use canopus::matching::synth::{self, ScanParams, World};
 use canopus::matching::{Fix, Localizer, MatchParams, Mode, Prior, Status};
 use rand::{Rng, SeedableRng};
@@ -10,6 +12,10 @@ use rand_chacha::ChaCha8Rng;
 const DENSITY: f64 = 350.0;
 /// Trees per hectare of the thesis-like comparison worlds.
 const THESIS_DENSITIES: [f64; 2] = [120.0, 200.0];
+/// Paths per density of the thesis-like comparison.
+const THESIS_PATHS: usize = 10;
+/// Poses per path (0.5 m apart) of the thesis-like comparison.
+const THESIS_PATH_POSES: usize = 60;
 /// Scan radius of the thesis-like comparison, metres.
 const THESIS_RADIUS_M: f64 = 25.0;
 /// Poses are at least this far inside the world edge, metres.
@@ -36,11 +42,13 @@ struct Tally {
     wrong_fix: usize,
     sq_err: f64,
     sq_bound: f64,
+    /// Position error of every fix, metres.
+    errors: Vec<f64>,
 }
 
 impl Tally {
     fn new() -> Tally {
-        Tally { n: 0, fixes: 0, within_1m: 0, wrong_fix: 0, sq_err: 0.0, sq_bound: 0.0 }
+        Tally { n: 0, fixes: 0, within_1m: 0, wrong_fix: 0, sq_err: 0.0, sq_bound: 0.0, errors: Vec::new() }
     }
     fn add(&mut self, f: &Fix, s: &synth::Scan, sigma_radial: f64) {
         self.n += 1;
@@ -52,6 +60,7 @@ impl Tally {
         self.within_1m += usize::from(e < 1.0);
         self.wrong_fix += usize::from(e >= WRONG_M);
         self.sq_err += e * e;
+        self.errors.push(e);
         self.sq_bound += sigma_radial * sigma_radial / f.matched.max(1) as f64;
     }
     fn rmse(&self) -> f64 {
@@ -162,18 +171,23 @@ fn global_gives_honest_no_fix_on_3_and_4_stem_scans() {
 
 /// Thesis mode vs consensus at the thesis's map error (2.1 m RMS per tree, i.e. 1.485 m per
 /// axis), in stands sparser than the other tests (`THESIS_DENSITIES`), since at 350 trees/ha a
-/// 2.1 m map error is as large as the tree spacing and no matcher can tell trees apart. Both
-/// modes search the thesis's 35 m box and +-40 deg around the prior heading, 200 poses per
-/// density. Thesis mode always answers and lands around the thesis's 2 m; consensus answers
-/// only what passes its false-alarm test, and those fixes must be within 1.0 m RMSE. Forced to
-/// answer every pose (`max_false_alarm = 1`), consensus is printed for comparison.
+/// 2.1 m map error is as large as the tree spacing and no matcher can tell trees apart. As in
+/// the thesis's ch. 6, a robot drives paths (`THESIS_PATHS` straight paths of
+/// `THESIS_PATH_POSES` poses 0.5 m apart) and is localized at every pose with at least 8 stems,
+/// from a prior within 8 m and 20 deg (a dead-reckoned guess); both modes search the thesis's
+/// 35 m box and +-40 deg. Thesis mode always answers and lands around the thesis's 2 m;
+/// consensus answers only what passes its false-alarm test, and those fixes must be within
+/// 1.0 m RMSE. Forced to answer every pose (`max_false_alarm = 1`), consensus is printed for
+/// comparison. Table 9 (per path and over all) is printed for each.
 #[test]
 fn thesis_vs_consensus_at_2_1m_map_error() {
     for (k, density) in THESIS_DENSITIES.into_iter().enumerate() {
-        let (th, co, forced) = thesis_vs_consensus(density, 21 + k as u64, 200);
-        th.print(&format!("thesis 2.1m {density}/ha"));
-        co.print(&format!("consensus 2.1m {density}/ha"));
-        forced.print(&format!("consensus forced 2.1m {density}/ha"));
+        let [th, co, forced] = thesis_vs_consensus(density, 21 + k as u64);
+        for (name, t) in [("thesis", &th), ("consensus", &co), ("consensus forced", &forced)] {
+            eprintln!("Table 9, {name}, 2.1 m map error, {density} trees/ha:\n{}", table9(t));
+            merged(t).print(&format!("{name} {density}/ha"));
+        }
+        let [th, co, forced] = [th, co, forced].map(|paths| merged(&paths));
         assert_eq!(th.fixes, th.n, "thesis mode always gives an estimate");
         assert_eq!(forced.fixes, forced.n, "with max_false_alarm = 1 consensus always answers");
         assert!(th.rmse() > 1.0 && th.rmse() < 4.0, "{density}/ha: thesis rmse {} is not around 2 m", th.rmse());
@@ -183,9 +197,9 @@ fn thesis_vs_consensus_at_2_1m_map_error() {
     }
 }
 
-/// Tallies of (thesis, consensus, consensus forced to answer) over `n` scans of a world at
+/// Per-path tallies of (thesis, consensus, consensus forced to answer) on a world at
 /// `density` with the thesis's map error; see [`thesis_vs_consensus_at_2_1m_map_error`].
-fn thesis_vs_consensus(density: f64, seed: u64, n: usize) -> (Tally, Tally, Tally) {
+fn thesis_vs_consensus(density: f64, seed: u64) -> [Vec<Tally>; 3] {
     let sigma_axis = 2.1 / std::f64::consts::SQRT_2;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let w = synth::world([300.0, 300.0], density, sigma_axis, &mut rng);
@@ -196,14 +210,75 @@ fn thesis_vs_consensus(density: f64, seed: u64, n: usize) -> (Tally, Tally, Tall
     p.consensus.max_false_alarm = 1.0;
     let forced_loc = Localizer::new(&w.map, &p);
     let sp = ScanParams { radius_m: THESIS_RADIUS_M, miss_fraction: 0.2, false_fraction: 0.1, ..ScanParams::default() };
-    let (mut th, mut co, mut forced) = (Tally::new(), Tally::new(), Tally::new());
-    for s in scans(&w, n, &sp, 8, &mut rng) {
-        let prior = prior_near(&s, 8.0, &mut rng);
-        th.add(&loc.localize_with(&s.stems, Some(&prior), Mode::Thesis), &s, 2.1);
-        co.add(&loc.localize_with(&s.stems, Some(&prior), Mode::Consensus), &s, 2.1);
-        forced.add(&forced_loc.localize_with(&s.stems, Some(&prior), Mode::Consensus), &s, 2.1);
+    let mut out: [Vec<Tally>; 3] = Default::default();
+    for _ in 0..THESIS_PATHS {
+        let mut t = [Tally::new(), Tally::new(), Tally::new()];
+        for pose in straight_path(&w, &mut rng) {
+            let s = synth::scan(&w, pose, &sp, &mut rng);
+            if s.stems.stems.len() < 8 {
+                continue;
+            }
+            let prior = prior_near(&s, 8.0, &mut rng);
+            t[0].add(&loc.localize_with(&s.stems, Some(&prior), Mode::Thesis), &s, 2.1);
+            t[1].add(&loc.localize_with(&s.stems, Some(&prior), Mode::Consensus), &s, 2.1);
+            t[2].add(&forced_loc.localize_with(&s.stems, Some(&prior), Mode::Consensus), &s, 2.1);
+        }
+        for (o, t) in out.iter_mut().zip(t) {
+            o.push(t);
+        }
     }
-    (th, co, forced)
+    out
+}
+
+/// `THESIS_PATH_POSES` poses 0.5 m apart on a straight line in a random direction, heading
+/// along it, starting at a random pose far enough inside the world.
+fn straight_path(w: &World, rng: &mut ChaCha8Rng) -> Vec<Pose2> {
+    let length = 0.5 * THESIS_PATH_POSES as f64;
+    let start = synth::random_pose(w, MARGIN_M + length, rng);
+    let (c, s) = (start.theta.cos(), start.theta.sin());
+    (0..THESIS_PATH_POSES)
+        .map(|k| Pose2::new(start.e + 0.5 * k as f64 * c, start.n + 0.5 * k as f64 * s, start.theta))
+        .collect()
+}
+
+/// All paths' tallies as one.
+fn merged(paths: &[Tally]) -> Tally {
+    let mut t = Tally::new();
+    for p in paths {
+        t.n += p.n;
+        t.fixes += p.fixes;
+        t.within_1m += p.within_1m;
+        t.wrong_fix += p.wrong_fix;
+        t.sq_err += p.sq_err;
+        t.sq_bound += p.sq_bound;
+        t.errors.extend(&p.errors);
+    }
+    t
+}
+
+/// Table 9 of the paths and of all: poses, fixes, mean, std, RMSE, p95 and max error.
+fn table9(paths: &[Tally]) -> String {
+    let row = |name: String, t: &Tally| {
+        let e = &t.errors;
+        format!(
+            "{name:>6} {:>5} {:>5} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>7.2}\n",
+            t.n,
+            t.fixes,
+            metrics::mean(e),
+            metrics::std_sample(e),
+            metrics::rms(e),
+            metrics::percentile(e, 95.0),
+            e.iter().copied().fold(0.0, f64::max)
+        )
+    };
+    let mut s = format!(
+        "{:>6} {:>5} {:>5} {:>7} {:>7} {:>7} {:>7} {:>7}\n",
+        "path", "poses", "fixes", "mean", "std", "rmse", "p95", "max"
+    );
+    for (i, t) in paths.iter().enumerate() {
+        s += &row(format!("{}", i + 1), t);
+    }
+    s + &row("all".into(), &merged(paths))
 }
 
 /// The acceptance setting: 1 km2, 350 trees/ha, 0.3 m map noise, 30 % missed and
