@@ -9,6 +9,7 @@ mod cli;
 fn main() -> std::process::ExitCode {
     use clap::Parser;
     restore_sigpipe();
+    keep_freed_memory();
     let args = cli::Cli::parse();
     match cli::run(args) {
         Ok(()) => std::process::ExitCode::SUCCESS,
@@ -27,6 +28,20 @@ fn restore_sigpipe() {
     // SAFETY: setting a signal disposition to its default before any thread is started.
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
+/// Lets glibc's allocator keep freed buffers for reuse: the overhead stages allocate and free
+/// grids of tens of MB per tile, and by default glibc returns those to the kernel (mmap /
+/// heap trimming), so every tile paid its page faults again (12 % of a 5000 x 5000 run).
+/// Allocations up to 32 MB (glibc's maximum) come from the heap, and the heap is not trimmed.
+#[cfg(not(target_arch = "wasm32"))]
+fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes allocator thresholds; called before any thread starts.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
     }
 }
 

@@ -16,9 +16,54 @@ fn osbs_029_beats_the_peer_with_default_parameters() {
     assert_eq!(truth.len(), 61);
     let s = score(&pred, &truth, 1.5);
     eprintln!("OSBS_029 default params: {s:?}");
-    // The scikit-image peer scores F1 0.667 here; we measured 0.766 (P 0.89, R 0.67).
-    assert!(s.f1 >= 0.75, "F1 {:.3}", s.f1);
-    assert!(s.precision >= 0.8, "precision {:.3}", s.precision);
+    // The scikit-image peer scores F1 0.667 here; we measured 0.833 (P 0.96, R 0.74; 0.778
+    // when the EDT itself was flooded).
+    assert!(s.f1 >= 0.80, "F1 {:.3}", s.f1);
+    assert!(s.precision >= 0.9, "precision {:.3}", s.precision);
+}
+
+#[test]
+fn grey_weighted_relief_lifts_f1_over_a_plateau() {
+    let Some(img) = common::data_file("DeepForest/OSBS_029.tif") else { return };
+    let Some(boxes) = common::data_file("DeepForest/OSBS_029.csv") else { return };
+    let r = read_raster(&img).unwrap();
+    let truth = box_centres(&boxes, &GeoTiff::open(&img).unwrap().georef).unwrap();
+    let f1 = |gamma: f64, sigma_m: f64| {
+        let mut p = CrownParams::default();
+        (p.watershed.grey_weight, p.watershed.grey_weight_sigma_m) = (gamma, sigma_m);
+        let s = run(&r, &p).unwrap();
+        let pred: Vec<(f64, f64)> = s.constellation.trees.iter().map(|t| (t.easting, t.northing)).collect();
+        score(&pred, &truth, 1.5).f1
+    };
+    let edt = f1(0.0, 0.5);
+    for gamma in [2.0, 2.5, 3.0] {
+        for sigma in [0.4, 0.5, 0.6] {
+            let g = f1(gamma, sigma);
+            eprintln!("gamma {gamma} sigma {sigma} m: F1 {g:.3} (EDT relief {edt:.3})");
+            assert!(g >= 0.80 && g > edt + 0.02, "gamma {gamma} sigma {sigma}: F1 {g:.3}, EDT {edt:.3}");
+        }
+    }
+}
+
+#[test]
+fn kootenay_rgb_crowns_agree_with_its_chm_treetops() {
+    // No ground truth here: the CHM on the same 0.5 m grid gives independent treetops, and the
+    // grey-weighted relief must find at least as many of them from the RGB alone as the EDT.
+    let Some(ortho) = common::data_file("ForestTools/kootenayOrtho.tif") else { return };
+    let Some(chm) = common::data_file("ForestTools/kootenayCHM.tif") else { return };
+    let xy = |s: canopus::overhead::CrownStages| -> Vec<(f64, f64)> {
+        s.constellation.trees.iter().map(|t| (t.easting, t.northing)).collect()
+    };
+    let tops =
+        xy(run(&read_raster(&chm).unwrap(), &CrownParams { source: Source::Chm, ..Default::default() }).unwrap());
+    let rgb = read_raster(&ortho).unwrap();
+    let mut edt = CrownParams::default();
+    edt.watershed.grey_weight = 0.0;
+    let ours = score(&xy(run(&rgb, &CrownParams::default()).unwrap()), &tops, 2.0);
+    let base = score(&xy(run(&rgb, &edt).unwrap()), &tops, 2.0);
+    eprintln!("kootenay RGB vs {} CHM tops at 2 m: GWDT {ours:?}, EDT {base:?}", tops.len());
+    assert!(ours.tp as f64 >= 1.5 * base.tp as f64, "GWDT {} vs EDT {} matched treetops", ours.tp, base.tp);
+    assert!(ours.precision >= base.precision, "precision {:.3} vs {:.3}", ours.precision, base.precision);
 }
 
 #[test]
@@ -61,6 +106,21 @@ fn tiled_run_matches_the_single_tile_run() {
         "{common_n} of {}",
         whole.constellation.trees.len()
     );
+}
+
+#[test]
+fn parallel_tiles_give_the_single_threaded_result() {
+    let Some(img) = common::data_file("DeepForest/OSBS_029.tif") else { return };
+    let p = CrownParams::default();
+    let in_pool = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| canopus::overhead::tiles::run_tiled(&img, &p, 96, false).unwrap())
+    };
+    let (one, four) = (in_pool(1), in_pool(4));
+    assert!(one.tiles >= 16 && !one.constellation.trees.is_empty());
+    assert_eq!(one.constellation.trees, four.constellation.trees);
+    let labels = |o: &canopus::overhead::tiles::TiledOutput| o.crowns.iter().map(|c| c.label).collect::<Vec<_>>();
+    assert_eq!(labels(&one), labels(&four));
 }
 
 #[test]

@@ -67,8 +67,6 @@ pub struct BenchCrownsArgs {
 /// One measured run.
 struct Run {
     seconds: f64,
-    /// CPU seconds of the process's main thread (canopus only; NaN for the peer).
-    cpu: f64,
     peak_mb: f64,
     trees: usize,
 }
@@ -118,35 +116,53 @@ fn bench_crowns(a: BenchCrownsArgs) -> Result<()> {
     if !have_peer {
         eprintln!("bench: peer venv not found in {} (run its setup.sh); peer column skipped", a.peers.display());
     }
+    let threads = rayon::current_num_threads();
     println!(
-        "{:<26} {:>8} {:>10} {:>8} {:>9} {:>7} {:>7} | {:>8} {:>9} {:>7} {:>7}",
-        "image", "Mpx", "canopus s", "cpu s", "Mpx/s", "peakMB", "trees", "peer s", "peer MB", "trees", "speedup"
+        "{:<24} {:>6} {:>9} {:>7} {:>7} {:>6} | {:>9} {:>7} {:>6} | {:>8} {:>7} {:>6} {:>7} {:>7}",
+        "image",
+        "Mpx",
+        "1-thr s",
+        "Mpx/s",
+        "peakMB",
+        "trees",
+        format!("{threads}-thr s"),
+        "peakMB",
+        "trees",
+        "peer s",
+        "peer MB",
+        "trees",
+        "x 1-thr",
+        format!("x {threads}-thr")
     );
     for (name, path) in &cases {
         let mpx = mpx(path)?;
-        let ours = run_ours(path, &tmp, a.params.as_deref())?;
+        let one = run_ours(path, &tmp, a.params.as_deref(), 1)?;
+        let all = run_ours(path, &tmp, a.params.as_deref(), threads)?;
         let theirs = if have_peer && mpx <= 30.0 { Some(run_peer(&python, &peer, path, &tmp)?) } else { None };
-        let (ps, pm, pt, ratio) = match &theirs {
+        let (ps, pm, pt, r1, rn) = match &theirs {
             Some(t) => (
                 format!("{:.3}", t.seconds),
                 format!("{:.0}", t.peak_mb),
                 t.trees.to_string(),
-                format!("{:.1}x", t.seconds / ours.seconds),
+                format!("{:.1}x", t.seconds / one.seconds),
+                format!("{:.1}x", t.seconds / all.seconds),
             ),
-            None => ("-".into(), "-".into(), "-".into(), "-".into()),
+            None => ("-".into(), "-".into(), "-".into(), "-".into(), "-".into()),
         };
         println!(
-            "{name:<26} {mpx:>8.2} {:>10.3} {:>8.3} {:>9.2} {:>7.0} {:>7} | {ps:>8} {pm:>9} {pt:>7} {ratio:>7}",
-            ours.seconds,
-            ours.cpu,
-            mpx / ours.seconds,
-            ours.peak_mb,
-            ours.trees
+            "{name:<24} {mpx:>6.2} {:>9.3} {:>7.2} {:>7.0} {:>6} | {:>9.3} {:>7.0} {:>6} | {ps:>8} {pm:>7} {pt:>6} {r1:>7} {rn:>7}",
+            one.seconds,
+            mpx / one.seconds,
+            one.peak_mb,
+            one.trees,
+            all.seconds,
+            all.peak_mb,
+            all.trees
         );
     }
     println!(
-        "canopus: whole process (read, pipeline, write CSV), single-threaded, wall clock (speedup on it) and main-thread \
-         CPU; peer: its own elapsed_s (after imports)."
+        "canopus: whole process (read, pipeline, write CSV), wall clock, with `--threads 1` and with one thread per \
+         core (tiles in parallel); peer: its own elapsed_s (after imports), single-threaded; x = peer s / canopus s."
     );
     let _ = std::fs::remove_dir_all(&tmp);
     Ok(())
@@ -200,12 +216,12 @@ fn tile_image(src: &Path, size: usize, out: &Path) -> Result<()> {
     canopus::io::geotiff_write::write_rgb8(out, &Grid::from_vec(size, size, data), &georef)
 }
 
-fn run_ours(img: &Path, tmp: &Path, params: Option<&Path>) -> Result<Run> {
+fn run_ours(img: &Path, tmp: &Path, params: Option<&Path>, threads: usize) -> Result<Run> {
     let exe = std::env::current_exe().map_err(|e| Error::io("canopus", e))?;
     let out = tmp.join("ours.csv");
     let t0 = Instant::now();
     let mut cmd = Command::new(exe);
-    cmd.arg("crowns").arg(img).arg("-o").arg(&out).arg("--stats");
+    cmd.arg("crowns").arg(img).arg("-o").arg(&out).arg("--stats").arg("--threads").arg(threads.to_string());
     if let Some(p) = params {
         cmd.arg("--params").arg(p);
     }
@@ -217,7 +233,6 @@ fn run_ours(img: &Path, tmp: &Path, params: Option<&Path>) -> Result<Run> {
     }
     Ok(Run {
         seconds,
-        cpu: field(&text, "cpu_s").unwrap_or(f64::NAN),
         peak_mb: field(&text, "peak_rss_mb").unwrap_or(0.0),
         trees: field(&text, "trees").unwrap_or(0.0) as usize,
     })
@@ -239,7 +254,7 @@ fn run_peer(python: &Path, script: &Path, img: &Path, tmp: &Path) -> Result<Run>
     let seconds = field(&so, "elapsed_s").ok_or_else(|| Error::Invalid(format!("peer printed no elapsed_s: {se}")))?;
     let peak_mb = field(&se, "peak_kb").unwrap_or(0.0) / 1024.0;
     let trees = std::fs::read_to_string(&out).map(|s| s.lines().count().saturating_sub(1)).unwrap_or(0);
-    Ok(Run { seconds, cpu: f64::NAN, peak_mb, trees })
+    Ok(Run { seconds, peak_mb, trees })
 }
 
 /// The number after `key=` on the last line holding it.

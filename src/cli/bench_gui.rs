@@ -190,7 +190,7 @@ fn stage_profile(a: &BenchGuiArgs) -> Result<()> {
         add("EDT", t);
         let (surf, t) = cpu_ms(|| watershed::surface(&dist, &grey, &cleaned, &p.watershed, px));
         add("relief", t);
-        let (markers, t) = cpu_ms(|| watershed::markers(&surf, &cleaned, &p.watershed, px));
+        let (markers, t) = cpu_ms(|| watershed::markers(&surf, &dist, &cleaned, &p.watershed, px));
         add("markers", t);
         let (labels, t) = cpu_ms(|| watershed::watershed(&surf, &cleaned, &markers, px));
         add("flood", t);

@@ -33,6 +33,9 @@ pub struct CrownsArgs {
     /// Tile size in pixels for big images (tiles overlap by the largest crown diameter).
     #[arg(long, default_value_t = tiles::DEFAULT_TILE_PX)]
     pub tile_px: usize,
+    /// Worker threads for the tiles (0 = one per core; 1 = single-threaded).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
     /// Rerun sink: every stage of the whole image (in one tile, as `--stages`) and the map.
     #[command(flatten)]
     pub viz: RerunArgs,
@@ -65,14 +68,19 @@ pub fn run(a: CrownsArgs) -> Result<()> {
         rec.log_crowns(&r, &canopus::overhead::run(&r, &p)?)?;
         finish(Some(rec), &a.viz)?;
     }
-    let out = tiles::run_tiled(&a.image, &p, a.tile_px, true)?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(a.threads)
+        .build()
+        .map_err(|e| canopus::Error::Invalid(format!("--threads {}: {e}", a.threads)))?;
+    let out = pool.install(|| tiles::run_tiled(&a.image, &p, a.tile_px, true))?;
     write_constellation(&a.output, &out.constellation)?;
     print_summary(&a, &out);
     if a.stats {
         println!(
-            "stats: ms={:.1} cpu_s={:.3} trees={} peak_rss_mb={:.1}",
+            "stats: ms={:.1} cpu_s={:.3} threads={} trees={} peak_rss_mb={:.1}",
             out.ms,
-            super::bench_stems::thread_cpu_secs(),
+            super::bench_synth::cpu_seconds().unwrap_or(f64::NAN),
+            pool.current_num_threads(),
             out.constellation.trees.len(),
             super::bench_stems::peak_rss_mb().unwrap_or(0.0)
         );

@@ -11,8 +11,10 @@ const KERNEL_SIGMAS: f64 = 3.0;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BlurParams {
-    /// Gaussian sigma in metres. Default 0.3 m: the thesis's 1-pixel sigma at its ~0.3 m
-    /// pixels. Below a tenth of a pixel no blur is applied.
+    /// Gaussian sigma in metres. Default 0.2 m. The thesis blurs by one pixel of its ~0.3 m
+    /// image (0.3 m), which at 0.1 m imagery also smooths away the narrow gaps between
+    /// touching crowns (OSBS_029: F1 0.699 at 0.3 m, 0.778 at 0.2 m). Below a tenth of a pixel
+    /// no blur is applied.
     pub sigma_m: f64,
 }
 

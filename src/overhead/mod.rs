@@ -10,7 +10,8 @@
 //! 3. Gaussian blur ([`blur`]);
 //! 4. binary image, 5. removal of objects below the noise area ([`binary`]);
 //! 6. exact Euclidean distance transform ([`distance`]);
-//! 7. marker-controlled watershed ([`watershed`]);
+//! 7. marker-controlled watershed ([`watershed`]) of the grey-weighted distance transform
+//!    ([`gwdt`]; the thesis floods the EDT itself);
 //! 8. crown classifier (diameter, eccentricity), 9. centroids in world coordinates ([`classify`]).
 //!
 //! CHM source ([`run_chm`], see [`chm`]): treetops as local maxima in a window that grows with
@@ -25,6 +26,7 @@ pub mod classify;
 pub mod distance;
 pub mod dynamic;
 pub mod green;
+pub mod gwdt;
 pub mod merge;
 pub mod render;
 pub mod resample;
@@ -107,8 +109,13 @@ pub struct CrownStages {
 
 /// Resolves `Source::Auto` for a raster.
 pub fn resolve_source(r: &Raster, s: Source) -> Source {
+    resolve_source_of(r.bands.len(), r.kind, s)
+}
+
+/// Resolves `Source::Auto` for a raster of `bands` bands of `kind` samples.
+pub fn resolve_source_of(bands: usize, kind: SampleKind, s: Source) -> Source {
     match s {
-        Source::Auto if r.bands.len() == 1 && matches!(r.kind, SampleKind::F32 | SampleKind::F64) => Source::Chm,
+        Source::Auto if bands == 1 && matches!(kind, SampleKind::F32 | SampleKind::F64) => Source::Chm,
         Source::Auto => Source::Rgb,
         other => other,
     }
@@ -178,7 +185,7 @@ fn run_rgb_native(r: &Raster, p: &CrownParams, scale: f32) -> Result<CrownStages
     let cleaned = binary::remove_small(&bin, &p.binary, px); // 5. noise removal
     let dist = distance::distance_transform(&cleaned, px); // 6. EDT (metres)
     let surface = watershed::surface(&dist, &grey, &cleaned, &p.watershed, px); // 7. relief
-    let markers = watershed::markers(&surface, &cleaned, &p.watershed, px); //    markers
+    let markers = watershed::markers(&surface, &dist, &cleaned, &p.watershed, px); //    markers
     let labels = watershed::watershed(&surface, &cleaned, &markers, px); //    flood
     let max_d_px = p.classify.max_diameter_m / px;
     let (labels, markers) = merge::merge(&labels, &surface, &markers, max_d_px, &p.merge); //    merge by shape

@@ -93,7 +93,7 @@ fn flood(st: &mut CrownStages, p: &CrownParams, px: f64) {
     let empty = Grid::filled(st.cleaned.width, st.cleaned.height, 0.0f32);
     let dist = st.distance.as_ref().unwrap_or(&empty);
     let surface = watershed::surface(dist, &st.grey, &st.cleaned, &p.watershed, px);
-    let markers = watershed::markers(&surface, &st.cleaned, &p.watershed, px);
+    let markers = watershed::markers(&surface, dist, &st.cleaned, &p.watershed, px);
     let labels = watershed::watershed(&surface, &st.cleaned, &markers, px);
     let max_d_px = p.classify.max_diameter_m / px;
     let (labels, markers) = merge::merge(&labels, &surface, &markers, max_d_px, &p.merge);

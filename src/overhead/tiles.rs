@@ -8,12 +8,15 @@
 
 use std::io::Write;
 use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use rayon::prelude::*;
 use web_time::Instant;
 
 use crate::error::Result;
 use crate::io::geotiff::GeoTiff;
 use crate::map::Constellation;
-use crate::overhead::{resolve_source, run, to_constellation, Crown, CrownParams, Source};
+use crate::overhead::{resolve_source_of, run, to_constellation, Crown, CrownParams, Source};
 
 /// Default tile core size in pixels.
 pub const DEFAULT_TILE_PX: usize = 2048;
@@ -35,10 +38,12 @@ pub struct TiledOutput {
 
 /// Runs the overhead pipeline over `path` in tile cores of `tile_px` input pixels (rounded up
 /// to whole working-resolution blocks; 0 = one tile). Smaller working tiles stay in cache:
-/// bigger ones were slower in the watershed.
+/// bigger ones were slower in the watershed. Tiles run in parallel on the current rayon pool
+/// (each worker reads its windows through its own TIFF handle); the output does not depend on
+/// the number of threads, and peak memory grows with it (one window per thread).
 pub fn run_tiled(path: &Path, p: &CrownParams, tile_px: usize, progress: bool) -> Result<TiledOutput> {
     let t0 = Instant::now();
-    let mut tif = GeoTiff::open(path)?;
+    let tif = GeoTiff::open(path)?;
     let (w, h, px) = (tif.width, tif.height, tif.georef.pixel_m);
     // Cores and overlaps in whole working-resolution blocks, so that every tile averages the
     // same blocks as a whole-image run.
@@ -46,32 +51,19 @@ pub fn run_tiled(path: &Path, p: &CrownParams, tile_px: usize, progress: bool) -
     let tile = if tile_px == 0 { w.max(h) } else { tile_px }.div_ceil(k) * k;
     let ov = overlap_px(p, px).div_ceil(k) * k;
     let cores = cores(w, h, tile);
-    let mut crowns = Vec::new();
     let mut params = p.clone();
+    params.source = resolve_source_of(tif.samples, tif.kind, p.source);
     // RGB windows are averaged to the working resolution while they are decoded.
-    let bin = if p.source != Source::Chm && tif.samples >= 3 && tif.can_bin() { k } else { 1 };
-    for (n, &(x0, y0, cw, ch)) in cores.iter().enumerate() {
-        let (wx, wy) = (x0.saturating_sub(ov), y0.saturating_sub(ov));
-        let (ww, wh) = (cw + (x0 - wx) + ov, ch + (y0 - wy) + ov);
-        let win = if bin > 1 { tif.read_window_binned(wx, wy, ww, wh, bin)? } else { tif.read_window(wx, wy, ww, wh)? };
-        if n == 0 {
-            params.source = resolve_source(&win, p.source);
-        }
-        let stages = run(&win, &params)?;
-        let b = bin as f64;
-        crowns.extend(stages.crowns.into_iter().filter_map(|mut c| {
-            c.centroid_px = (c.centroid_px.0 * b + wx as f64, c.centroid_px.1 * b + wy as f64);
-            let (cx, cy) = c.centroid_px;
-            let inside = cx >= x0 as f64 && cx < (x0 + cw) as f64 && cy >= y0 as f64 && cy < (y0 + ch) as f64;
-            inside.then_some(c)
-        }));
-        if progress && cores.len() > 1 {
-            eprint!("\rcrowns: tile {}/{} ({} regions)", n + 1, cores.len(), crowns.len());
-            let _ = std::io::stderr().flush();
-        }
-    }
+    let bin = if params.source != Source::Chm && tif.samples >= 3 && tif.can_bin() { k } else { 1 };
+    let job = TileJob { path, params: &params, ov, bin, done: AtomicUsize::new(0), total: cores.len(), progress };
+    let per_core: Vec<Result<Vec<Crown>>> =
+        cores.par_iter().map_init(|| None, |handle: &mut Option<GeoTiff>, core| job.run_core(handle, *core)).collect();
     if progress && cores.len() > 1 {
         eprintln!();
+    }
+    let mut crowns = Vec::new();
+    for c in per_core {
+        crowns.extend(c?);
     }
     for (i, c) in crowns.iter_mut().enumerate() {
         c.label = i as u32 + 1;
@@ -79,6 +71,56 @@ pub fn run_tiled(path: &Path, p: &CrownParams, tile_px: usize, progress: bool) -
     let constellation = to_constellation(&crowns, &tif.georef);
     let ms = t0.elapsed().as_secs_f64() * 1e3;
     Ok(TiledOutput { crowns, constellation, width: w, height: h, pixel_m: px, tiles: cores.len(), ms })
+}
+
+/// What every tile of one run shares.
+struct TileJob<'a> {
+    path: &'a Path,
+    params: &'a CrownParams,
+    /// Overlap and decode binning, input pixels.
+    ov: usize,
+    bin: usize,
+    /// Tiles finished so far, for the progress line.
+    done: AtomicUsize,
+    total: usize,
+    progress: bool,
+}
+
+impl TileJob<'_> {
+    /// The crowns whose centroid lies in the core `(x0, y0, cw, ch)`, centroids in image pixels.
+    fn run_core(
+        &self,
+        handle: &mut Option<GeoTiff>,
+        (x0, y0, cw, ch): (usize, usize, usize, usize),
+    ) -> Result<Vec<Crown>> {
+        let tif = match handle {
+            Some(t) => t,
+            None => handle.insert(GeoTiff::open(self.path)?),
+        };
+        let ov = self.ov;
+        let (wx, wy) = (x0.saturating_sub(ov), y0.saturating_sub(ov));
+        let (ww, wh) = (cw + (x0 - wx) + ov, ch + (y0 - wy) + ov);
+        let bin = self.bin;
+        let win = if bin > 1 { tif.read_window_binned(wx, wy, ww, wh, bin)? } else { tif.read_window(wx, wy, ww, wh)? };
+        let stages = run(&win, self.params)?;
+        let b = bin as f64;
+        let crowns = stages
+            .crowns
+            .into_iter()
+            .filter_map(|mut c| {
+                c.centroid_px = (c.centroid_px.0 * b + wx as f64, c.centroid_px.1 * b + wy as f64);
+                let (cx, cy) = c.centroid_px;
+                let inside = cx >= x0 as f64 && cx < (x0 + cw) as f64 && cy >= y0 as f64 && cy < (y0 + ch) as f64;
+                inside.then_some(c)
+            })
+            .collect();
+        let n = self.done.fetch_add(1, Ordering::Relaxed) + 1;
+        if self.progress && self.total > 1 {
+            eprint!("\rcrowns: tile {n}/{}", self.total);
+            let _ = std::io::stderr().flush();
+        }
+        Ok(crowns)
+    }
 }
 
 /// Overlap in pixels: the largest crown diameter plus a margin (CHM windows included).

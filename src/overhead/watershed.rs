@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::overhead::binary::{components, neighbours8};
 use crate::overhead::dynamic::DynamicProbe;
+use crate::overhead::gwdt;
 use crate::raster::Grid;
 
 /// Distance quantisation of the flood queue: levels per pixel of distance.
@@ -36,15 +37,26 @@ pub struct WatershedParams {
     pub disc_factor: f64,
     /// A maximum is a marker only if its dynamic (how far one must descend from it to reach
     /// a higher maximum) is at least this, metres: ragged crown edges then give no spurious
-    /// markers. Default 0.2 m.
+    /// markers. Default 0.3 m.
     pub min_dynamic_m: f64,
     /// Weight of crown brightness in the flooded relief: the relief is the distance
     /// transform plus `brightness_m` times the grey (blurred by `brightness_sigma_m`) relative
     /// to its mean, so sunlit crown tops rise and the shaded gaps between touching crowns
-    /// sink. 0 gives the pure distance transform (thesis). Default 0.
+    /// sink. 0 gives the pure distance transform (thesis). Default 0: with the grey-weighted
+    /// relief below (which already lifts the sunlit crown tops) it cost F1 on OSBS_029.
     pub brightness_m: f64,
-    /// Blur of the grey image for the brightness term, metres. Default 0.5 m.
+    /// Blur of the grey image for the brightness term, metres. Default 0.6 m.
     pub brightness_sigma_m: f64,
+    /// Exponent gamma of the grey weight `(grey / mean)^gamma` of the grey-weighted distance
+    /// transform ([`gwdt`](super::gwdt)) that replaces the EDT as the flooded relief, so the
+    /// shaded seam between touching sunlit crowns becomes a saddle. 0 floods the EDT (thesis).
+    /// Default 2.5: on OSBS_029, F1 >= 0.80 for every gamma in 2-3.5 at sigma 0.5 m, and the
+    /// RGB crowns of the 0.5 m kootenay ortho agree about twice as often with its CHM's
+    /// treetops.
+    pub grey_weight: f64,
+    /// Blur of the grey image for the GWDT weights, metres. Default 0.5 m (about a third of
+    /// the smallest crown, so a crown's sunlit side and its shaded seam stay apart).
+    pub grey_weight_sigma_m: f64,
 }
 
 impl Default for WatershedParams {
@@ -54,17 +66,26 @@ impl Default for WatershedParams {
             min_peak_m: 0.3,
             disc_factor: 1.0,
             min_dynamic_m: 0.3,
-            brightness_m: 1.0,
+            brightness_m: 0.0,
             brightness_sigma_m: 0.6,
+            grey_weight: 2.5,
+            grey_weight_sigma_m: 0.5,
         }
     }
 }
 
-/// The relief that is flooded: the distance transform (metres), plus the brightness term
-/// when `p.brightness_m > 0`; 0 off the mask.
+/// The relief that is flooded: the grey-weighted distance transform when `p.grey_weight > 0`,
+/// else the distance transform `dist` (metres), plus the brightness term when
+/// `p.brightness_m > 0`; 0 off the mask.
 pub fn surface(dist: &Grid<f32>, grey: &Grid<f32>, mask: &Grid<bool>, p: &WatershedParams, pixel_m: f64) -> Grid<f32> {
+    let base = if p.grey_weight > 0.0 {
+        let w = gwdt::weights(grey, mask, p.grey_weight, p.grey_weight_sigma_m, pixel_m);
+        gwdt::weighted_distance(&w, mask, pixel_m)
+    } else {
+        dist.clone()
+    };
     if p.brightness_m <= 0.0 {
-        return dist.clone();
+        return base;
     }
     let g = crate::overhead::blur::blur(grey, &crate::overhead::BlurParams { sigma_m: p.brightness_sigma_m }, pixel_m);
     let (s, n) = g
@@ -75,7 +96,7 @@ pub fn surface(dist: &Grid<f32>, grey: &Grid<f32>, mask: &Grid<bool>, p: &Waters
         .fold((0.0f64, 0usize), |(s, n), (&v, _)| (s + v as f64, n + 1));
     let mean = if n == 0 { 1.0 } else { (s / n as f64).max(1e-6) } as f32;
     let k = p.brightness_m as f32 / mean;
-    let data = dist
+    let data = base
         .data
         .iter()
         .zip(&g.data)
@@ -85,20 +106,28 @@ pub fn surface(dist: &Grid<f32>, grey: &Grid<f32>, mask: &Grid<bool>, p: &Waters
     Grid::from_vec(dist.width, dist.height, data)
 }
 
-/// Marker pixels `(col, row)` of the distance transform `dist` (metres) on `mask`.
-pub fn markers(dist: &Grid<f32>, mask: &Grid<bool>, p: &WatershedParams, pixel_m: f64) -> Vec<(usize, usize)> {
-    let w = dist.width;
-    let mut probe = DynamicProbe::new(dist.len());
+/// Marker pixels `(col, row)` of the relief `relief` on `mask`: its maxima by height, with
+/// peak, dynamic and separation rules; the suppression disc of a marker is `disc_factor`
+/// times its Euclidean distance to the background (`dist`, metres).
+pub fn markers(
+    relief: &Grid<f32>,
+    dist: &Grid<f32>,
+    mask: &Grid<bool>,
+    p: &WatershedParams,
+    pixel_m: f64,
+) -> Vec<(usize, usize)> {
+    let w = relief.width;
+    let mut probe = DynamicProbe::new(relief.len());
     let min_dynamic = p.min_dynamic_m as f32;
-    let mut cand: Vec<usize> = (0..dist.len())
-        .filter(|&i| mask.data[i] && dist.data[i] as f64 >= p.min_peak_m)
-        .filter(|&i| probe.reaches(dist, mask, i, min_dynamic)) // as `dynamics(dist, mask)[i] >= min_dynamic`
+    let mut cand: Vec<usize> = (0..relief.len())
+        .filter(|&i| mask.data[i] && relief.data[i] as f64 >= p.min_peak_m)
+        .filter(|&i| probe.reaches(relief, mask, i, min_dynamic)) // as `dynamics(relief, mask)[i] >= min_dynamic`
         .collect();
-    cand.sort_by(|&a, &b| dist.data[b].total_cmp(&dist.data[a]).then(a.cmp(&b)));
+    cand.sort_by(|&a, &b| relief.data[b].total_cmp(&relief.data[a]).then(a.cmp(&b)));
     let sep_px = p.min_separation_m / pixel_m;
-    let diag = (w as f64).hypot((dist.len() / w.max(1)) as f64);
+    let diag = (w as f64).hypot((relief.len() / w.max(1)) as f64);
     let disc = |i: usize| ((dist.data[i] as f64 / pixel_m) * p.disc_factor).min(diag);
-    let max_r = cand.first().map_or(0.0, |&i| disc(i));
+    let max_r = cand.iter().map(|&i| disc(i)).fold(0.0, f64::max);
     let mut kept = SpatialHash::new(sep_px.max(1.0));
     let mut out = Vec::new();
     for i in cand {
@@ -109,7 +138,7 @@ pub fn markers(dist: &Grid<f32>, mask: &Grid<bool>, p: &WatershedParams, pixel_m
             out.push((i % w, i / w));
         }
     }
-    add_missing_component_markers(dist, mask, &mut out);
+    add_missing_component_markers(relief, mask, &mut out);
     out
 }
 
@@ -362,6 +391,7 @@ mod tests {
         let d = distance_transform(&m, 1.0);
         let mk = markers(
             &d,
+            &d,
             &m,
             &WatershedParams {
                 min_separation_m: 5.0,
@@ -481,7 +511,7 @@ mod tests {
         fn invariants_hold(w in 2usize..24, h in 2usize..24, bits in proptest::collection::vec(prop::bool::weighted(0.7), 576), sep in 0.5f64..6.0) {
             let m = Grid::from_vec(w, h, bits[..w * h].to_vec());
             let d = distance_transform(&m, 0.5);
-            let mk = markers(&d, &m, &WatershedParams { min_separation_m: sep, min_peak_m: 0.0, disc_factor: 1.0, min_dynamic_m: 0.0, ..Default::default() }, 0.5);
+            let mk = markers(&d, &d, &m, &WatershedParams { min_separation_m: sep, min_peak_m: 0.0, disc_factor: 1.0, min_dynamic_m: 0.0, ..Default::default() }, 0.5);
             let l = watershed(&d, &m, &mk, 0.5);
             check_invariants(&m, &l, &mk)?;
         }
