@@ -20,13 +20,7 @@ use crate::raster::Grid;
 /// blurred by `sigma_m`.
 pub fn weights(grey: &Grid<f32>, mask: &Grid<bool>, gamma: f64, sigma_m: f64, pixel_m: f64) -> Grid<f32> {
     let b = blur(grey, &BlurParams { sigma_m }, pixel_m);
-    let (s, n) = b
-        .data
-        .iter()
-        .zip(&mask.data)
-        .filter(|(_, &m)| m)
-        .fold((0.0f64, 0usize), |(s, n), (&v, _)| (s + v as f64, n + 1));
-    let mean = if n == 0 { 1.0 } else { (s / n as f64).max(1e-6) } as f32;
+    let mean = b.mean_scale_on(mask);
     let g = gamma as f32;
     let data =
         b.data.iter().zip(&mask.data).map(|(&v, &m)| if m { (v.max(0.0) / mean).powf(g) } else { 0.0 }).collect();

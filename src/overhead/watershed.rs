@@ -88,14 +88,7 @@ pub fn surface(dist: &Grid<f32>, grey: &Grid<f32>, mask: &Grid<bool>, p: &Waters
         return base;
     }
     let g = crate::overhead::blur::blur(grey, &crate::overhead::BlurParams { sigma_m: p.brightness_sigma_m }, pixel_m);
-    let (s, n) = g
-        .data
-        .iter()
-        .zip(&mask.data)
-        .filter(|(_, &m)| m)
-        .fold((0.0f64, 0usize), |(s, n), (&v, _)| (s + v as f64, n + 1));
-    let mean = if n == 0 { 1.0 } else { (s / n as f64).max(1e-6) } as f32;
-    let k = p.brightness_m as f32 / mean;
+    let k = p.brightness_m as f32 / g.mean_scale_on(mask);
     let data = base
         .data
         .iter()
