@@ -146,6 +146,7 @@ fn layer_image(r: &Raster, s: Option<&CrownStages>, layer: OverheadLayer) -> Opt
         OverheadLayer::Binary => mask_image(&s.binary),
         OverheadLayer::Cleaned => mask_image(&s.cleaned),
         OverheadLayer::Distance => s.distance.as_ref().map_or_else(|| grey_image(&s.blurred), scalar_image),
+        OverheadLayer::Relief => s.relief.as_ref().map_or_else(|| grey_image(&s.blurred), scalar_image),
         OverheadLayer::Watershed => labels_image(&s.labels),
     })
 }

@@ -64,11 +64,12 @@ pub enum OverheadLayer {
     Binary,
     Cleaned,
     Distance,
+    Relief,
     Watershed,
 }
 
 impl OverheadLayer {
-    pub const ALL: [OverheadLayer; 8] = [
+    pub const ALL: [OverheadLayer; 9] = [
         OverheadLayer::Image,
         OverheadLayer::GreenMask,
         OverheadLayer::Grey,
@@ -76,6 +77,7 @@ impl OverheadLayer {
         OverheadLayer::Binary,
         OverheadLayer::Cleaned,
         OverheadLayer::Distance,
+        OverheadLayer::Relief,
         OverheadLayer::Watershed,
     ];
     pub fn title(self) -> &'static str {
@@ -87,6 +89,7 @@ impl OverheadLayer {
             OverheadLayer::Binary => "binary",
             OverheadLayer::Cleaned => "binary (cleaned)",
             OverheadLayer::Distance => "distance transform",
+            OverheadLayer::Relief => "flooded relief (grey-weighted)",
             OverheadLayer::Watershed => "watershed labels",
         }
     }

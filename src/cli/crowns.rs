@@ -135,6 +135,9 @@ fn write_stage_pictures(image: &std::path::Path, p: &CrownParams, dir: &std::pat
     if let Some(d) = &s.distance {
         pics.push(("distance", render::scalar(d)));
     }
+    if let Some(d) = &s.relief {
+        pics.push(("relief", render::scalar(d)));
+    }
     pics.push(("labels", render::labels(&s.labels)));
     pics.push(("overlay", render::overlay(&base, &s)));
     for (name, pic) in pics {

@@ -107,6 +107,7 @@ pub fn run_chm(r: &Raster, p: &CrownParams) -> Result<CrownStages> {
         grey: raw,
         blurred: smoothed,
         distance: None,
+        relief: None,
         markers,
         labels,
         crowns,

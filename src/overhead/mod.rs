@@ -97,6 +97,10 @@ pub struct CrownStages {
     pub cleaned: Grid<bool>,
     /// Distance transform in metres (RGB only; `f32::MAX` when no background exists).
     pub distance: Option<Grid<f32>>,
+    /// The relief the watershed floods (RGB only): the grey-weighted distance transform, or
+    /// the distance transform itself when `watershed.grey_weight` is 0, plus any brightness
+    /// term.
+    pub relief: Option<Grid<f32>>,
     /// Watershed markers `(col, row)`; label `k + 1` grew from marker `k`.
     pub markers: Vec<(usize, usize)>,
     /// Watershed labels (0 = background).
@@ -203,6 +207,7 @@ fn run_rgb_native(r: &Raster, p: &CrownParams, scale: f32) -> Result<CrownStages
         binary: bin,
         cleaned,
         distance: Some(dist),
+        relief: Some(surface),
         markers,
         labels,
         crowns,

@@ -99,6 +99,7 @@ fn flood(st: &mut CrownStages, p: &CrownParams, px: f64) {
     let (labels, markers) = merge::merge(&labels, &surface, &markers, max_d_px, &p.merge);
     st.labels = labels;
     st.markers = markers;
+    st.relief = Some(surface);
 }
 
 /// Region properties, the classifier and the constellation from `st.labels`.

@@ -91,7 +91,7 @@ mod path {
 }
 
 /// The overhead stages shown as tabs, in pipeline order.
-const OVERHEAD_STAGES: [&str; 7] = ["image", "grey", "blurred", "binary", "distance", "labels", "overlay"];
+const OVERHEAD_STAGES: [&str; 8] = ["image", "grey", "blurred", "binary", "distance", "relief", "labels", "overlay"];
 
 /// A Rerun recording with the map frame and the map needed to draw matched pairs.
 pub struct Recorder {
@@ -191,6 +191,9 @@ impl Recorder {
         pics.push(("binary", render::mask(&s.cleaned)));
         if let Some(d) = &s.distance {
             pics.push(("distance", render::scalar(d)));
+        }
+        if let Some(d) = &s.relief {
+            pics.push(("relief", render::scalar(d)));
         }
         pics.push(("labels", render::labels(&s.labels)));
         pics.push(("overlay", render::overlay(&base, s)));
