@@ -5,6 +5,9 @@
 //! 2. Run the pipeline on the window.
 //! 3. Keep the crowns whose centroid lies in the core: a crown cut by one tile's window is
 //!    whole in the neighbour whose core holds its centroid, so seams give no duplicates.
+//!
+//! Tiles run in parallel on the current rayon pool; the crowns are joined in tile order, so
+//! the output is the same for any number of threads.
 
 use std::io::Write;
 use std::path::Path;

@@ -1,12 +1,13 @@
-//! Stage 7: marker-controlled watershed of the distance transform.
+//! Stage 7: marker-controlled watershed of the relief: the grey-weighted distance transform
+//! ([`gwdt`](super::gwdt), default) or the distance transform itself (thesis).
 //!
-//! 1. Markers: local maxima of the distance transform, taken greedily from the highest down,
-//!    each at least `min_separation_m` from every marker already kept (as scikit-image's
-//!    `peak_local_max(min_distance=...)`), plus one marker for any foreground component left
-//!    without one.
+//! 1. Markers: local maxima of the relief, taken greedily from the highest down, each at
+//!    least `min_separation_m` (and `disc_factor` times its own distance to the background)
+//!    from every marker already kept (as scikit-image's `peak_local_max(min_distance=...)`),
+//!    plus one marker for any foreground component left without one.
 //! 2. Flood: regions grow from the markers over the foreground in order of decreasing
-//!    distance (a hierarchical bucket queue, FIFO within a level), so the boundaries between
-//!    touching crowns fall on the distance-transform valleys.
+//!    relief (a hierarchical bucket queue, FIFO within a level), so the boundaries between
+//!    touching crowns fall on the relief's valleys.
 
 use std::collections::VecDeque;
 
