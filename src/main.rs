@@ -41,6 +41,8 @@ fn keep_freed_memory() {
     // SAFETY: mallopt only changes allocator thresholds; called before any thread starts.
     unsafe {
         libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        // One arena: a rayon worker's own arena gives its big buffers back to the kernel.
+        libc::mallopt(libc::M_ARENA_MAX, 1);
         libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
     }
 }

@@ -123,6 +123,34 @@ fn parallel_tiles_give_the_single_threaded_result() {
     assert_eq!(labels(&one), labels(&four));
 }
 
+/// `--stats` names every stage once, in pipeline order, and on one thread the stages' times
+/// fit within the run's wall clock.
+#[test]
+fn stats_print_the_time_of_every_stage() {
+    let Some(img) = common::data_file("DeepForest/OSBS_029.tif") else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("map.csv");
+    let o = common::canopus()
+        .args(["crowns", img.to_str().unwrap(), "-o", out.to_str().unwrap(), "--stats", "--threads", "1"])
+        .args(["--tile-px", "150"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    let line = text.lines().find_map(|l| l.strip_prefix("stage_ms:")).expect("a stage_ms line");
+    let stages = canopus::overhead::StageTimes::parse_key_values(line);
+    let names: Vec<&str> = stages.iter().map(|s| s.0.as_str()).collect();
+    let want = ["read", "green_index", "green_mask", "grey", "blur", "binary", "noise", "edt", "relief"];
+    assert_eq!(&names[..want.len()], want, "{line}");
+    assert_eq!(&names[want.len()..], ["markers", "flood", "merge", "classify"], "{line}");
+    let wall: f64 = text
+        .lines()
+        .find_map(|l| l.strip_prefix("stats: ms=")?.split_whitespace().next()?.parse().ok())
+        .expect("a stats line");
+    let sum: f64 = stages.iter().map(|s| s.1).sum();
+    assert!(stages.iter().all(|s| s.1 >= 0.0) && sum > 0.0 && sum <= wall, "stages {sum} ms, run {wall} ms");
+}
+
 #[test]
 fn cli_writes_maps_that_gdal_reads() {
     let Some(img) = common::data_file("DeepForest/OSBS_029.tif") else { return };

@@ -69,6 +69,8 @@ struct Run {
     seconds: f64,
     peak_mb: f64,
     trees: usize,
+    /// canopus only: milliseconds per pipeline stage (`--stats`'s `stage_ms:` line).
+    stages: Vec<(String, f64)>,
 }
 
 /// Runs the benchmark and prints a table.
@@ -134,9 +136,11 @@ fn bench_crowns(a: BenchCrownsArgs) -> Result<()> {
         "x 1-thr",
         format!("x {threads}-thr")
     );
+    let mut breakdowns = Vec::new();
     for (name, path) in &cases {
         let mpx = mpx(path)?;
         let one = run_ours(path, &tmp, a.params.as_deref(), 1)?;
+        breakdowns.push((name.clone(), mpx, one.stages.clone()));
         let all = run_ours(path, &tmp, a.params.as_deref(), threads)?;
         let theirs = if have_peer && mpx <= 30.0 { Some(run_peer(&python, &peer, path, &tmp)?) } else { None };
         let (ps, pm, pt, r1, rn) = match &theirs {
@@ -164,8 +168,25 @@ fn bench_crowns(a: BenchCrownsArgs) -> Result<()> {
         "canopus: whole process (read, pipeline, write CSV), wall clock, with `--threads 1` and with one thread per \
          core (tiles in parallel); peer: its own elapsed_s (after imports), single-threaded; x = peer s / canopus s."
     );
+    for (name, mpx, stages) in &breakdowns {
+        print_stage_breakdown(name, *mpx, stages);
+    }
     let _ = std::fs::remove_dir_all(&tmp);
     Ok(())
+}
+
+/// One line per stage of a single-threaded run: milliseconds, nanoseconds per input pixel and
+/// share of the pipeline's time.
+fn print_stage_breakdown(name: &str, mpx: f64, stages: &[(String, f64)]) {
+    let total: f64 = stages.iter().map(|s| s.1).sum();
+    if stages.is_empty() || total <= 0.0 {
+        return;
+    }
+    println!("{name}, 1 thread, by stage (summed over tiles; overlaps included):");
+    for (stage, ms) in stages {
+        println!("  {stage:<12} {ms:>9.1} ms {:>7.1} ns/px {:>5.1} %", ms / mpx, 100.0 * ms / total);
+    }
+    println!("  {:<12} {total:>9.1} ms {:>7.1} ns/px", "all stages", total / mpx);
 }
 
 /// Where `setup.sh` puts the peers' venv: beside the script, `$PEERS_VENV`, or the temporary
@@ -231,10 +252,16 @@ fn run_ours(img: &Path, tmp: &Path, params: Option<&Path>, threads: usize) -> Re
     if !o.status.success() {
         return Err(Error::Invalid(format!("canopus crowns failed: {}", String::from_utf8_lossy(&o.stderr))));
     }
+    let stages = text
+        .lines()
+        .find_map(|l| l.strip_prefix("stage_ms:"))
+        .map(canopus::overhead::StageTimes::parse_key_values)
+        .unwrap_or_default();
     Ok(Run {
         seconds,
         peak_mb: field(&text, "peak_rss_mb").unwrap_or(0.0),
         trees: field(&text, "trees").unwrap_or(0.0) as usize,
+        stages,
     })
 }
 
@@ -254,7 +281,7 @@ fn run_peer(python: &Path, script: &Path, img: &Path, tmp: &Path) -> Result<Run>
     let seconds = field(&so, "elapsed_s").ok_or_else(|| Error::Invalid(format!("peer printed no elapsed_s: {se}")))?;
     let peak_mb = field(&se, "peak_kb").unwrap_or(0.0) / 1024.0;
     let trees = std::fs::read_to_string(&out).map(|s| s.lines().count().saturating_sub(1)).unwrap_or(0);
-    Ok(Run { seconds, peak_mb, trees })
+    Ok(Run { seconds, peak_mb, trees, stages: Vec::new() })
 }
 
 /// The number after `key=` on the last line holding it.

@@ -27,7 +27,8 @@ pub struct CrownsArgs {
     /// Also write a PNG of every stage into this folder (whole image in one tile).
     #[arg(long)]
     pub stages: Option<PathBuf>,
-    /// Print machine-readable `key=value` figures (time, trees, peak memory) at the end.
+    /// Print machine-readable `key=value` figures (time, trees, peak memory) at the end, and
+    /// a `stage_ms:` line with the milliseconds of each stage summed over the tiles.
     #[arg(long)]
     pub stats: bool,
     /// Tile size in pixels for big images (tiles overlap by the largest crown diameter).
@@ -84,6 +85,7 @@ pub fn run(a: CrownsArgs) -> Result<()> {
             out.constellation.trees.len(),
             super::bench_stems::peak_rss_mb().unwrap_or(0.0)
         );
+        println!("stage_ms: {}", out.times.key_values());
     }
     Ok(())
 }

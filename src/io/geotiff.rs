@@ -62,6 +62,11 @@ impl Raster {
     pub fn height(&self) -> usize {
         self.bands.first().map_or(0, |b| b.height)
     }
+    /// True when every pixel holds data: integer samples (never NaN) and no `GDAL_NODATA`.
+    pub fn all_valid(&self) -> bool {
+        self.nodata.is_none() && matches!(self.kind, SampleKind::U8 | SampleKind::U16)
+    }
+
     /// True when pixel `i` (row-major index) holds data in every band: not NaN, and not all
     /// bands equal to `GDAL_NODATA`.
     pub fn is_valid(&self, i: usize) -> bool {

@@ -183,7 +183,7 @@ fn box3_rows(img: &Grid<f32>, sigma_px: f64) -> Grid<f32> {
 }
 
 /// Rows whose running sums advance together (independent chains of additions).
-const ROWS_AT_ONCE: usize = 4;
+const ROWS_AT_ONCE: usize = 8;
 
 /// [`running_box`] on `ROWS_AT_ONCE` rows of `w` pixels in place, the same additions for
 /// each row.

@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::Result;
 use crate::io::geotiff::Raster;
-use crate::overhead::{blur, classify, to_constellation, watershed, BlurParams, CrownParams, CrownStages};
+use crate::overhead::{blur, classify, to_constellation, watershed, BlurParams, CrownParams, CrownStages, StageTimes};
 use crate::raster::Grid;
 
 /// Height step that the CHM flood treats as one pixel of distance.
@@ -84,20 +84,24 @@ fn is_window_max(h: &Grid<f32>, i: usize, p: &ChmParams, pixel_m: f64) -> bool {
 /// The CHM pipeline, stage by stage.
 pub fn run_chm(r: &Raster, p: &CrownParams) -> Result<CrownStages> {
     let px = r.georef.pixel_m;
-    let raw = heights(r); // 1. heights
-    let smoothed = blur::blur(&raw, &BlurParams { sigma_m: p.chm.smooth_sigma_m }, px);
-    let mask = smoothed.map(|&v| v as f64 >= p.chm.min_height_m);
-    let markers = treetops(&smoothed, &p.chm, px); // 2. treetops
-    let labels = watershed::watershed(&smoothed, &mask, &markers, FLOOD_UNIT_M); // 3. watershed
-    let mut crowns = classify::regions(&labels, markers.len(), &r.georef); // 4. properties
-    if p.classify.position == classify::Position::Marker {
-        classify::place_at_markers(&mut crowns, &markers, &r.georef);
-    }
-    for c in &mut crowns {
-        let (x, y) = markers[c.label as usize - 1];
-        c.height_m = Some(*raw.get(x, y) as f64);
-    }
-    classify::classify(&mut crowns, &p.classify); //    classifier
+    let mut t = StageTimes::default();
+    let raw = t.time("heights", || heights(r)); // 1. heights
+    let smoothed = t.time("smooth", || blur::blur(&raw, &BlurParams { sigma_m: p.chm.smooth_sigma_m }, px));
+    let mask = t.time("height_mask", || smoothed.map(|&v| v as f64 >= p.chm.min_height_m));
+    let markers = t.time("treetops", || treetops(&smoothed, &p.chm, px)); // 2. treetops
+    let labels = t.time("flood", || watershed::watershed(&smoothed, &mask, &markers, FLOOD_UNIT_M)); // 3.
+    let crowns = t.time("classify", || {
+        let mut crowns = classify::regions(&labels, markers.len(), &r.georef); // 4. properties
+        if p.classify.position == classify::Position::Marker {
+            classify::place_at_markers(&mut crowns, &markers, &r.georef);
+        }
+        for c in &mut crowns {
+            let (x, y) = markers[c.label as usize - 1];
+            c.height_m = Some(*raw.get(x, y) as f64);
+        }
+        classify::classify(&mut crowns, &p.classify); //    classifier
+        crowns
+    });
     let constellation = to_constellation(&crowns, &r.georef);
     Ok(CrownStages {
         green_index: None,
@@ -112,6 +116,7 @@ pub fn run_chm(r: &Raster, p: &CrownParams) -> Result<CrownStages> {
         labels,
         crowns,
         constellation,
+        times: t,
     })
 }
 

@@ -64,8 +64,12 @@ pub fn check_rgb(r: &Raster) -> Result<f32> {
 pub fn green_index(r: &Raster, scale: f32) -> Grid<f32> {
     let n = r.bands[0].len();
     let (rb, gb, bb) = (&r.bands[0].data, &r.bands[1].data, &r.bands[2].data);
-    let data =
-        (0..n).map(|i| if r.is_valid(i) { scale * (gb[i] - 0.5 * rb[i] - 0.5 * bb[i]) } else { f32::NAN }).collect();
+    let index = |i: usize| scale * (gb[i] - 0.5 * rb[i] - 0.5 * bb[i]);
+    let data = if r.all_valid() {
+        (0..n).map(index).collect() // no test per pixel: this loop vectorises
+    } else {
+        (0..n).map(|i| if r.is_valid(i) { index(i) } else { f32::NAN }).collect()
+    };
     Grid::from_vec(r.width(), r.height(), data)
 }
 
@@ -76,16 +80,12 @@ pub fn green_mask(index: &Grid<f32>, p: &GreenParams) -> Grid<bool> {
 
 /// Luminance grey (0-255) of the vegetation pixels, 0 elsewhere.
 pub fn grey(r: &Raster, scale: f32, mask: &Grid<bool>) -> Grid<f32> {
+    let (rb, gb, bb) = (&r.bands[0].data, &r.bands[1].data, &r.bands[2].data);
     let data = mask
         .data
         .iter()
         .enumerate()
-        .map(|(i, &m)| {
-            if !m {
-                return 0.0;
-            }
-            scale * (0..3).map(|b| LUMA[b] * r.bands[b].data[i]).sum::<f32>()
-        })
+        .map(|(i, &m)| if m { scale * (LUMA[0] * rb[i] + LUMA[1] * gb[i] + LUMA[2] * bb[i]) } else { 0.0 })
         .collect();
     Grid::from_vec(mask.width, mask.height, data)
 }

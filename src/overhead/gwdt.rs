@@ -11,7 +11,8 @@
 //! beyond the image are not background, as in the EDT. The path costs are found by raster
 //! sweeps (down, then up; each row relaxed from the row before, then left to right and right
 //! to left) repeated until a round changes nothing: the same fixed point as Dijkstra on the
-//! same graph, in a few passes of sequential memory.
+//! same graph, in a few passes of sequential memory. A row is relaxed only when a row it
+//! reads has fallen since ([`RowBook`]), so the rounds after the first touch few rows.
 
 use crate::overhead::blur::{blur, BlurParams};
 use crate::raster::Grid;
@@ -30,6 +31,11 @@ pub fn weights(grey: &Grid<f32>, mask: &Grid<bool>, gamma: f64, sigma_m: f64, pi
 /// The grey-weighted distance of every mask pixel to the nearest background pixel, metres of
 /// weighted path (0 off the mask; `f32::MAX` where a component touches no background).
 pub fn weighted_distance(weight: &Grid<f32>, mask: &Grid<bool>, pixel_m: f64) -> Grid<f32> {
+    sweep_to_fixed_point(weight, mask, pixel_m, true)
+}
+
+/// [`weighted_distance`]; `skip` = false relaxes every row in every round (for the tests).
+fn sweep_to_fixed_point(weight: &Grid<f32>, mask: &Grid<bool>, pixel_m: f64, skip: bool) -> Grid<f32> {
     let (w, h) = (mask.width, mask.height);
     let half: Vec<f32> = weight.data.iter().map(|&v| 0.5 * pixel_m as f32 * v.max(0.0)).collect();
     let mut d: Vec<f32> = mask.data.iter().map(|&m| if m { f32::INFINITY } else { 0.0 }).collect();
@@ -37,9 +43,10 @@ pub fn weighted_distance(weight: &Grid<f32>, mask: &Grid<bool>, pixel_m: f64) ->
         return Grid::from_vec(w, h, d);
     }
     let sweep = Sweep { w, h, half: &half };
+    let mut book = RowBook::new(h, skip);
     loop {
-        let down = sweep.rows(&mut d, false);
-        let up = sweep.rows(&mut d, true);
+        let down = sweep.rows(&mut d, false, &mut book);
+        let up = sweep.rows(&mut d, true, &mut book);
         if !(down || up) {
             break;
         }
@@ -55,18 +62,71 @@ struct Sweep<'a> {
     half: &'a [f32],
 }
 
+/// Which row relaxations can still change anything. A relaxation of row `y` from row `py`
+/// can lower a value only if `py` fell since `y` was last relaxed from it, and a relaxation
+/// of a row along itself only if the row fell since (left-right-left reaches the row's own
+/// fixed point). Skipping the others changes no value: the sweeps give the same result,
+/// bit for bit, and the last round, which only confirms the fixed point, costs next to
+/// nothing.
+struct RowBook {
+    /// A counter of events; each row records when it last fell and when it was last relaxed.
+    clock: u64,
+    /// False: nothing is skipped.
+    skip: bool,
+    fell_at: Vec<u64>,
+    /// `[from the row above, from the row below]`.
+    relaxed_at: [Vec<u64>; 2],
+    along_pending: Vec<bool>,
+}
+
+impl RowBook {
+    fn new(h: usize, skip: bool) -> Self {
+        RowBook {
+            clock: 1,
+            skip,
+            fell_at: vec![1; h],
+            relaxed_at: [vec![0; h], vec![0; h]],
+            along_pending: vec![true; h],
+        }
+    }
+
+    /// Whether relaxing row `y` from row `py` (below it when `up`) can change anything.
+    fn relax_pending(&self, y: usize, py: usize, up: bool) -> bool {
+        !self.skip || self.fell_at[py] > self.relaxed_at[up as usize][y]
+    }
+
+    fn tick(&mut self) -> u64 {
+        self.clock += 1;
+        self.clock
+    }
+
+    fn fell(&mut self, y: usize) {
+        self.fell_at[y] = self.tick();
+        self.along_pending[y] = true;
+    }
+}
+
 impl Sweep<'_> {
     /// Relaxes every row from the top down (`up`: from the bottom up), each from the row
-    /// before it in that order, then along itself both ways. True when a value fell.
-    fn rows(&self, d: &mut [f32], up: bool) -> bool {
+    /// before it in that order, then along itself both ways, skipping what `book` shows
+    /// cannot change. True when a value fell.
+    fn rows(&self, d: &mut [f32], up: bool, book: &mut RowBook) -> bool {
         let mut changed = false;
         for k in 0..self.h {
             let y = if up { self.h - 1 - k } else { k };
             let prev = if up { (y + 1 < self.h).then_some(y + 1) } else { y.checked_sub(1) };
-            if let Some(py) = prev {
-                changed |= self.relax_from_row(d, y, py);
+            if let Some(py) = prev.filter(|&py| book.relax_pending(y, py, up)) {
+                book.relaxed_at[up as usize][y] = book.tick();
+                if self.relax_from_row(d, y, py) {
+                    book.fell(y);
+                    changed = true;
+                }
             }
-            changed |= self.along_row(d, y);
+            if (std::mem::take(&mut book.along_pending[y]) || !book.skip) && self.along_row(d, y) {
+                book.fell(y);
+                book.along_pending[y] = false;
+                changed = true;
+            }
         }
         changed
     }
@@ -211,6 +271,8 @@ mod tests {
             let m = Grid::from_vec(w, h, bits.iter().map(|&b| b != 0).collect());
             let wt = Grid::from_vec(w, h, wts);
             let fast = weighted_distance(&wt, &m, 0.1);
+            let every_row = sweep_to_fixed_point(&wt, &m, 0.1, false);
+            prop_assert!(fast.data.iter().zip(&every_row.data).all(|(a, b)| a.to_bits() == b.to_bits()));
             let slow = dijkstra(&wt, &m, 0.1);
             for (i, (&a, &b)) in fast.data.iter().zip(&slow).enumerate() {
                 if b.is_infinite() {

@@ -32,6 +32,7 @@ pub mod render;
 pub mod resample;
 pub mod resume;
 pub mod tiles;
+pub mod timing;
 pub mod watershed;
 
 use serde::{Deserialize, Serialize};
@@ -49,6 +50,7 @@ pub use classify::{ClassifyParams, Crown, Position, Verdict};
 pub use green::GreenParams;
 pub use merge::MergeParams;
 pub use resample::ResampleParams;
+pub use timing::StageTimes;
 pub use watershed::WatershedParams;
 
 /// Which overhead source to read.
@@ -109,6 +111,8 @@ pub struct CrownStages {
     pub crowns: Vec<Crown>,
     /// The valid crowns as the constellation map.
     pub constellation: Constellation,
+    /// Wall-clock milliseconds of each stage of this run.
+    pub times: StageTimes,
 }
 
 /// Resolves `Source::Auto` for a raster.
@@ -170,8 +174,11 @@ pub fn run_rgb(r: &Raster, p: &CrownParams) -> Result<CrownStages> {
     if k == 1 {
         return run_rgb_native(r, p, scale);
     }
+    let t0 = web_time::Instant::now();
     let work = resample::downsample(r, k); // 0. working resolution
+    let resample_ms = t0.elapsed().as_secs_f64() * 1e3;
     let mut s = run_rgb_native(&work, p, scale)?;
+    s.times.stages.insert(0, ("resample", resample_ms));
     for c in &mut s.crowns {
         c.centroid_px = (c.centroid_px.0 * k as f64, c.centroid_px.1 * k as f64);
     }
@@ -181,23 +188,27 @@ pub fn run_rgb(r: &Raster, p: &CrownParams) -> Result<CrownStages> {
 /// Stages 1-9 on `r` at its own resolution (`scale` brings its samples to 0-255).
 fn run_rgb_native(r: &Raster, p: &CrownParams, scale: f32) -> Result<CrownStages> {
     let px = r.georef.pixel_m;
-    let index = green::green_index(r, scale); // 1. green index
-    let mask = green::green_mask(&index, &p.green); //    > t
-    let grey = green::grey(r, scale, &mask); // 2. luminance grey
-    let blurred = blur::blur(&grey, &p.blur, px); // 3. Gaussian blur
-    let bin = binary::binarize(&blurred, &grey, &mask, &p.binary); // 4. binary
-    let cleaned = binary::remove_small(&bin, &p.binary, px); // 5. noise removal
-    let dist = distance::distance_transform(&cleaned, px); // 6. EDT (metres)
-    let surface = watershed::surface(&dist, &grey, &cleaned, &p.watershed, px); // 7. relief
-    let markers = watershed::markers(&surface, &dist, &cleaned, &p.watershed, px); //    markers
-    let labels = watershed::watershed(&surface, &cleaned, &markers, px); //    flood
+    let mut t = StageTimes::default();
+    let index = t.time("green_index", || green::green_index(r, scale)); // 1. green index
+    let mask = t.time("green_mask", || green::green_mask(&index, &p.green)); //    > t
+    let grey = t.time("grey", || green::grey(r, scale, &mask)); // 2. luminance grey
+    let blurred = t.time("blur", || blur::blur(&grey, &p.blur, px)); // 3. Gaussian blur
+    let bin = t.time("binary", || binary::binarize(&blurred, &grey, &mask, &p.binary)); // 4. binary
+    let cleaned = t.time("noise", || binary::remove_small(&bin, &p.binary, px)); // 5. noise removal
+    let dist = t.time("edt", || distance::distance_transform(&cleaned, px)); // 6. EDT (metres)
+    let surface = t.time("relief", || watershed::surface(&dist, &grey, &cleaned, &p.watershed, px)); // 7. relief
+    let markers = t.time("markers", || watershed::markers(&surface, &dist, &cleaned, &p.watershed, px));
+    let labels = t.time("flood", || watershed::watershed(&surface, &cleaned, &markers, px));
     let max_d_px = p.classify.max_diameter_m / px;
-    let (labels, markers) = merge::merge(&labels, &surface, &markers, max_d_px, &p.merge); //    merge by shape
-    let mut crowns = classify::regions(&labels, markers.len(), &r.georef); // 8. properties
-    if p.classify.position == Position::Marker {
-        classify::place_at_markers(&mut crowns, &markers, &r.georef);
-    }
-    classify::classify(&mut crowns, &p.classify); //    classifier
+    let (labels, markers) = t.time("merge", || merge::merge(&labels, &surface, &markers, max_d_px, &p.merge));
+    let crowns = t.time("classify", || {
+        let mut crowns = classify::regions(&labels, markers.len(), &r.georef); // 8. properties
+        if p.classify.position == Position::Marker {
+            classify::place_at_markers(&mut crowns, &markers, &r.georef);
+        }
+        classify::classify(&mut crowns, &p.classify); //    classifier
+        crowns
+    });
     let constellation = to_constellation(&crowns, &r.georef); // 9. world coordinates
     Ok(CrownStages {
         green_index: Some(index),
@@ -212,6 +223,7 @@ fn run_rgb_native(r: &Raster, p: &CrownParams, scale: f32) -> Result<CrownStages
         labels,
         crowns,
         constellation,
+        times: t,
     })
 }
 

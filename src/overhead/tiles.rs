@@ -19,7 +19,7 @@ use web_time::Instant;
 use crate::error::Result;
 use crate::io::geotiff::GeoTiff;
 use crate::map::Constellation;
-use crate::overhead::{resolve_source_of, run, to_constellation, Crown, CrownParams, Source};
+use crate::overhead::{resolve_source_of, run, to_constellation, Crown, CrownParams, Source, StageTimes};
 
 /// Default tile core size in pixels.
 pub const DEFAULT_TILE_PX: usize = 2048;
@@ -37,6 +37,9 @@ pub struct TiledOutput {
     pub pixel_m: f64,
     pub tiles: usize,
     pub ms: f64,
+    /// Milliseconds per stage summed over the tiles (the time of every thread), with the
+    /// window reads as `read`.
+    pub times: StageTimes,
 }
 
 /// Runs the overhead pipeline over `path` in tile cores of `tile_px` input pixels (rounded up
@@ -59,21 +62,23 @@ pub fn run_tiled(path: &Path, p: &CrownParams, tile_px: usize, progress: bool) -
     // RGB windows are averaged to the working resolution while they are decoded.
     let bin = if params.source != Source::Chm && tif.samples >= 3 && tif.can_bin() { k } else { 1 };
     let job = TileJob { path, params: &params, ov, bin, done: AtomicUsize::new(0), total: cores.len(), progress };
-    let per_core: Vec<Result<Vec<Crown>>> =
+    let per_core: Vec<Result<(Vec<Crown>, StageTimes)>> =
         cores.par_iter().map_init(|| None, |handle: &mut Option<GeoTiff>, core| job.run_core(handle, *core)).collect();
     if progress && cores.len() > 1 {
         eprintln!();
     }
-    let mut crowns = Vec::new();
+    let (mut crowns, mut times) = (Vec::new(), StageTimes::default());
     for c in per_core {
-        crowns.extend(c?);
+        let (c, t) = c?;
+        crowns.extend(c);
+        times.merge(&t);
     }
     for (i, c) in crowns.iter_mut().enumerate() {
         c.label = i as u32 + 1;
     }
     let constellation = to_constellation(&crowns, &tif.georef);
     let ms = t0.elapsed().as_secs_f64() * 1e3;
-    Ok(TiledOutput { crowns, constellation, width: w, height: h, pixel_m: px, tiles: cores.len(), ms })
+    Ok(TiledOutput { crowns, constellation, width: w, height: h, pixel_m: px, tiles: cores.len(), ms, times })
 }
 
 /// What every tile of one run shares.
@@ -90,12 +95,13 @@ struct TileJob<'a> {
 }
 
 impl TileJob<'_> {
-    /// The crowns whose centroid lies in the core `(x0, y0, cw, ch)`, centroids in image pixels.
+    /// The crowns whose centroid lies in the core `(x0, y0, cw, ch)`, centroids in image
+    /// pixels, and the time of each stage.
     fn run_core(
         &self,
         handle: &mut Option<GeoTiff>,
         (x0, y0, cw, ch): (usize, usize, usize, usize),
-    ) -> Result<Vec<Crown>> {
+    ) -> Result<(Vec<Crown>, StageTimes)> {
         let tif = match handle {
             Some(t) => t,
             None => handle.insert(GeoTiff::open(self.path)?),
@@ -104,8 +110,16 @@ impl TileJob<'_> {
         let (wx, wy) = (x0.saturating_sub(ov), y0.saturating_sub(ov));
         let (ww, wh) = (cw + (x0 - wx) + ov, ch + (y0 - wy) + ov);
         let bin = self.bin;
-        let win = if bin > 1 { tif.read_window_binned(wx, wy, ww, wh, bin)? } else { tif.read_window(wx, wy, ww, wh)? };
+        let mut times = StageTimes::default();
+        let win = times.time("read", || {
+            if bin > 1 {
+                tif.read_window_binned(wx, wy, ww, wh, bin)
+            } else {
+                tif.read_window(wx, wy, ww, wh)
+            }
+        })?;
         let stages = run(&win, self.params)?;
+        times.merge(&stages.times);
         let b = bin as f64;
         let crowns = stages
             .crowns
@@ -122,7 +136,7 @@ impl TileJob<'_> {
             eprint!("\rcrowns: tile {n}/{}", self.total);
             let _ = std::io::stderr().flush();
         }
-        Ok(crowns)
+        Ok((crowns, times))
     }
 }
 

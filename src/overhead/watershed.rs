@@ -251,38 +251,56 @@ pub fn watershed(dist: &Grid<f32>, mask: &Grid<bool>, markers: &[(usize, usize)]
         let d = (dist.data[i].min(finite_max) / pixel_m as f32).max(0.0);
         (((top - d) * LEVELS_PER_PX) as usize).min(levels - 1)
     };
-    // One pass for the queue level of every pixel, and the mask folded into the labels
-    // (`OPEN` = foreground not reached yet), so the flood reads two arrays, not three.
+    // The level of every pixel and the mask folded into the labels (`OPEN` = foreground not
+    // reached yet), both with a border of one background pixel: the flood reads two arrays,
+    // and every pixel has eight neighbours at fixed offsets (the border is never `OPEN`).
     const OPEN: u32 = u32::MAX;
-    let level: Vec<u16> = (0..dist.len()).map(|i| level_of(i) as u16).collect();
-    let mut labels: Vec<u32> = mask.data.iter().map(|&m| if m { OPEN } else { 0 }).collect();
+    let pw = w + 2;
+    let padded = |y: usize, x: usize| (y + 1) * pw + x + 1;
+    let mut level = vec![0u16; pw * (h + 2)];
+    let mut labels = vec![0u32; pw * (h + 2)];
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            level[padded(y, x)] = level_of(i) as u16;
+            labels[padded(y, x)] = if mask.data[i] { OPEN } else { 0 };
+        }
+    }
     let mut queue = BucketQueue::new(levels);
     for (k, &(x, y)) in markers.iter().enumerate() {
-        let i = y * w + x;
+        let i = padded(y, x);
         if labels[i] == OPEN {
             labels[i] = k as u32 + 1;
             queue.push(level[i] as usize, i);
         }
     }
+    // The order of `neighbours8`, so the flood is the same pixel for pixel.
+    let offsets =
+        [-(pw as isize) - 1, -(pw as isize), -(pw as isize) + 1, -1, 1, pw as isize - 1, pw as isize, pw as isize + 1];
     while let Some((lvl, i)) = queue.pop() {
         // The flood order jumps across the image: fetch the neighbourhood of a pixel a few
         // pops ahead while this one is processed (memory only; the order is unchanged).
         if let Some(a) = queue.ahead(PREFETCH_AHEAD) {
-            for r in [a.saturating_sub(w), a, a + w] {
+            for r in [a - pw, a, a + pw] {
                 prefetch(&labels, r);
                 prefetch(&level, r);
             }
         }
         let l = labels[i];
-        for j in neighbours8(i, w, h) {
+        for o in offsets {
+            let j = i.wrapping_add_signed(o);
             if labels[j] == OPEN {
                 labels[j] = l;
                 queue.push((level[j] as usize).max(lvl), j);
             }
         }
     }
-    labels.iter_mut().filter(|l| **l == OPEN).for_each(|l| *l = 0); // cut off from every marker
-    Grid::from_vec(w, h, labels)
+    // Unpadded; pixels cut off from every marker stay background.
+    let mut out = Vec::with_capacity(w * h);
+    for y in 0..h {
+        out.extend(labels[padded(y, 0)..padded(y, 0) + w].iter().map(|&l| if l == OPEN { 0 } else { l }));
+    }
+    Grid::from_vec(w, h, out)
 }
 
 /// How many pops ahead the flood prefetches.
