@@ -251,27 +251,29 @@ pub fn watershed(dist: &Grid<f32>, mask: &Grid<bool>, markers: &[(usize, usize)]
         let d = (dist.data[i].min(finite_max) / pixel_m as f32).max(0.0);
         (((top - d) * LEVELS_PER_PX) as usize).min(levels - 1)
     };
-    // The level of every pixel and the mask folded into the labels (`OPEN` = foreground not
-    // reached yet), both with a border of one background pixel: the flood reads two arrays,
-    // and every pixel has eight neighbours at fixed offsets (the border is never `OPEN`).
-    const OPEN: u32 = u32::MAX;
+    // One cell per pixel, with a border of one background pixel so that every pixel has
+    // eight neighbours at fixed offsets: 0 = background, a label once reached, and
+    // `OPEN | level` for foreground not reached yet (its queue level is only read then). The
+    // flood reads and writes one array.
+    const OPEN: u32 = 1 << 31;
+    debug_assert!(markers.len() < OPEN as usize && MAX_LEVELS <= 1 << 16);
     let pw = w + 2;
     let padded = |y: usize, x: usize| (y + 1) * pw + x + 1;
-    let mut level = vec![0u16; pw * (h + 2)];
-    let mut labels = vec![0u32; pw * (h + 2)];
+    let mut cells = vec![0u32; pw * (h + 2)];
     for y in 0..h {
-        for x in 0..w {
+        let row = &mut cells[padded(y, 0)..padded(y, 0) + w];
+        for (x, c) in row.iter_mut().enumerate() {
             let i = y * w + x;
-            level[padded(y, x)] = level_of(i) as u16;
-            labels[padded(y, x)] = if mask.data[i] { OPEN } else { 0 };
+            *c = if mask.data[i] { OPEN | level_of(i) as u32 } else { 0 };
         }
     }
+    let level = |c: u32| (c & 0xFFFF) as usize;
     let mut queue = BucketQueue::new(levels);
     for (k, &(x, y)) in markers.iter().enumerate() {
         let i = padded(y, x);
-        if labels[i] == OPEN {
-            labels[i] = k as u32 + 1;
-            queue.push(level[i] as usize, i);
+        if cells[i] & OPEN != 0 {
+            queue.push(level(cells[i]), i);
+            cells[i] = k as u32 + 1;
         }
     }
     // The order of `neighbours8`, so the flood is the same pixel for pixel.
@@ -282,23 +284,23 @@ pub fn watershed(dist: &Grid<f32>, mask: &Grid<bool>, markers: &[(usize, usize)]
         // pops ahead while this one is processed (memory only; the order is unchanged).
         if let Some(a) = queue.ahead(PREFETCH_AHEAD) {
             for r in [a - pw, a, a + pw] {
-                prefetch(&labels, r);
-                prefetch(&level, r);
+                prefetch(&cells, r);
             }
         }
-        let l = labels[i];
+        let l = cells[i];
         for o in offsets {
             let j = i.wrapping_add_signed(o);
-            if labels[j] == OPEN {
-                labels[j] = l;
-                queue.push((level[j] as usize).max(lvl), j);
+            let c = cells[j];
+            if c & OPEN != 0 {
+                cells[j] = l;
+                queue.push(level(c).max(lvl), j);
             }
         }
     }
     // Unpadded; pixels cut off from every marker stay background.
     let mut out = Vec::with_capacity(w * h);
     for y in 0..h {
-        out.extend(labels[padded(y, 0)..padded(y, 0) + w].iter().map(|&l| if l == OPEN { 0 } else { l }));
+        out.extend(cells[padded(y, 0)..padded(y, 0) + w].iter().map(|&c| if c & OPEN != 0 { 0 } else { c }));
     }
     Grid::from_vec(w, h, out)
 }
