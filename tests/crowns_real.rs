@@ -91,7 +91,7 @@ fn tiled_run_matches_the_single_tile_run() {
     let Some(img) = common::data_file("DeepForest/OSBS_029.tif") else { return };
     let p = CrownParams::default();
     let whole = canopus::overhead::tiles::run_tiled(&img, &p, 0, false).unwrap();
-    let tiled = canopus::overhead::tiles::run_tiled(&img, &p, 128, false).unwrap();
+    let tiled = canopus::overhead::tiles::run_tiled(&img, &p, 100, false).unwrap();
     assert_eq!(tiled.tiles, 16);
     // No duplicates at seams, and the same trees (within a pixel) as the whole-image run.
     let near =

@@ -37,7 +37,14 @@ fn resume_equals_a_full_run_for_a_change_at_every_stage() {
         edit(&mut p);
         assert_eq!(first_changed(&base, &p), Some(stage));
         let resumed = resume(&r, &p, &prev, stage).unwrap();
-        same(&resumed, &run(&r, &p).unwrap());
+        let full = run(&r, &p).unwrap();
+        same(&resumed, &full);
+        // The times are those of the stages run again: fewer than a full run's, classify last.
+        let names: Vec<&str> = resumed.times.stages.iter().map(|s| s.0).collect();
+        assert!(names.len() < full.times.stages.len() && names.last() == Some(&"classify"), "{names:?}");
+        if stage == Stage::Classify {
+            assert_eq!(names, ["classify"]);
+        }
     }
     assert_eq!(first_changed(&base, &base), None);
 }

@@ -51,6 +51,11 @@ impl OverheadView {
         if let Some(c) = &data.crowns {
             let n_valid = c.stages.constellation.trees.len();
             ui.label(format!("crowns: {n_valid} valid of {} regions ({:.0} ms)", c.stages.crowns.len(), c.ms));
+            egui::CollapsingHeader::new("stage times").id_salt("crown_stage_times").show(ui, |ui| {
+                for (stage, ms) in &c.stages.times.stages {
+                    ui.label(format!("{stage}: {ms:.1} ms"));
+                }
+            });
             let pred: Vec<(f64, f64)> = c.stages.constellation.trees.iter().map(|t| (t.easting, t.northing)).collect();
             ui.label(score_line(&pred, &labels.points(LabelKind::Crown), CROWN_MATCH_M));
         }

@@ -13,7 +13,7 @@ use crate::raster::Grid;
 
 use super::{
     binary, blur, classify, distance, green, merge, resolve_source, run, run_rgb, to_constellation, watershed,
-    CrownParams, CrownStages, Position, Source,
+    CrownParams, CrownStages, Position, Source, StageTimes,
 };
 
 /// The first stage a parameter change affects, in pipeline order.
@@ -63,23 +63,25 @@ pub fn resume(r: &Raster, p: &CrownParams, prev: &CrownStages, from: Stage) -> R
     };
     let px = r.georef.pixel_m;
     let mut st = prev.clone();
+    let mut t = StageTimes::default(); // only the stages run again
     if from <= Stage::Green {
         let scale = green::check_rgb(r)?;
-        st.mask = green::green_mask(index, &p.green); // 1. green index > t
-        st.grey = green::grey(r, scale, &st.mask); // 2. luminance grey
+        st.mask = t.time("green_mask", || green::green_mask(index, &p.green)); // 1. green index > t
+        st.grey = t.time("grey", || green::grey(r, scale, &st.mask)); // 2. luminance grey
     }
     if from <= Stage::Blur {
-        st.blurred = blur::blur(&st.grey, &p.blur, px); // 3. Gaussian blur
+        st.blurred = t.time("blur", || blur::blur(&st.grey, &p.blur, px)); // 3. Gaussian blur
     }
     if from <= Stage::Binary {
-        st.binary = binary::binarize(&st.blurred, &st.grey, &st.mask, &p.binary); // 4. binary
-        st.cleaned = binary::remove_small(&st.binary, &p.binary, px); // 5. noise removal
-        st.distance = Some(distance::distance_transform(&st.cleaned, px)); // 6. EDT
+        st.binary = t.time("binary", || binary::binarize(&st.blurred, &st.grey, &st.mask, &p.binary)); // 4.
+        st.cleaned = t.time("noise", || binary::remove_small(&st.binary, &p.binary, px)); // 5. noise removal
+        st.distance = Some(t.time("edt", || distance::distance_transform(&st.cleaned, px))); // 6. EDT
     }
     if from <= Stage::Merge {
-        flood(&mut st, p, px); // 7. watershed + merge
+        flood(&mut st, p, px, &mut t); // 7. watershed + merge
     }
-    classify_crowns(&mut st, r, p); // 8-9. classifier, world coordinates
+    t.time("classify", || classify_crowns(&mut st, r, p)); // 8-9. classifier, world coordinates
+    st.times = t;
     Ok(st)
 }
 
@@ -89,14 +91,14 @@ fn same_shape(r: &Raster, prev: &CrownStages) -> bool {
 }
 
 /// Watershed relief, markers, flood and merge by shape into `st.labels` / `st.markers`.
-fn flood(st: &mut CrownStages, p: &CrownParams, px: f64) {
+fn flood(st: &mut CrownStages, p: &CrownParams, px: f64, t: &mut StageTimes) {
     let empty = Grid::filled(st.cleaned.width, st.cleaned.height, 0.0f32);
     let dist = st.distance.as_ref().unwrap_or(&empty);
-    let surface = watershed::surface(dist, &st.grey, &st.cleaned, &p.watershed, px);
-    let markers = watershed::markers(&surface, dist, &st.cleaned, &p.watershed, px);
-    let labels = watershed::watershed(&surface, &st.cleaned, &markers, px);
+    let surface = t.time("relief", || watershed::surface(dist, &st.grey, &st.cleaned, &p.watershed, px));
+    let markers = t.time("markers", || watershed::markers(&surface, dist, &st.cleaned, &p.watershed, px));
+    let labels = t.time("flood", || watershed::watershed(&surface, &st.cleaned, &markers, px));
     let max_d_px = p.classify.max_diameter_m / px;
-    let (labels, markers) = merge::merge(&labels, &surface, &markers, max_d_px, &p.merge);
+    let (labels, markers) = t.time("merge", || merge::merge(&labels, &surface, &markers, max_d_px, &p.merge));
     st.labels = labels;
     st.markers = markers;
     st.relief = Some(surface);

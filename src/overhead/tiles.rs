@@ -42,8 +42,8 @@ pub struct TiledOutput {
     pub times: StageTimes,
 }
 
-/// Runs the overhead pipeline over `path` in tile cores of `tile_px` input pixels (rounded up
-/// to whole working-resolution blocks; 0 = one tile). Smaller working tiles stay in cache:
+/// Runs the overhead pipeline over `path` in tile cores of about `tile_px` input pixels
+/// (balanced, see [`spans`], in whole working-resolution blocks; 0 = one tile). Smaller working tiles stay in cache:
 /// bigger ones were slower in the watershed. Tiles run in parallel on the current rayon pool
 /// (each worker reads its windows through its own TIFF handle); the output does not depend on
 /// the number of threads, and peak memory grows with it (one window per thread).
@@ -54,9 +54,9 @@ pub fn run_tiled(path: &Path, p: &CrownParams, tile_px: usize, progress: bool) -
     // Cores and overlaps in whole working-resolution blocks, so that every tile averages the
     // same blocks as a whole-image run.
     let k = super::resample::factor(px, &p.resample);
-    let tile = if tile_px == 0 { w.max(h) } else { tile_px }.div_ceil(k) * k;
+    let tile = if tile_px == 0 { w.max(h) } else { tile_px };
     let ov = overlap_px(p, px).div_ceil(k) * k;
-    let cores = cores(w, h, tile);
+    let cores = cores(w, h, tile, k);
     let mut params = p.clone();
     params.source = resolve_source_of(tif.samples, tif.kind, p.source);
     // RGB windows are averaged to the working resolution while they are decoded.
@@ -149,15 +149,21 @@ fn overlap_px(p: &CrownParams, pixel_m: f64) -> usize {
     (reach / pixel_m).ceil() as usize + OVERLAP_MARGIN_PX
 }
 
-/// Tile cores `(x0, y0, w, h)` covering a `w x h` image.
-fn cores(w: usize, h: usize, tile: usize) -> Vec<(usize, usize, usize, usize)> {
-    let mut out = Vec::new();
-    for y0 in (0..h).step_by(tile) {
-        for x0 in (0..w).step_by(tile) {
-            out.push((x0, y0, tile.min(w - x0), tile.min(h - y0)));
-        }
-    }
-    out
+/// Tile cores `(x0, y0, w, h)` covering a `w x h` image, row by row, each side cut into
+/// [`spans`] of about `tile` pixels that are multiples of `k`.
+fn cores(w: usize, h: usize, tile: usize, k: usize) -> Vec<(usize, usize, usize, usize)> {
+    let (xs, ys) = (spans(w, tile, k), spans(h, tile, k));
+    ys.iter().flat_map(|&(y0, ch)| xs.iter().map(move |&(x0, cw)| (x0, y0, cw, ch))).collect()
+}
+
+/// `(start, length)` of the fewest equal spans (the nearest whole number of `tile`, rounded
+/// up to multiples of `k`, the last one shorter) covering `len`: no sliver of a last span that
+/// would cost a whole overlap, so a 5000 px side is two spans of 2500, not 2048 + 2048 + 904.
+/// Spans stay within 0.8-1.25 times `tile` (up to the rounding to `k`).
+fn spans(len: usize, tile: usize, k: usize) -> Vec<(usize, usize)> {
+    let n = ((len as f64 / tile.max(1) as f64).round() as usize).max(1);
+    let step = len.div_ceil(n).div_ceil(k.max(1)) * k.max(1);
+    (0..len).step_by(step.max(1)).map(|s| (s, step.min(len - s))).collect()
 }
 
 #[cfg(test)]
@@ -166,9 +172,21 @@ mod tests {
 
     #[test]
     fn cores_cover_the_image_once() {
-        let c = cores(10, 7, 4);
+        let c = cores(10, 7, 4, 1);
         assert_eq!(c.len(), 6);
         assert_eq!(c.iter().map(|t| t.2 * t.3).sum::<usize>(), 70);
         assert_eq!(c[5], (8, 4, 2, 3));
+    }
+
+    #[test]
+    fn spans_are_balanced_and_whole_blocks() {
+        assert_eq!(spans(5000, 2048, 1), vec![(0, 2500), (2500, 2500)]);
+        assert_eq!(spans(20000, 2048, 1).len(), 10);
+        assert_eq!(spans(100, 2048, 1), vec![(0, 100)]);
+        for (len, tile, k) in [(5000, 2048, 3), (7, 2, 2), (4097, 2048, 4), (1, 5, 1)] {
+            let s = spans(len, tile, k);
+            assert_eq!(s.iter().map(|t| t.1).sum::<usize>(), len, "{len} {tile} {k}");
+            assert!(s.windows(2).all(|p| p[0].0 + p[0].1 == p[1].0 && p[0].1 % k == 0), "{s:?}");
+        }
     }
 }
