@@ -31,7 +31,8 @@ pub struct CrownsArgs {
     /// a `stage_ms:` line with the milliseconds of each stage summed over the tiles.
     #[arg(long)]
     pub stats: bool,
-    /// Tile size in pixels for big images (tiles overlap by the largest crown diameter).
+    /// Tile size in pixels for big images (each side is cut into equal cores of about this
+    /// size; tiles overlap by the largest crown diameter).
     #[arg(long, default_value_t = tiles::DEFAULT_TILE_PX)]
     pub tile_px: usize,
     /// Worker threads for the tiles (0 = one per core; 1 = single-threaded).
