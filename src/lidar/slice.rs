@@ -13,7 +13,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::dtm::Dtm;
-use super::grid::{CellMap, Grid, BLOCK, MAX_SIDE_CELLS};
+use super::grid::{CellMap, Grid, BLOCK};
 
 /// Parameters of the breast-height slice and the clustering.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -155,7 +155,7 @@ fn prefilter_avx512(xyz: &[[f32; 3]], m: CellMap, window: &[(f32, f32)], out: &m
     let z_lo = _mm512_set1_ps(window.iter().map(|w| w.0).fold(f32::INFINITY, f32::min));
     let z_hi = _mm512_set1_ps(window.iter().map(|w| w.1).fold(f32::NEG_INFINITY, f32::max));
     let (x0, y0, inv) = (_mm512_set1_ps(m.x0), _mm512_set1_ps(m.y0), _mm512_set1_ps(m.inv));
-    let side = MAX_SIDE_CELLS as i32;
+    let side = super::grid::MAX_SIDE_CELLS as i32;
     let (top_x, top_y) = (_mm512_set1_ps(m.mx.min(side) as f32), _mm512_set1_ps(m.my.min(side) as f32));
     let (mx, my, nx) = (_mm512_set1_epi32(m.mx), _mm512_set1_epi32(m.my), _mm512_set1_epi32(m.nx));
     let zero = _mm512_setzero_ps();

@@ -75,7 +75,8 @@ pub fn resume(r: &Raster, p: &CrownParams, prev: &CrownStages, from: Stage) -> R
     if from <= Stage::Binary {
         st.binary = t.time("binary", || binary::binarize(&st.blurred, &st.grey, &st.mask, &p.binary)); // 4.
         st.cleaned = t.time("noise", || binary::remove_small(&st.binary, &p.binary, px)); // 5. noise removal
-        st.distance = Some(t.time("edt", || distance::distance_transform(&st.cleaned, px))); // 6. EDT
+        st.distance = Some(t.time("edt", || distance::distance_transform(&st.cleaned, px)));
+        // 6. EDT
     }
     if from <= Stage::Merge {
         flood(&mut st, p, px, &mut t); // 7. watershed + merge
