@@ -50,16 +50,17 @@ impl Grid<f32> {
     /// The mean of the cells where `mask` holds (summed in `f64`), as a positive scale: at
     /// least 1e-6, and 1 on an empty mask.
     pub fn mean_scale_on(&self, mask: &Grid<bool>) -> f32 {
+        self.mean_on(mask).map_or(1.0, |m| m.max(1e-6) as f32)
+    }
+
+    /// The mean of the cells where `mask` holds, summed in `f64`; `None` on an empty mask.
+    pub fn mean_on(&self, mask: &Grid<bool>) -> Option<f64> {
         let (s, n) = self
             .data
             .iter()
             .zip(&mask.data)
             .filter(|(_, &m)| m)
             .fold((0.0f64, 0usize), |(s, n), (&v, _)| (s + v as f64, n + 1));
-        if n == 0 {
-            1.0
-        } else {
-            (s / n as f64).max(1e-6) as f32
-        }
+        (n > 0).then(|| s / n as f64)
     }
 }

@@ -26,16 +26,10 @@ impl Default for BinaryParams {
 
 /// Foreground mask `blurred >= level * mean grey of the vegetation pixels`.
 pub fn binarize(blurred: &Grid<f32>, grey: &Grid<f32>, mask: &Grid<bool>, p: &BinaryParams) -> Grid<bool> {
-    let (sum, n) = grey
-        .data
-        .iter()
-        .zip(&mask.data)
-        .filter(|(_, &m)| m)
-        .fold((0.0f64, 0usize), |(s, n), (&g, _)| (s + g as f64, n + 1));
-    if n == 0 {
+    let Some(mean) = grey.mean_on(mask) else {
         return blurred.map(|_| false);
-    }
-    let level = (p.level as f64 * sum / n as f64) as f32;
+    };
+    let level = (p.level as f64 * mean) as f32;
     blurred.map(|&v| v > 0.0 && v >= level)
 }
 

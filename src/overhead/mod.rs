@@ -174,11 +174,11 @@ pub fn run_rgb(r: &Raster, p: &CrownParams) -> Result<CrownStages> {
     if k == 1 {
         return run_rgb_native(r, p, scale);
     }
-    let t0 = web_time::Instant::now();
-    let work = resample::downsample(r, k); // 0. working resolution
-    let resample_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let mut times = StageTimes::default();
+    let work = times.time("resample", || resample::downsample(r, k)); // 0. working resolution
     let mut s = run_rgb_native(&work, p, scale)?;
-    s.times.stages.insert(0, ("resample", resample_ms));
+    times.merge(&s.times);
+    s.times = times;
     for c in &mut s.crowns {
         c.centroid_px = (c.centroid_px.0 * k as f64, c.centroid_px.1 * k as f64);
     }
