@@ -21,8 +21,8 @@ lap() { local now; now=$(date +%s); echo "web_build: $1: $((now - lap_start)) s"
 rustup target list --installed | grep -qx "$TARGET" || rustup target add "$TARGET"
 lap "rustup target $TARGET"
 if [ "$(wasm-bindgen --version 2>/dev/null)" != "wasm-bindgen $BINDGEN" ]; then
-  # --locked first; its lockfile may pin a crate the registry mirror lacks, then resolve afresh.
-  cargo install --locked wasm-bindgen-cli --version "$BINDGEN" || cargo install wasm-bindgen-cli --version "$BINDGEN"
+  # Not --locked: its lockfile pins a webpki-roots the registry here does not serve.
+  cargo install wasm-bindgen-cli --version "$BINDGEN"
 fi
 lap "wasm-bindgen-cli $BINDGEN"
 

@@ -6,7 +6,8 @@
 #      software WebGL, screenshot the app, click "Demo world", wait for the world and its
 #      simulation to run in the page, screenshot again, drop OSBS_029.tif on the page (when
 #      ../shared/data has it; required under CI=true) and screenshot its crowns (web_check.mjs);
-#   4. fail on a panic or an error in the page, or a screenshot with < 64 distinct colours.
+#   4. fail on a panic or an error in the page, or a screenshot with < 64 distinct colours
+#      (counted by scripts/png_colours.py, Python's standard library only).
 # Usage: scripts/web_check.sh [OUT_DIR] [GEOTIFF]   (default target/web-check). Prints seconds per step.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -61,7 +62,7 @@ lap "browser check"
 shots=("$OUT"/web_*.png)
 [ -f "${shots[0]}" ] || { echo "web_check: FAILED: no screenshot in $OUT" >&2; exit 1; }
 for png in "${shots[@]}"; do
-  colours=$(convert "$png" -format %k info:)
+  colours=$(python3 scripts/png_colours.py "$png")
   echo "web_check: $png: $colours colours"
   if [ "$colours" -lt "$MIN_COLOURS" ]; then
     echo "web_check: FAILED: $png is blank ($colours colours < $MIN_COLOURS)" >&2
