@@ -26,6 +26,7 @@ pub mod matching;
 pub mod overhead;
 pub mod params;
 pub mod raster;
+pub mod run;
 pub mod sim;
 pub mod tracking;
 pub mod viz;

@@ -33,9 +33,10 @@ pub fn run(a: IndexArgs) -> Result<()> {
     let ms = t0.elapsed().as_secs_f64() * 1e3;
     idx.save(&a.output)?;
     eprintln!(
-        "canopus index: {} trees, {} quads, {} bytes ({:.1} B/tree), built in {ms:.0} ms -> {}",
+        "canopus index: {} trees, {} quads of side <= {:.2} m, {} bytes ({:.1} B/tree), built in {ms:.0} ms -> {}",
         idx.trees.len(),
         idx.quads.len(),
+        idx.side_m,
         idx.bytes(),
         idx.bytes() as f64 / idx.trees.len() as f64,
         a.output.display()

@@ -23,6 +23,7 @@ mod index;
 mod localize;
 mod params;
 mod rerun_args;
+mod run;
 mod simulate;
 mod stems;
 mod synth;
@@ -62,6 +63,8 @@ pub enum Command {
     Index(index::IndexArgs),
     /// Kalman filter + smoother over fixes and odometry.
     Track(track::TrackArgs),
+    /// Localize a run (frames of stems + odometry) frame by frame: track.csv, summary.json.
+    Run(run::RunArgs),
     /// Generate a synthetic forest world: truth, orthophoto, CHM, path, LiDAR scans.
     Synth(synth::SynthArgs),
     /// Drive a simulated robot along paths: stems + localization per pose, Table 9.
@@ -89,6 +92,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Localize(a) => localize::run(a),
         Command::Index(a) => index::run(a),
         Command::Track(a) => track::run(a),
+        Command::Run(a) => run::run(a),
         Command::Synth(a) => synth::run(a),
         Command::Simulate(a) => simulate::run(a),
         Command::Doe(a) => doe::run(a),

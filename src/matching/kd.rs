@@ -19,7 +19,13 @@ pub struct TreeIndex {
     pts: Vec<[f64; 2]>,
     kd: Option<ImmutableKdTree<f64, 2>>,
     cells: OnceLock<Option<NearestCells>>,
+    spacing: OnceLock<f64>,
 }
+
+/// Trees sampled for [`TreeIndex::spacing`].
+const SPACING_SAMPLES: usize = 2000;
+/// Neighbours farther than this do not count for [`TreeIndex::spacing`], metres.
+const SPACING_REACH_M: f64 = 10.0;
 
 impl std::fmt::Debug for TreeIndex {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -31,7 +37,26 @@ impl TreeIndex {
     /// Builds the index over `pts` (non-finite points must be removed by the caller).
     pub fn new(pts: Vec<[f64; 2]>) -> TreeIndex {
         let kd = if pts.is_empty() { None } else { ImmutableKdTree::new_from_slice(&pts).ok() };
-        TreeIndex { pts, kd, cells: OnceLock::new() }
+        TreeIndex { pts, kd, cells: OnceLock::new(), spacing: OnceLock::new() }
+    }
+    /// Median distance from a tree to its nearest neighbour, metres, over up to 2000 trees
+    /// sampled evenly (neighbours beyond 10 m ignored; infinite when no tree has one).
+    pub fn spacing(&self) -> f64 {
+        *self.spacing.get_or_init(|| {
+            let step = self.pts.len().div_ceil(SPACING_SAMPLES).max(1);
+            let mut d: Vec<f64> = (0..self.pts.len())
+                .step_by(step)
+                .filter_map(|i| {
+                    let near = self.within(self.pts[i], SPACING_REACH_M).into_iter();
+                    near.filter(|x| x.0 != i).map(|x| x.1).reduce(f64::min)
+                })
+                .collect();
+            if d.is_empty() {
+                return f64::INFINITY;
+            }
+            let mid = d.len() / 2;
+            *d.select_nth_unstable_by(mid, f64::total_cmp).1
+        })
     }
     /// Builds the nearest-tree raster now rather than on the first query.
     pub fn prepare_nearest(&self) -> Option<&NearestCells> {

@@ -12,8 +12,11 @@
 //!      stems within the gate of a tree, exhaustively, then least squares ([`consensus`]).
 //!    - [`Mode::Global`] (default without a prior): quads of the scan looked up in the
 //!      pattern index, votes, verification ([`constellation`]).
-//! 4. Accept a consensus or global solution only if its inliers are unlikely to be chance
-//!    (binomial false-alarm test, [`verify`]); otherwise `no_fix`.
+//! 4. Accept a consensus or global solution only if its inliers are unlikely to be chance on
+//!    this map at this place: a binomial false-alarm test on a density model, then (global
+//!    mode) the same test on an empirical null of rotated copies of the scan refined at the
+//!    same place, and a margin over the best copy ([`verify`]); otherwise `no_fix`, with the
+//!    reason.
 //! 5. Report the pose, its covariance from the inlier residuals, inlier pairs, quality and
 //!    the runner-up ratio.
 //!
@@ -40,6 +43,7 @@ pub mod synth;
 pub mod trace;
 pub mod verify;
 
+use std::cell::RefCell;
 use std::sync::OnceLock;
 use web_time::Instant;
 
@@ -53,7 +57,7 @@ use geom::{pose_covariance, Pose2, DEG};
 pub use icp::IcpParams;
 use kd::TreeIndex;
 pub use search::ThesisParams;
-use verify::{chance_probability, false_alarm, pair_points, Hypothesis, Selection, REFINE_FREEDOM};
+use verify::{chance_probability, false_alarm, pair_points, widen, Hypothesis, NullCache, Selection, REFINE_FREEDOM};
 
 /// (gate, min inliers, max false alarm, pairs given by construction) of an acceptance test.
 type Limits = (f64, usize, f64, usize);
@@ -124,6 +128,7 @@ impl MatchParams {
             ("global.gate_m", self.global.gate_m),
             ("global.index.max_side_m", self.global.index.max_side_m),
             ("global.index.quantum_m", self.global.index.quantum_m),
+            ("global.index.max_quads_per_tree", self.global.index.max_quads_per_tree),
             ("global.vote_cell_m", self.global.vote_cell_m),
             ("global.vote_cell_deg", self.global.vote_cell_deg),
         ];
@@ -259,6 +264,11 @@ pub struct Fix {
     pub false_alarm: f64,
     /// Time spent, milliseconds.
     pub ms: f64,
+    /// Why there is no fix (empty with a fix): `too few stems`, `empty map`, `no prior`, `no
+    /// map tree near the prior`, `no candidate`, `too few inliers`, `chance (density)`,
+    /// `chance (null)`, `search budget`.
+    #[serde(default)]
+    pub reason: String,
 }
 
 impl Fix {
@@ -279,7 +289,12 @@ impl Fix {
             runner_up_ratio: 0.0,
             false_alarm: f64::NAN,
             ms: 0.0,
+            reason: String::new(),
         }
+    }
+    /// A fix with no pose and the reason why.
+    pub fn refused(status: Status, mode: Mode, n_stems: usize, reason: &str) -> Fix {
+        Fix { reason: reason.to_string(), ..Fix::empty(status, mode, n_stems) }
     }
     /// The pose (heading in radians); NaN fields without a fix.
     pub fn pose(&self) -> Pose2 {
@@ -329,6 +344,11 @@ pub struct Localizer {
     global: OnceLock<GlobalIndex>,
 }
 
+/// A gate wider than this fraction of the map's median tree spacing cannot tell a tree from
+/// its neighbour: the global gate is capped there (the consensus gate is the user's, set for
+/// the map's error).
+pub const GATE_PER_SPACING: f64 = 0.4;
+
 impl std::fmt::Debug for Localizer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "Localizer({} trees, index built: {})", self.trees.len(), self.global.get().is_some())
@@ -339,8 +359,9 @@ impl Localizer {
     /// Builds the map k-d tree (trees with non-finite coordinates are ignored).
     pub fn new(map: &Constellation, params: &MatchParams) -> Localizer {
         let (pts, tree_ids) = finite_trees(map);
+        let trees = TreeIndex::new(pts);
         Localizer {
-            trees: TreeIndex::new(pts),
+            trees,
             tree_ids,
             epsg: map.crs.map(|c| c.epsg()).unwrap_or(0),
             params: params.clone(),
@@ -354,18 +375,23 @@ impl Localizer {
         let global = OnceLock::new();
         let epsg = index.epsg;
         let _ = global.set(index);
-        Localizer {
-            tree_ids: (0..pts.len()).collect(),
-            trees: TreeIndex::new(pts),
-            epsg,
-            params: params.clone(),
-            global,
-        }
+        let trees = TreeIndex::new(pts.clone());
+        Localizer { tree_ids: (0..pts.len()).collect(), trees, epsg, params: params.clone(), global }
     }
 
     /// The parameters in use.
     pub fn params(&self) -> &MatchParams {
         &self.params
+    }
+
+    /// Median distance between neighbouring map trees, metres.
+    pub fn spacing_m(&self) -> f64 {
+        self.trees.spacing()
+    }
+
+    /// `gate` capped at [`GATE_PER_SPACING`] of the map's tree spacing.
+    pub fn gate_for(&self, gate: f64) -> f64 {
+        gate.min(GATE_PER_SPACING * self.trees.spacing())
     }
 
     /// Number of map trees used.
@@ -396,21 +422,21 @@ impl Localizer {
     fn dispatch(&self, scan: &Scan, prior: Option<&Prior>, mode: Mode) -> Fix {
         let n = scan.pts.len();
         if n < self.params.min_stems.max(1) {
-            return Fix::empty(Status::TooFew, mode, n);
+            return Fix::refused(Status::TooFew, mode, n, "too few stems");
         }
         if self.trees.is_empty() {
-            return Fix::empty(Status::NoFix, mode, n);
+            return Fix::refused(Status::NoFix, mode, n, "empty map");
         }
         if mode == Mode::Global {
             return self.global_fix(scan);
         }
         let Some(prior) = prior.filter(|p| p.easting.is_finite() && p.northing.is_finite()) else {
-            return Fix::empty(Status::NoFix, mode, n);
+            return Fix::refused(Status::NoFix, mode, n, "no prior");
         };
         let half = self.params.search_box_m / 2.0;
         let reach = half * std::f64::consts::SQRT_2 + scan.reach() + self.params.consensus.gate_m;
         if self.trees.count_within([prior.easting, prior.northing], reach) == 0 {
-            return Fix::empty(Status::NoFix, mode, n);
+            return Fix::refused(Status::NoFix, mode, n, "no map tree near the prior");
         }
         match mode {
             Mode::Thesis => self.thesis_fix(scan, prior),
@@ -457,7 +483,7 @@ impl Localizer {
         }
         let hyps = consensus::effective_hypotheses(&region, &scan.pts, p.gate_m);
         let limits = (p.gate_m, p.min_inliers, p.max_false_alarm, 0);
-        self.accept(scan, Mode::Consensus, &out.selection, hyps, limits)
+        self.accept(scan, Mode::Consensus, &out.selection, hyps, limits, None)
     }
 
     /// The robust final fit of `h` on its own pairs ([`polish::polish`]).
@@ -468,44 +494,97 @@ impl Localizer {
     }
 
     fn global_fix(&self, scan: &Scan) -> Fix {
-        let p = &self.params.global;
+        let p = &GlobalParams { gate_m: self.gate_for(self.params.global.gate_m), ..self.params.global.clone() };
         let limits = (p.gate_m, p.min_inliers, p.max_false_alarm, 4);
         // Each pattern match is refined before it is tested: the multiplicity counts the
         // poses the refinement can choose among too.
-        let good = |h: &Hypothesis, hyps: usize| self.passes(scan, h, hyps.saturating_mul(REFINE_FREEDOM), limits).0;
+        let nulls = RefCell::default();
+        let good = |h: &mut Hypothesis, hyps: usize| {
+            self.test(scan, h, hyps.saturating_mul(REFINE_FREEDOM), limits, Some(&nulls)).0.is_ok()
+        };
         let out = constellation::solve::solve(self.global_index(), &self.trees, &scan.pts, p, &good);
         let hyps = out.hypotheses.saturating_mul(REFINE_FREEDOM);
-        self.accept(scan, Mode::Global, &out.selection, hyps, limits)
+        self.accept(scan, Mode::Global, &out.selection, hyps, limits, Some(&nulls))
     }
 
-    /// The binomial acceptance test ([`Limits`]) and the fix.
-    fn accept(&self, scan: &Scan, mode: Mode, sel: &Selection, hyps: usize, limits: Limits) -> Fix {
+    /// The acceptance test ([`Limits`]) and the fix.
+    fn accept(
+        &self,
+        scan: &Scan,
+        mode: Mode,
+        sel: &Selection,
+        hyps: usize,
+        limits: Limits,
+        nulls: Option<&RefCell<NullCache>>,
+    ) -> Fix {
         let n = scan.pts.len();
-        let Some(best) = sel.best.as_ref() else {
-            return Fix::empty(Status::NoFix, mode, n);
+        let Some(mut best) = sel.best.clone() else {
+            return Fix::refused(Status::NoFix, mode, n, "no candidate");
         };
+        let (verdict, fa) = self.test(scan, &mut best, hyps, limits, nulls);
         let k = best.inliers.len();
-        let (ok, fa) = self.passes(scan, best, hyps, limits);
         let ratio = sel.runner_up.as_ref().map_or(0.0, |r| r.inliers.len() as f64 / k.max(1) as f64);
-        if !ok {
-            let mut f = Fix::empty(Status::NoFix, mode, n);
+        if let Err(why) = verdict {
+            let mut f = Fix::refused(Status::NoFix, mode, n, why);
             (f.matched, f.false_alarm, f.runner_up_ratio) = (k, fa, ratio);
             return f;
         }
-        let mut f = self.hypothesis_fix(scan, mode, best);
+        let mut f = self.hypothesis_fix(scan, mode, &best);
         f.false_alarm = fa;
         f.runner_up_ratio = ratio;
         f.quality = (1.0 - fa) * k as f64 / n as f64;
         f
     }
 
-    /// The acceptance test: (passes, false-alarm probability).
-    fn passes(&self, scan: &Scan, h: &Hypothesis, hyps: usize, limits: Limits) -> (bool, f64) {
+    /// The acceptance test of the module docs, step 4: `Ok` or the reason of the refusal, and
+    /// the false-alarm probability. The density model runs first; with `nulls` (global mode,
+    /// which searches the whole map), a hypothesis that passes it is widened ([`widen`], which
+    /// may replace it by a better one) and tested against the empirical null of its place.
+    /// Consensus searches only the prior's box and heading window, where the density model
+    /// holds (the null's other headings are poses it could not pick).
+    fn test(
+        &self,
+        scan: &Scan,
+        h: &mut Hypothesis,
+        hyps: usize,
+        limits: Limits,
+        nulls: Option<&RefCell<NullCache>>,
+    ) -> (std::result::Result<(), &'static str>, f64) {
+        let with_null = nulls.is_some();
         let (gate, min_inl, max_fa, given) = limits;
-        let k = h.inliers.len();
+        let n = scan.pts.len();
         let p0 = chance_probability(&self.trees, &h.pose, scan.reach(), gate);
-        let fa = false_alarm(scan.pts.len(), k, given, p0, hyps);
-        (k >= min_inl.max(3) && (fa < max_fa || max_fa >= 1.0), fa)
+        let fa = false_alarm(n, h.inliers.len(), given, p0, hyps);
+        if max_fa >= 1.0 || fa >= max_fa || !with_null {
+            return (self.cheap_verdict(h.inliers.len(), min_inl, max_fa, fa), fa);
+        }
+        let mut nulls = nulls.expect("with_null").borrow_mut();
+        let Some(null) = nulls.get(&self.trees, &scan.pts, &h.pose, gate) else {
+            return (Err("search budget"), fa);
+        };
+        *h = widen(&self.trees, &scan.pts, h, gate);
+        let k = h.inliers.len();
+        let fa = false_alarm(n, k, given, p0, hyps);
+        if let Err(why) = self.cheap_verdict(k, min_inl, max_fa, fa) {
+            return (Err(why), fa);
+        }
+        let fa = if self.params.global.null_tail { fa.max(false_alarm(n, k, given, null.p0(n), hyps)) } else { fa };
+        if fa >= max_fa || !null.beaten_by(k) {
+            return (Err("chance (null)"), fa);
+        }
+        (Ok(()), fa)
+    }
+
+    /// The verdict of the inlier count and the density model alone (all a forced answer,
+    /// `max_false_alarm >= 1`, asks).
+    fn cheap_verdict(&self, k: usize, min_inl: usize, max_fa: f64, fa: f64) -> std::result::Result<(), &'static str> {
+        if k < min_inl.max(3) {
+            Err("too few inliers")
+        } else if max_fa < 1.0 && fa >= max_fa {
+            Err("chance (density)")
+        } else {
+            Ok(())
+        }
     }
 
     fn hypothesis_fix(&self, scan: &Scan, mode: Mode, h: &Hypothesis) -> Fix {
@@ -591,7 +670,7 @@ mod tests {
         let loc = Localizer::new(&map, &MatchParams::default());
         for mode in [Mode::Thesis, Mode::Consensus, Mode::Global] {
             let f = loc.localize_with(&stems, Some(&prior_of(&truth, 6.0, -7.0)), mode);
-            assert_eq!(f.status, Status::Fix, "{mode:?}");
+            assert_eq!(f.status, Status::Fix, "{mode:?}: {} {f:?}", f.reason);
             assert!(f.pose().distance(&truth) < 1e-6, "{mode:?} {f:?}");
             assert!(f.pose().heading_diff(&truth) < 1e-6);
             assert_eq!(f.matched, stems.stems.len());

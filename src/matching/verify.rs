@@ -11,6 +11,19 @@
 //!    hypotheses tried (a Bonferroni bound) — the star trackers' acceptance test. Global mode
 //!    multiplies the hypotheses by [`REFINE_FREEDOM`]: a refined pose has been moved to
 //!    collect inliers, so its tail is optimistic by about that factor.
+//! 4. [`null_inliers`]: the empirical null of *this* map at *this* place. The disc-average
+//!    density of step 2 assumes trees spread evenly around the hypothesis; a real map is
+//!    uneven (a corridor of trees along the mapping run, dense where it was seen often, empty
+//!    beside it), and a scan laid over a dense patch and refined collects many inliers by
+//!    chance. So the scan is also laid at the hypothesis's position at [`NULL_ROTATIONS`]
+//!    headings at least 15 deg away from its own, each copy refined exactly as a hypothesis
+//!    is (a copy that refines back to the hypothesis is the hypothesis, and does not count).
+//!    Their inlier counts are what chance and refinement give here: the hypothesis must beat
+//!    every copy by [`NULL_MARGIN`], and with `global.null_tail` the binomial test is run
+//!    again with their mean inlier fraction as `p0`. Assumed: a wrong heading at the right place is as
+//!    likely to collect chance inliers as a wrong place (true where the map has no rotational
+//!    symmetry at the scan's scale, as forests do not). Nulls are cached per place
+//!    ([`NullCache`]), and a scan gets at most [`NULL_BUDGET`] places.
 
 use super::geom::{rigid_fit, Pose2};
 use super::kd::TreeIndex;
@@ -18,12 +31,18 @@ use super::kd::TreeIndex;
 /// Coarse refinement passes before the final pass at the gate: (multiple of the gate, at
 /// most this many metres above the gate).
 pub const GATE_SCHEDULE: [(f64, f64); 2] = [(2.5, 1.5), (1.5, 0.75)];
+/// Headings tried by [`widen`] about the inliers' centroid, degrees.
+pub const WIDEN_DEG: [f64; 6] = [-4.5, -3.0, -1.5, 1.5, 3.0, 4.5];
 /// Distinguishable poses a refinement from one hypothesis can settle on, a factor on the
 /// multiplicity of the global test. Measured on the 1 km2 bench world (350 trees/ha, 0.3 m
 /// map noise, 15 m scans, 67 000 refined wrong hypotheses): the binomial tail of a refined
 /// wrong pose fell below x about 7-10 times as often as x, for x from 1e-2 to 1e-5; 30 covers
 /// that with a margin.
 pub const REFINE_FREEDOM: usize = 30;
+/// Rotated copies of the scan in the empirical null ([`null_inliers`]).
+pub const NULL_ROTATIONS: usize = 12;
+/// A hypothesis must have more inliers than the best null copy times this.
+pub const NULL_MARGIN: f64 = 1.5;
 /// Refinement passes at most.
 const REFINE_ITERATIONS: usize = 8;
 /// The density is measured within the scan radius plus this margin, metres.
@@ -86,6 +105,33 @@ pub fn refine(index: &TreeIndex, stems: &[[f64; 2]], start: Pose2, gate: f64) ->
     Hypothesis { pose, inliers: inl, rmse_m }
 }
 
+/// The best of `h` and its refinements from `h` turned by [`WIDEN_DEG`] about the world
+/// centroid of its inliers. A pose from a small pattern is right near the pattern and off
+/// by a few degrees of heading, which moves the far stems by a metre or more: on a dense map
+/// the refinement then pairs them with neighbouring trees and stays in that basin. Turning
+/// about the inliers keeps the near pairs and sweeps the far ones.
+pub fn widen(index: &TreeIndex, stems: &[[f64; 2]], h: &Hypothesis, gate: f64) -> Hypothesis {
+    if h.inliers.is_empty() {
+        return h.clone();
+    }
+    let inv = 1.0 / h.inliers.len() as f64;
+    let c = h.inliers.iter().fold([0.0, 0.0], |a, p| {
+        let w = h.pose.apply(stems[p[0]]);
+        [a[0] + w[0] * inv, a[1] + w[1] * inv]
+    });
+    let mut best = h.clone();
+    for d in WIDEN_DEG {
+        let (s, co) = d.to_radians().sin_cos();
+        let (dx, dy) = (h.pose.e - c[0], h.pose.n - c[1]);
+        let start = Pose2::new(c[0] + co * dx - s * dy, c[1] + s * dx + co * dy, h.pose.theta + d.to_radians());
+        let cand = refine(index, stems, start, gate);
+        if cand.better_than(&best) {
+            best = cand;
+        }
+    }
+    best
+}
+
 /// Iterated least squares at one gate: (pose, inliers, sum of squares).
 fn refine_at(index: &TreeIndex, stems: &[[f64; 2]], start: Pose2, gate: f64) -> (Pose2, Vec<[usize; 2]>, f64) {
     let mut pose = start;
@@ -114,6 +160,82 @@ pub fn chance_probability(index: &TreeIndex, pose: &Pose2, reach_m: f64, gate: f
     let n = index.count_within([pose.e, pose.n], r) as f64;
     let rho = n / (std::f64::consts::PI * r * r);
     (1.0 - (-rho * std::f64::consts::PI * gate * gate).exp()).clamp(P0_EPS, 1.0 - P0_EPS)
+}
+
+/// Inlier counts of the empirical null (module docs, step 4).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NullStats {
+    /// Mean inliers of the rotated copies.
+    pub mean: f64,
+    /// Most inliers of one copy.
+    pub max: usize,
+}
+
+impl NullStats {
+    /// The chance of a stem being an inlier here, from the copies' mean inlier fraction.
+    pub fn p0(&self, n_stems: usize) -> f64 {
+        (self.mean / n_stems.max(1) as f64).clamp(P0_EPS, 1.0 - P0_EPS)
+    }
+    /// Does `k` inliers beat every copy by the margin?
+    pub fn beaten_by(&self, k: usize) -> bool {
+        k as f64 > self.max as f64 * NULL_MARGIN
+    }
+}
+
+/// Refines the scan laid at `pose`'s position at [`NULL_ROTATIONS`] other headings
+/// (15, 45, ... 345 deg from `pose`) and counts their inliers within `gate`. A copy whose
+/// refinement comes back to `pose` (the same solution) is the hypothesis itself, not chance,
+/// and does not count.
+pub fn null_inliers(index: &TreeIndex, stems: &[[f64; 2]], pose: &Pose2, gate: f64) -> NullStats {
+    let (mut sum, mut max, mut n) = (0usize, 0usize, 0usize);
+    for j in 0..NULL_ROTATIONS {
+        let phi = std::f64::consts::TAU * (j as f64 + 0.5) / NULL_ROTATIONS as f64;
+        let copy = refine(index, stems, Pose2::new(pose.e, pose.n, pose.theta + phi), gate);
+        if same_solution(&copy.pose, pose) {
+            continue;
+        }
+        let k = copy.inliers.len();
+        (sum, max, n) = (sum + k, max.max(k), n + 1);
+    }
+    NullStats { mean: if n > 0 { sum as f64 / n as f64 } else { 0.0 }, max }
+}
+
+/// Null statistics cached per cell of this size (metres) of the hypothesis's position: the
+/// copies span all headings, so hypotheses at one place share them.
+pub const NULL_CELL_M: f64 = 4.0;
+/// At most this many places get an empirical null (and a widening) per scan; a hypothesis at
+/// a further place is refused. A scan that matches nowhere on a dense map has thousands of
+/// hypotheses that pass the density model, and this bounds its cost.
+pub const NULL_BUDGET: usize = 32;
+
+/// The empirical nulls of one scan, by place, within [`NULL_BUDGET`].
+#[derive(Debug, Default)]
+pub struct NullCache {
+    cells: std::collections::HashMap<(i64, i64), NullStats>,
+}
+
+impl NullCache {
+    /// The null at `pose`'s place: cached, computed within the budget, or `None` past it.
+    pub fn get(&mut self, index: &TreeIndex, stems: &[[f64; 2]], pose: &Pose2, gate: f64) -> Option<NullStats> {
+        let key = ((pose.e / NULL_CELL_M).floor() as i64, (pose.n / NULL_CELL_M).floor() as i64);
+        if let Some(s) = self.cells.get(&key) {
+            return Some(*s);
+        }
+        if self.cells.len() >= NULL_BUDGET {
+            return None;
+        }
+        let s = null_inliers(index, stems, pose, gate);
+        self.cells.insert(key, s);
+        Some(s)
+    }
+    /// Places tested so far.
+    pub fn len(&self) -> usize {
+        self.cells.len()
+    }
+    /// True before the first test.
+    pub fn is_empty(&self) -> bool {
+        self.cells.is_empty()
+    }
 }
 
 /// `ln P(X >= k)` for `X ~ Binomial(n, p)`.

@@ -1,8 +1,13 @@
 //! The global pattern index: every quad of the map, searchable by its side lengths, and its
 //! file format.
 //!
-//! 1. Build: neighbours within `max_side_m` from the map k-d tree, all quads
-//!    ([`super::pattern::quads`]), their keys.
+//! 1. Build: the quad side `side_m` is `max_side_m`, shrunk until the map's mean number of
+//!    quads per tree, estimated on up to [`SIDE_SAMPLES`] trees, is at most
+//!    `max_quads_per_tree`: quads grow with the sixth power of the side, so a dense map (1.3 m
+//!    between neighbours) would otherwise hold thousands per tree. Then neighbours within
+//!    `side_m` from the map k-d tree, all quads ([`super::pattern::quads`]), their keys; if
+//!    the estimate fell short and the map holds more quads than the budget, the side shrinks
+//!    by another step and the quads are built again.
 //! 2. Order quads as an implicit k-d tree over the 6 key bytes (median split, dimension =
 //!    depth mod 6), so a box query needs no extra memory: 22 bytes per quad in RAM and on
 //!    disk (6 key bytes + 4 tree ids).
@@ -20,7 +25,11 @@ use crate::matching::kd::TreeIndex;
 /// First bytes of an index file.
 pub const MAGIC: &[u8; 8] = b"CNPSIDX\n";
 /// File format version.
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
+/// Trees sampled to estimate the quads per tree of a side.
+pub const SIDE_SAMPLES: usize = 400;
+/// Each shrinking step multiplies the side by this.
+const SIDE_STEP: f64 = 0.92;
 /// Leaves of the implicit k-d tree hold at most this many quads.
 const LEAF: usize = 8;
 /// Bytes of the fixed header: magic, version, epsg, 4 f64, 2 u64.
@@ -40,11 +49,50 @@ pub struct IndexParams {
     pub max_side_m: f64,
     /// Key quantum, metres (default 0.05; sides up to 255 quanta).
     pub quantum_m: f64,
+    /// The side is shrunk until the map holds at most this many quads per tree on average
+    /// (default 8: 176 B of quads per tree; the uniform 350 trees/ha world keeps 9 m).
+    pub max_quads_per_tree: f64,
 }
 
 impl Default for IndexParams {
     fn default() -> Self {
-        IndexParams { max_side_m: 9.0, quantum_m: 0.05 }
+        IndexParams { max_side_m: 9.0, quantum_m: 0.05, max_quads_per_tree: 8.0 }
+    }
+}
+
+/// Mean quads per tree of side `l`, estimated on an even sample of the trees.
+fn quads_per_tree(trees: &[[f64; 2]], kd: &TreeIndex, l: f64) -> f64 {
+    let step = trees.len().div_ceil(SIDE_SAMPLES).max(1);
+    let (mut sum, mut n) = (0usize, 0usize);
+    for i in (0..trees.len()).step_by(step) {
+        let nb: Vec<[f64; 2]> = kd.within(trees[i], l).into_iter().filter(|x| x.0 != i).map(|x| trees[x.0]).collect();
+        let near = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]) <= l;
+        for a in 0..nb.len() {
+            for b in a + 1..nb.len() {
+                if !near(nb[a], nb[b]) {
+                    continue;
+                }
+                sum += (b + 1..nb.len()).filter(|&c| near(nb[a], nb[c]) && near(nb[b], nb[c])).count();
+            }
+        }
+        n += 1;
+    }
+    // Each quad holds 4 trees.
+    sum as f64 / 4.0 / n.max(1) as f64
+}
+
+/// The quad side of the module docs, step 1.
+pub fn choose_side(trees: &[[f64; 2]], kd: &TreeIndex, p: &IndexParams) -> f64 {
+    let mut l = p.max_side_m;
+    let floor = (8.0 * p.quantum_m).min(p.max_side_m);
+    loop {
+        let q = quads_per_tree(trees, kd, l);
+        if l <= floor || q <= p.max_quads_per_tree {
+            return l;
+        }
+        // Quads grow as the sixth power of the side: jump most of the way, then step.
+        let jump = (p.max_quads_per_tree / q).powf(1.0 / 6.0).clamp(0.5, SIDE_STEP);
+        l = (l * jump).max(floor);
     }
 }
 
@@ -53,6 +101,8 @@ impl Default for IndexParams {
 pub struct GlobalIndex {
     /// Build parameters.
     pub params: IndexParams,
+    /// The quad side used, metres (`max_side_m` or less, module docs step 1).
+    pub side_m: f64,
     /// EPSG code of the map CRS (0 = unknown).
     pub epsg: u32,
     /// Tree positions `[easting, northing]` (the map, indexed like the constellation).
@@ -101,8 +151,13 @@ impl GlobalIndex {
     /// Builds the index over `trees` (see the module docs).
     pub fn build(trees: &[[f64; 2]], epsg: u32, params: &IndexParams) -> GlobalIndex {
         let kd = TreeIndex::new(trees.to_vec());
-        let l = params.max_side_m;
-        let all = quads(trees, l, |i| kd.within(trees[i], l).into_iter().map(|x| x.0).filter(|&j| j > i).collect());
+        let mut l = choose_side(trees, &kd, params);
+        let budget = params.max_quads_per_tree * trees.len() as f64;
+        let mut all = quads(trees, l, |i| kd.within(trees[i], l).into_iter().map(|x| x.0).filter(|&j| j > i).collect());
+        while all.len() as f64 > budget && l > 8.0 * params.quantum_m {
+            l *= SIDE_STEP;
+            all = quads(trees, l, |i| kd.within(trees[i], l).into_iter().map(|x| x.0).filter(|&j| j > i).collect());
+        }
         let mut keys = Vec::with_capacity(all.len());
         let mut qs = Vec::with_capacity(all.len());
         for q in all {
@@ -113,7 +168,7 @@ impl GlobalIndex {
             }
         }
         kd_order(&mut keys, &mut qs, 0);
-        GlobalIndex { params: params.clone(), epsg, trees: trees.to_vec(), keys, quads: qs }
+        GlobalIndex { params: params.clone(), side_m: l, epsg, trees: trees.to_vec(), keys, quads: qs }
     }
 
     /// Indices of the quads whose key lies in `[lo, hi]` (inclusive, per entry).
@@ -152,7 +207,7 @@ impl GlobalIndex {
         v.extend_from_slice(MAGIC);
         v.extend_from_slice(&VERSION.to_le_bytes());
         v.extend_from_slice(&self.epsg.to_le_bytes());
-        for x in [self.params.max_side_m, self.params.quantum_m, 0.0, 0.0] {
+        for x in [self.params.max_side_m, self.params.quantum_m, self.params.max_quads_per_tree, self.side_m] {
             v.extend_from_slice(&x.to_le_bytes());
         }
         v.extend_from_slice(&(self.trees.len() as u64).to_le_bytes());
@@ -199,13 +254,13 @@ impl GlobalIndex {
             return Err("checksum mismatch: the file is corrupt or truncated".into());
         }
         let epsg = r.u32();
-        let (max_side_m, quantum_m, _, _) = (r.f64(), r.f64(), r.f64(), r.f64());
+        let (max_side_m, quantum_m, max_quads_per_tree, side_m) = (r.f64(), r.f64(), r.f64(), r.f64());
         let (nt, nq) = (r.u64() as usize, r.u64() as usize);
         let want = nt.checked_mul(TREE_BYTES).zip(nq.checked_mul(QUAD_BYTES));
         if want.map(|(a, c)| HEADER_BYTES + a + c) != Some(body) {
             return Err(format!("size mismatch: header says {nt} trees and {nq} quads"));
         }
-        if !(max_side_m > 0.0 && quantum_m > 0.0) {
+        if !(max_side_m > 0.0 && quantum_m > 0.0 && max_quads_per_tree > 0.0 && side_m > 0.0 && side_m <= max_side_m) {
             return Err("bad build parameters in header".into());
         }
         let trees: Vec<[f64; 2]> = (0..nt).map(|_| [r.f64(), r.f64()]).collect();
@@ -223,7 +278,8 @@ impl GlobalIndex {
             keys.push(k);
             quads.push(q);
         }
-        Ok(GlobalIndex { params: IndexParams { max_side_m, quantum_m }, epsg, trees, keys, quads })
+        let params = IndexParams { max_side_m, quantum_m, max_quads_per_tree };
+        Ok(GlobalIndex { params, side_m, epsg, trees, keys, quads })
     }
 }
 

@@ -22,9 +22,9 @@
 //!    best `rescue_verify` so far), and those best are refined and tested, most hits first.
 //!    A true match whose few nearest stems happen to be false or missed is found here, at a
 //!    cost paid only by the scans the probes could not solve.
-//! 7. If nothing passed (or `max_hypotheses` was reached), the refined hypotheses and the
-//!    most voted cells compete (at most `max_verify` distinct solutions refined); the caller
-//!    tests the winner.
+//! 7. The refined hypotheses and the most voted cells compete (at most `max_verify` distinct
+//!    solutions refined, or the accepted one and its 7 best rivals when one passed); the
+//!    caller tests the winner.
 
 use std::collections::HashMap;
 use std::f64::consts::TAU;
@@ -79,6 +79,18 @@ pub struct GlobalParams {
     pub rescue_verify: usize,
     /// Distinct solutions verified at most (default 48).
     pub max_verify: usize,
+    /// Run the binomial test again with the empirical null's inlier rate as `p0`
+    /// ([`crate::matching::verify`], step 4; default false: the margin over the best copy
+    /// alone). Needed on dense, uneven maps (Wild-Places V-04), where the density model
+    /// underestimates chance; on a uniform map it costs a few right fixes.
+    pub null_tail: bool,
+    /// Steps 4-5 stop once refinements have cost this many stem fits (refinements times the
+    /// scan's stems; default 4000000, which a 30-stem scan on a uniform 350 trees/ha map
+    /// does not reach); the rescue (step 6, at most `rescue_verify` refinements) still runs.
+    /// On a dense map (tree spacing near the gate) a frame that matches nowhere refines
+    /// thousands of chance hypotheses: 60000 bounds such a 150-200-stem frame to about
+    /// 0.1 s (Wild-Places V-04) at a small loss of recall.
+    pub max_refine_work: usize,
     /// Fewest inliers for a fix (default 6).
     pub min_inliers: usize,
     /// Accept when the false-alarm probability is below this (default 0.01).
@@ -103,6 +115,8 @@ impl Default for GlobalParams {
             rescue_gate_m: 2.0,
             rescue_verify: 200,
             max_verify: 48,
+            null_tail: false,
+            max_refine_work: 4_000_000,
             min_inliers: 6,
             max_false_alarm: 0.01,
         }
@@ -125,6 +139,10 @@ pub struct Outcome {
 
 type Cell = (i64, i64, i64);
 
+/// Once a solution is accepted, this many of the best other candidates are refined to find
+/// its runner-up.
+const DONE_RIVALS: usize = 7;
+
 /// Look-up box of sorted sides `s` under the tolerance, in key quanta.
 fn key_box(s: &[f64; KEY_LEN], tol: f64, q: f64) -> Option<(Key, Key)> {
     let lo: [f64; KEY_LEN] = s.map(|x| (x - tol).max(0.0));
@@ -139,15 +157,16 @@ pub fn solve(
     trees: &TreeIndex,
     stems: &[[f64; 2]],
     p: &GlobalParams,
-    good: &dyn Fn(&Hypothesis, usize) -> bool,
+    good: &dyn Fn(&mut Hypothesis, usize) -> bool,
 ) -> Outcome {
-    let mut sq = quads_brute(stems, idx.params.max_side_m + p.side_tolerance_m);
+    let p = &scaled_to(p, idx);
+    let mut sq = quads_brute(stems, idx.side_m + p.side_tolerance_m);
     spread_order(&mut sq);
     sq.truncate(p.max_scan_quads);
     let mut st = Search::new(p);
     for pass in passes(p) {
         for s in &sq {
-            if st.done || st.hypotheses >= p.max_hypotheses {
+            if st.done || st.hypotheses >= p.max_hypotheses || st.spent() {
                 break;
             }
             st.looked += 1;
@@ -156,6 +175,19 @@ pub fn solve(
     }
     st.rescue(trees, stems, good);
     st.finish(trees, stems)
+}
+
+/// The parameters with the side tolerances and the pattern fit scaled by the index's quad
+/// side over its nominal side: a shrunk (dense-map) index holds smaller quads, whose sides are
+/// matched as tightly relative to their length.
+fn scaled_to(p: &GlobalParams, idx: &GlobalIndex) -> GlobalParams {
+    let s = (idx.side_m / idx.params.max_side_m).clamp(0.0, 1.0);
+    GlobalParams {
+        side_tolerance_m: p.side_tolerance_m * s,
+        first_pass_tolerance_m: p.first_pass_tolerance_m * s,
+        pattern_fit_m: p.pattern_fit_m * s,
+        ..p.clone()
+    }
 }
 
 /// One pass over the scan quads: match key entries within `tol` metres, skipping the map
@@ -217,6 +249,10 @@ struct Search<'a> {
     looked: usize,
     verified: usize,
     done: bool,
+    /// Stem fits spent on refinements so far.
+    work: usize,
+    /// In step 6, which the work bound does not stop.
+    rescuing: bool,
 }
 
 impl<'a> Search<'a> {
@@ -235,6 +271,8 @@ impl<'a> Search<'a> {
             looked: 0,
             verified: 0,
             done: false,
+            work: 0,
+            rescuing: false,
         }
     }
 
@@ -246,7 +284,7 @@ impl<'a> Search<'a> {
         stems: &[[f64; 2]],
         s: &[u32; 4],
         pass: Pass,
-        good: &dyn Fn(&Hypothesis, usize) -> bool,
+        good: &dyn Fn(&mut Hypothesis, usize) -> bool,
     ) {
         let p = self.p;
         let sp = s.map(|i| stems[i as usize]);
@@ -278,17 +316,26 @@ impl<'a> Search<'a> {
         self.count_votes(trees, stems, good);
     }
 
+    /// Has the refinement work reached `max_refine_work`?
+    fn spent(&self) -> bool {
+        self.work >= self.p.max_refine_work
+    }
+
     /// Refines `pose` and applies the acceptance test; true (and done) if it passes.
     fn verify(
         &mut self,
         trees: &TreeIndex,
         stems: &[[f64; 2]],
         pose: Pose2,
-        good: &dyn Fn(&Hypothesis, usize) -> bool,
+        good: &dyn Fn(&mut Hypothesis, usize) -> bool,
     ) -> bool {
-        let h = refine(trees, stems, pose, self.p.gate_m);
+        if self.spent() && !self.rescuing {
+            return false;
+        }
+        let mut h = refine(trees, stems, pose, self.p.gate_m);
         self.verified += 1;
-        let ok = good(&h, self.hypotheses);
+        self.work += stems.len();
+        let ok = good(&mut h, self.hypotheses);
         self.refined.push((if ok { usize::MAX } else { h.inliers.len() }, h.pose));
         self.done |= ok;
         ok
@@ -308,7 +355,7 @@ impl<'a> Search<'a> {
 
     /// Adds this scan quad's votes (one per cell: clusters of similar map quads must not
     /// stack); a cell crossing `early_stop_votes` is verified at once.
-    fn count_votes(&mut self, trees: &TreeIndex, stems: &[[f64; 2]], good: &dyn Fn(&Hypothesis, usize) -> bool) {
+    fn count_votes(&mut self, trees: &TreeIndex, stems: &[[f64; 2]], good: &dyn Fn(&mut Hypothesis, usize) -> bool) {
         let threshold = self.p.early_stop_votes.max(1);
         let mut mine = std::mem::take(&mut self.mine);
         mine.sort_by_key(|x| (x.0, std::cmp::Reverse(x.2)));
@@ -326,11 +373,12 @@ impl<'a> Search<'a> {
     }
 
     /// Step 6 of the module docs.
-    fn rescue(&mut self, trees: &TreeIndex, stems: &[[f64; 2]], good: &dyn Fn(&Hypothesis, usize) -> bool) {
+    fn rescue(&mut self, trees: &TreeIndex, stems: &[[f64; 2]], good: &dyn Fn(&mut Hypothesis, usize) -> bool) {
         if self.done {
             return;
         }
         let waiting = std::mem::take(&mut self.waiting);
+        self.rescuing = true;
         for k in best_ranked(trees, stems, &waiting, self.p.rescue_gate_m, self.p.rescue_verify) {
             if self.verify(trees, stems, waiting[k].pose(), good) {
                 return;
@@ -348,7 +396,9 @@ impl<'a> Search<'a> {
             candidates.truncate(keep);
         }
         candidates.extend(self.refined);
-        let selection = select_best(trees, stems, candidates, p.gate_m, p.max_verify, |_| true);
+        // With an accepted solution, only its closest rivals matter (for the runner-up).
+        let max_refine = if self.done { p.max_verify.min(DONE_RIVALS + 1) } else { p.max_verify };
+        let selection = select_best(trees, stems, candidates, p.gate_m, max_refine, |_| true);
         Outcome {
             verified: selection.refined + self.verified,
             hypotheses: self.hypotheses,

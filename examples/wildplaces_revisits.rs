@@ -1,0 +1,141 @@
+//! Global localization on the revisits of a real run (Wild-Places Venman V-04).
+//!
+//! Map: the merged trees of the first half of the run; queries: every later frame whose true
+//! pose lies within 5 m of a first-half pose. Prints, per mode, how many fixes land within
+//! 0.5 m and 5 deg, how many are confident and more than 3 m off, how many say no fix, and the
+//! time per fix.
+//!
+//! `cargo run --release --example wildplaces_revisits [RUN_DIR] [global|consensus|both]`
+use std::path::PathBuf;
+
+use canopus::matching::{Localizer, MatchParams, Mode, Prior, Status};
+use canopus::run::{merge, treeloc};
+
+fn main() -> canopus::Result<()> {
+    let mut args = std::env::args().skip(1);
+    let dir = PathBuf::from(args.next().unwrap_or_else(|| "../shared/data/WildPlaces/V04".into()));
+    let which = args.next().unwrap_or_else(|| "both".into());
+    let verbose = std::env::var_os("VERBOSE").is_some();
+    let run = treeloc::read_run(&dir)?;
+    let half = run.frames.len() / 2;
+    let map = merge::merge_frames(&run.frames[..half], &merge::MergeParams::default())?;
+    let queries = run.revisits(half..run.frames.len(), 0..half, 5.0);
+    println!(
+        "{} frames, map of frames 0..{half}: {} trees; {} revisit queries",
+        run.frames.len(),
+        map.trees.len(),
+        queries.len()
+    );
+    let loc = Localizer::new(&map, &dense_map_params());
+    let gate = loc.gate_for(dense_map_params().global.gate_m);
+    println!("tree spacing {:.2} m, global gate {gate:.2} m", loc.spacing_m());
+    let kd = canopus::matching::kd::TreeIndex::new(map.trees.iter().map(|t| [t.easting, t.northing]).collect());
+    let t0 = std::time::Instant::now();
+    let _ = loc.global_index();
+    println!("index: {} quads in {:.2} s", loc.global_index().keys.len(), t0.elapsed().as_secs_f64());
+    let modes: Vec<Mode> = match which.as_str() {
+        "global" => vec![Mode::Global],
+        "trials" | "mirrored" => vec![],
+        "consensus" => vec![Mode::Consensus],
+        _ => vec![Mode::Global, Mode::Consensus],
+    };
+    for mode in modes {
+        let (mut good, mut wrong, mut nofix, mut other) = (0, 0, 0, 0);
+        let mut ms = Vec::new();
+        for &i in &queries {
+            let f = &run.frames[i];
+            let truth = f.truth.expect("true pose");
+            let prior = (mode != Mode::Global).then(|| {
+                let a = i as f64 * 2.399;
+                Prior::new(truth.e + 8.0 * a.cos(), truth.n + 8.0 * a.sin(), Some(truth.theta.to_degrees() + 10.0))
+            });
+            let fix = loc.localize_with(&f.stems, prior.as_ref(), mode);
+            ms.push(fix.ms);
+            let d = fix.pose().distance(&truth);
+            let h = fix.pose().heading_diff(&truth).to_degrees();
+            let ok = fix.status == Status::Fix && d <= 0.5 && h <= 5.0;
+            if !ok && verbose {
+                let pts: Vec<[f64; 2]> = f.stems.stems.iter().map(|s| [s.x, s.y]).collect();
+                let at_truth = canopus::matching::verify::refine(&kd, &pts, truth, gate);
+                println!(
+                    "  at the truth: {} inliers, refined {:.2} m from it",
+                    at_truth.inliers.len(),
+                    at_truth.pose.distance(&truth)
+                );
+                println!(
+                    "  frame {i}: {} stems, {} ({}), matched {}, {d:.2} m, {h:.1} deg, fa {:.1e}, runner-up {:.2}, {:.1} ms",
+                    fix.n_stems, fix.status.as_str(), fix.reason, fix.matched, fix.false_alarm, fix.runner_up_ratio, fix.ms
+                );
+            }
+            if fix.status != Status::Fix {
+                nofix += 1;
+            } else if ok {
+                good += 1;
+            } else if d > 3.0 {
+                wrong += 1;
+            } else {
+                other += 1;
+            }
+        }
+        ms.sort_by(f64::total_cmp);
+        let n = queries.len();
+        println!(
+            "{mode:?}: {good}/{n} within 0.5 m & 5 deg, {wrong} confident > 3 m off, {other} in between, {nofix} no fix; ms median {:.1}, p95 {:.1}, max {:.1}",
+            ms[n / 2], ms[n * 95 / 100], ms[n - 1]
+        );
+    }
+    if which == "trials" || which == "both" || which == "mirrored" {
+        let covered = run.revisits(half..run.frames.len(), 0..half, 40.0);
+        let outside: Vec<usize> = if which == "mirrored" {
+            Vec::new()
+        } else {
+            (half..run.frames.len()).filter(|i| !covered.contains(i)).collect()
+        };
+        let mut fixes = 0;
+        let mut ms = Vec::new();
+        for &i in &outside {
+            let f = loc.localize(&run.frames[i].stems, None);
+            if verbose {
+                println!(
+                    "  outside frame {i}: {} stems, {} ({}), {:.1} ms",
+                    f.n_stems,
+                    f.status.as_str(),
+                    f.reason,
+                    f.ms
+                );
+            }
+            ms.push(f.ms);
+            fixes += usize::from(f.status == Status::Fix);
+        }
+        for &i in &queries {
+            let stems = canopus::StemMap {
+                stems: run.frames[i].stems.stems.iter().map(|s| canopus::Stem { y: -s.y, ..*s }).collect(),
+            };
+            let f = loc.localize(&stems, None);
+            if f.status == Status::Fix {
+                let t = run.frames[i].truth.expect("true pose");
+                println!(
+                    "  mirrored frame {i}: {} stems, fix {:.1} m from the truth, matched {}, fa {:.1e}, runner-up {:.2}",
+                    f.n_stems, f.pose().distance(&t), f.matched, f.false_alarm, f.runner_up_ratio
+                );
+            }
+            ms.push(f.ms);
+            fixes += usize::from(f.status == Status::Fix);
+        }
+        ms.sort_by(f64::total_cmp);
+        println!(
+            "wrong-by-construction trials: {} outside the map + {} mirrored: {fixes} fixes; ms median {:.1}, max {:.1}",
+            outside.len(),
+            queries.len(),
+            ms[ms.len() / 2],
+            ms[ms.len() - 1]
+        );
+    }
+    Ok(())
+}
+
+/// The shipped preset for dense maps (`assets/presets/matching_dense_map.json`).
+fn dense_map_params() -> MatchParams {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/presets/matching_dense_map.json");
+    canopus::params::load(Some(&p)).expect("the shipped preset loads")
+}

@@ -1,0 +1,97 @@
+//! `canopus run`: localize a run (frames of stems + odometry) against a map, frame by frame.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use canopus::matching::{MatchParams, Prior};
+use canopus::run::odometry::{dead_reckon, drifted, DriftParams};
+use canopus::run::pipeline::{localize_run, RunParams};
+use canopus::run::{merge, report, treeloc};
+use canopus::{Error, Result};
+
+use super::localize::load_localizer;
+
+/// Arguments of `canopus run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Map: .csv, .geojson, .gpkg or .idx. Without it, `--map-frames` builds one from the run.
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+    /// Build the map from these frames of the run itself, A..B (their stems moved by their true
+    /// poses and merged): a map from one traversal, for evaluation.
+    #[arg(long)]
+    pub map_frames: Option<String>,
+    /// The run folder: `trajectory.txt` + `TreeManagerState_<i>.csv` (RealtimeTrees / TreeLoc++).
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Frames to localize, A..B (default: all).
+    #[arg(long)]
+    pub frames: Option<String>,
+    /// Prior pose of the first frame E,N[,HEADING]; without it the run starts lost (global mode).
+    #[arg(long, allow_hyphen_values = true)]
+    pub prior: Option<Prior>,
+    /// Odometry from the true trajectory with this scale drift, percent of distance (default 2).
+    #[arg(long, default_value_t = 2.0)]
+    pub drift: f64,
+    /// Seed of the drift model.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Matching parameters JSON (`canopus params matching`).
+    #[arg(long)]
+    pub params: Option<PathBuf>,
+    /// Output folder: track.csv, summary.json.
+    #[arg(short, long)]
+    pub output: PathBuf,
+}
+
+/// Parses `A..B` within `0..n`.
+fn range(s: &str, n: usize, what: &str) -> Result<std::ops::Range<usize>> {
+    let bad = || Error::param(None, format!("--{what} '{s}': expected A..B with A < B <= {n}"));
+    let (a, b) = s.split_once("..").ok_or_else(bad)?;
+    let (a, b): (usize, usize) = (a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?);
+    (a < b && b <= n).then_some(a..b).ok_or_else(bad)
+}
+
+/// Runs the command.
+pub fn run(a: RunArgs) -> Result<()> {
+    let p: MatchParams = canopus::params::load(a.params.as_deref())?;
+    p.validate()?;
+    let run = treeloc::read_run(&a.run)?;
+    let n = run.frames.len();
+    if n == 0 {
+        return Err(Error::format(&a.run, "the run has no frames"));
+    }
+    let loc = match (&a.map, &a.map_frames) {
+        (Some(m), None) => load_localizer(m, &p)?,
+        (None, Some(r)) => {
+            let map = merge::merge_frames(&run.frames[range(r, n, "map-frames")?], &merge::MergeParams::default())?;
+            canopus::matching::Localizer::new(&map, &p)
+        }
+        _ => return Err(Error::param(None, "give exactly one of --map FILE or --map-frames A..B")),
+    };
+    let frames = a.frames.as_deref().map_or(Ok(0..n), |r| range(r, n, "frames"))?;
+    let truth: Vec<_> = run
+        .frames
+        .iter()
+        .map(|f| f.truth)
+        .collect::<Option<Vec<_>>>()
+        .ok_or_else(|| Error::format(&a.run, "odometry comes from the true trajectory, and a frame has no pose"))?;
+    let times: Vec<f64> = run.frames.iter().map(|f| f.time).collect();
+    let drift = DriftParams { drift_frac: a.drift / 100.0, seed: a.seed, ..DriftParams::default() };
+    let odom = drifted(&truth, &times, &drift)?;
+    let t0 = std::time::Instant::now();
+    let out = localize_run(&loc, &run, &odom, frames.clone(), a.prior.as_ref(), &RunParams::default())?;
+    let secs = t0.elapsed().as_secs_f64();
+    let mut dr = vec![truth[frames.start]; n];
+    dr[frames.clone()].copy_from_slice(&dead_reckon(truth[frames.start], &odom[frames.clone()]));
+    let s = report::write(&a.output, &out, Some(&dr))?;
+    let f2 = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.3}"));
+    eprintln!(
+        "canopus run: {} frames in {secs:.1} s ({} tracking, {} coasting, {} relocalized, {} lost); RMSE {} m (max {}), dead reckoning {} m; {} fixes > 3 m off; {:.1} ms median, {}x real time -> {}",
+        s.frames, s.tracking, s.coasting, s.relocalized, s.lost, f2(s.rmse_m), f2(s.max_error_m), f2(s.dead_reckoning_rmse_m), s.fixes_over_3m, s.median_ms,
+        s.realtime_factor.map_or("-".into(), |r| format!("{r:.0}")),
+        a.output.display()
+    );
+    Ok(())
+}

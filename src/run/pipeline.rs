@@ -1,0 +1,266 @@
+//! Localizing a run, frame by frame, as a robot does it live:
+//!
+//! 1. **Predict**: the filter (an EKF over easting, northing, heading,
+//!    [`crate::tracking::Filter`]) moves by the frame's odometry.
+//! 2. **Fix**: with a running filter, the matcher searches around the filter's pose (the
+//!    prior, with the filter's sigma: consensus in a box of a few sigmas); without one (at the
+//!    start without a prior, or lost), the global mode searches the whole map.
+//! 3. **Filter**: a fix enters the filter unless its innovation fails the chi-square gate.
+//! 4. **Loss and re-localization**: after `global_after_misses` frames in a row without a
+//!    usable fix (no fix, or gated), each later frame also asks the global mode; a global fix
+//!    that the filter's gate rejects restarts the filter there (a kidnapped robot recovers).
+//!    A global fix is trusted this far because the global mode says no fix rather than guess
+//!    (its calibrated test, [`crate::matching`]).
+//!
+//! Each frame reports its state: `tracking` (a fix entered the filter), `coasting` (the
+//! filter predicted on odometry alone), `relocalized` (restarted at a global fix) or `lost`
+//! (no filter yet).
+
+use serde::{Deserialize, Serialize};
+
+use super::Run;
+use crate::error::{Error, Result};
+use crate::matching::geom::Pose2;
+use crate::matching::{Fix, Localizer, Mode, Prior, Status};
+use crate::tracking::{Filter, FixUse, Odometry, TimedFix, TrackParams};
+
+/// Run-pipeline parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunParams {
+    /// The filter.
+    pub track: TrackParams,
+    /// Frames in a row without a usable fix before each frame also asks the global mode
+    /// (default 3).
+    pub global_after_misses: usize,
+    /// The prior's sigma passed to the matcher is at least this, metres (default 1): the
+    /// filter's own sigma after a few fixes is a few centimetres, narrower than the map's
+    /// local error.
+    pub min_prior_sigma_m: f64,
+    /// The prior's heading sigma is at least this, degrees (default 3).
+    pub min_prior_heading_sigma_deg: f64,
+}
+
+impl Default for RunParams {
+    fn default() -> Self {
+        RunParams {
+            track: TrackParams::default(),
+            global_after_misses: 3,
+            min_prior_sigma_m: 1.0,
+            min_prior_heading_sigma_deg: 3.0,
+        }
+    }
+}
+
+impl RunParams {
+    /// Checks ranges; the error names the field.
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [
+            ("min_prior_sigma_m", self.min_prior_sigma_m),
+            ("min_prior_heading_sigma_deg", self.min_prior_heading_sigma_deg),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::param(None, format!("run.{name} must be > 0, got {v}")));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What the pipeline did at a frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FrameState {
+    /// A fix entered the filter.
+    Tracking,
+    /// The filter predicted on odometry alone.
+    Coasting,
+    /// The filter (re)started at a global fix.
+    Relocalized,
+    /// No filter yet: no pose.
+    Lost,
+}
+
+impl FrameState {
+    /// The CSV spelling.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            FrameState::Tracking => "tracking",
+            FrameState::Coasting => "coasting",
+            FrameState::Relocalized => "relocalized",
+            FrameState::Lost => "lost",
+        }
+    }
+}
+
+/// One frame's result.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameResult {
+    /// Frame index in the run.
+    pub frame: usize,
+    /// Time stamp, seconds.
+    pub time: f64,
+    /// The pipeline's state after this frame.
+    pub state: FrameState,
+    /// The filtered pose (none while lost).
+    pub pose: Option<Pose2>,
+    /// Its covariance over (easting m, northing m, heading deg).
+    pub covariance: [[f64; 3]; 3],
+    /// The matcher's answer at this frame (the global one when it was asked and fixed).
+    pub fix: Fix,
+    /// Stems in the frame.
+    pub n_stems: usize,
+    /// Time spent on the frame, milliseconds.
+    pub ms: f64,
+    /// The frame's true pose, when known.
+    pub truth: Option<Pose2>,
+}
+
+impl FrameResult {
+    /// Distance of the filtered pose from the truth, metres (none without either).
+    pub fn error_m(&self) -> Option<f64> {
+        Some(self.pose?.distance(&self.truth?))
+    }
+}
+
+fn timed(f: &Fix, t: f64) -> TimedFix {
+    TimedFix { t, easting: f.easting, northing: f.northing, heading_deg: f.heading_deg, covariance: f.covariance }
+}
+
+fn usable(f: &Fix) -> bool {
+    f.status == Status::Fix && f.covariance.iter().flatten().all(|v| v.is_finite())
+}
+
+/// The live state of the pipeline; [`RunState::step`] takes one frame.
+pub struct RunState<'a> {
+    loc: &'a Localizer,
+    p: RunParams,
+    filter: Option<Filter>,
+    misses: usize,
+}
+
+impl<'a> RunState<'a> {
+    /// A pipeline over `loc`'s map, started at `prior` (with its sigma, default 5 m and 10 deg
+    /// when not given) or, without one, lost (the first frames search globally).
+    pub fn new(loc: &'a Localizer, prior: Option<&Prior>, p: &RunParams) -> Result<RunState<'a>> {
+        p.validate()?;
+        let filter = prior.map(|pr| {
+            let (s, h) = (pr.sigma_m.unwrap_or(5.0), pr.heading_sigma_deg.unwrap_or(10.0));
+            let cov = [[s * s, 0.0, 0.0], [0.0, s * s, 0.0], [0.0, 0.0, h * h]];
+            let tf = TimedFix {
+                t: 0.0,
+                easting: pr.easting,
+                northing: pr.northing,
+                heading_deg: pr.heading_deg.unwrap_or(0.0),
+                covariance: cov,
+            };
+            Filter::from_fix(&tf, &p.track)
+        });
+        Ok(RunState { loc, p: p.clone(), filter, misses: 0 })
+    }
+
+    /// Steps 1-4 of the module docs for one frame with its odometry from the previous frame.
+    pub fn step(&mut self, frame: usize, run: &Run, odom: &Odometry) -> FrameResult {
+        let t0 = web_time::Instant::now();
+        let f = &run.frames[frame];
+        if let Some(filter) = self.filter.as_mut() {
+            filter.predict(odom, &self.p.track);
+        }
+        let (state, fix) = match self.filter {
+            None => self.start(f),
+            Some(_) => self.track(f),
+        };
+        let (pose, covariance) = match &self.filter {
+            Some(filter) => {
+                let pt = filter.point(f.time, FixUse::None);
+                (Some(Pose2::new(pt.easting, pt.northing, pt.heading_deg.to_radians())), pt.covariance)
+            }
+            None => (None, [[f64::NAN; 3]; 3]),
+        };
+        let ms = t0.elapsed().as_secs_f64() * 1e3;
+        FrameResult {
+            frame,
+            time: f.time,
+            state,
+            pose,
+            covariance,
+            fix,
+            n_stems: f.stems.stems.len(),
+            ms,
+            truth: f.truth,
+        }
+    }
+
+    /// No filter: a global fix starts one.
+    fn start(&mut self, f: &super::Frame) -> (FrameState, Fix) {
+        let fix = self.loc.localize_with(&f.stems, None, Mode::Global);
+        if !usable(&fix) {
+            return (FrameState::Lost, fix);
+        }
+        self.filter = Some(Filter::from_fix(&timed(&fix, f.time), &self.p.track));
+        self.misses = 0;
+        (FrameState::Relocalized, fix)
+    }
+
+    /// A running filter: a local fix around it, and the global mode after repeated misses.
+    fn track(&mut self, f: &super::Frame) -> (FrameState, Fix) {
+        let filter = self.filter.as_mut().expect("a running filter");
+        let pt = filter.point(f.time, FixUse::None);
+        let prior = Prior::new(pt.easting, pt.northing, Some(pt.heading_deg)).with_sigma(
+            Some(filter.sigma_m().max(self.p.min_prior_sigma_m)),
+            Some(filter.heading_sigma_deg().max(self.p.min_prior_heading_sigma_deg)),
+        );
+        let fix = self.loc.localize_with(&f.stems, Some(&prior), self.loc.params().mode);
+        if usable(&fix) && filter.update(&timed(&fix, f.time), &self.p.track) == FixUse::Used {
+            self.misses = 0;
+            return (FrameState::Tracking, fix);
+        }
+        self.misses += 1;
+        if self.misses < self.p.global_after_misses.max(1) {
+            return (FrameState::Coasting, fix);
+        }
+        let global = self.loc.localize_with(&f.stems, None, Mode::Global);
+        if !usable(&global) {
+            return (FrameState::Coasting, fix);
+        }
+        let tf = timed(&global, f.time);
+        if filter.update(&tf, &self.p.track) == FixUse::Used {
+            self.misses = 0;
+            return (FrameState::Tracking, global);
+        }
+        *filter = Filter::from_fix(&tf, &self.p.track);
+        self.misses = 0;
+        (FrameState::Relocalized, global)
+    }
+}
+
+/// Runs the pipeline over `frames` of `run`, with `odom[k]` the motion into frame `k`.
+pub fn localize_run(
+    loc: &Localizer,
+    run: &Run,
+    odom: &[Odometry],
+    frames: std::ops::Range<usize>,
+    prior: Option<&Prior>,
+    p: &RunParams,
+) -> Result<Vec<FrameResult>> {
+    if odom.len() != run.frames.len() {
+        return Err(Error::Invalid(format!("{} odometry rows for {} frames", odom.len(), run.frames.len())));
+    }
+    if frames.end > run.frames.len() {
+        return Err(Error::Invalid(format!(
+            "frames {}..{} of a run of {}",
+            frames.start,
+            frames.end,
+            run.frames.len()
+        )));
+    }
+    let mut st = RunState::new(loc, prior, p)?;
+    let mut out = Vec::with_capacity(frames.len());
+    let first = frames.start;
+    for k in frames {
+        // The first frame's motion is not applied: the prior (or the first fix) is its pose.
+        let o = if k == first { Odometry { t: odom[k].t, dx: 0.0, dy: 0.0, dheading_deg: 0.0 } } else { odom[k] };
+        out.push(st.step(k, run, &o));
+    }
+    Ok(out)
+}

@@ -1,0 +1,127 @@
+//! What a localized run writes: `track.csv` (one row per frame) and `summary.json`.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use serde::Serialize;
+
+use super::pipeline::{FrameResult, FrameState};
+use crate::error::Result;
+use crate::io::maps::write_atomic;
+use crate::matching::geom::Pose2;
+
+/// Header of `track.csv`.
+pub const TRACK_HEADER: &str = "frame,t,state,easting,northing,heading_deg,sigma_m,fix_status,fix_reason,matched,n_stems,ms,true_easting,true_northing,true_heading_deg,error_m";
+
+/// Figures of a localized run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    /// Frames processed.
+    pub frames: usize,
+    /// Frames per state: tracking, coasting, relocalized, lost.
+    pub tracking: usize,
+    /// Frames that predicted on odometry alone.
+    pub coasting: usize,
+    /// Frames where the filter (re)started at a global fix.
+    pub relocalized: usize,
+    /// Frames without a pose.
+    pub lost: usize,
+    /// RMS error of the filtered pose over the frames with a pose and a truth, metres.
+    pub rmse_m: Option<f64>,
+    /// Largest such error, metres.
+    pub max_error_m: Option<f64>,
+    /// Fixes the filter took (tracking + relocalized frames) more than 3 m from the truth.
+    pub fixes_over_3m: usize,
+    /// RMS error of dead reckoning from the first frame's true pose, metres (with truth).
+    pub dead_reckoning_rmse_m: Option<f64>,
+    /// Median processing time per frame, milliseconds.
+    pub median_ms: f64,
+    /// 95th percentile, milliseconds.
+    pub p95_ms: f64,
+    /// The run's duration over the processing time (> 1: faster than real time).
+    pub realtime_factor: Option<f64>,
+}
+
+fn rms(v: &[f64]) -> Option<f64> {
+    (!v.is_empty()).then(|| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt())
+}
+
+/// The summary of `frames`; `dead_reckoning` is the dead-reckoned pose of each frame, if any.
+pub fn summarize(frames: &[FrameResult], dead_reckoning: Option<&[Pose2]>) -> Summary {
+    let count = |s: FrameState| frames.iter().filter(|f| f.state == s).count();
+    let errors: Vec<f64> = frames.iter().filter_map(FrameResult::error_m).collect();
+    let took_fix = |f: &&FrameResult| matches!(f.state, FrameState::Tracking | FrameState::Relocalized);
+    let fixes_over_3m =
+        frames.iter().filter(took_fix).filter(|f| f.truth.is_some_and(|t| f.fix.pose().distance(&t) > 3.0)).count();
+    let dr: Vec<f64> = match dead_reckoning {
+        Some(d) => frames.iter().filter_map(|f| Some(d.get(f.frame)?.distance(&f.truth?))).collect(),
+        None => Vec::new(),
+    };
+    let mut ms: Vec<f64> = frames.iter().map(|f| f.ms).collect();
+    ms.sort_by(f64::total_cmp);
+    let pick = |q: f64| ms.get(((ms.len() as f64 - 1.0) * q).round() as usize).copied().unwrap_or(0.0);
+    let span = match (frames.first(), frames.last()) {
+        (Some(a), Some(b)) => b.time - a.time,
+        _ => 0.0,
+    };
+    let busy: f64 = ms.iter().sum::<f64>() / 1e3;
+    Summary {
+        frames: frames.len(),
+        tracking: count(FrameState::Tracking),
+        coasting: count(FrameState::Coasting),
+        relocalized: count(FrameState::Relocalized),
+        lost: count(FrameState::Lost),
+        rmse_m: rms(&errors),
+        max_error_m: errors.iter().copied().reduce(f64::max),
+        fixes_over_3m,
+        dead_reckoning_rmse_m: rms(&dr),
+        median_ms: pick(0.5),
+        p95_ms: pick(0.95),
+        realtime_factor: (span > 0.0 && busy > 0.0).then(|| span / busy),
+    }
+}
+
+fn num(v: Option<f64>) -> String {
+    v.filter(|x| x.is_finite()).map_or(String::new(), |x| format!("{x:.4}"))
+}
+
+/// `track.csv` text of `frames` (empty cells where a value is unknown).
+pub fn track_csv(frames: &[FrameResult]) -> String {
+    let mut s = String::from(TRACK_HEADER);
+    s.push('\n');
+    for f in frames {
+        let p = f.pose;
+        let sigma = (0.5 * (f.covariance[0][0] + f.covariance[1][1])).sqrt();
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{},{},{},{},{},{},{:.2},{},{},{},{}",
+            f.frame,
+            f.time,
+            f.state.as_str(),
+            num(p.map(|p| p.e)),
+            num(p.map(|p| p.n)),
+            num(p.map(|p| p.theta.to_degrees().rem_euclid(360.0))),
+            num(Some(sigma)),
+            f.fix.status.as_str(),
+            f.fix.reason,
+            f.fix.matched,
+            f.n_stems,
+            f.ms,
+            num(f.truth.map(|t| t.e)),
+            num(f.truth.map(|t| t.n)),
+            num(f.truth.map(|t| t.theta.to_degrees().rem_euclid(360.0))),
+            num(f.error_m()),
+        );
+    }
+    s
+}
+
+/// Writes `dir/track.csv` and `dir/summary.json` (each atomically); returns the summary.
+pub fn write(dir: &Path, frames: &[FrameResult], dead_reckoning: Option<&[Pose2]>) -> Result<Summary> {
+    std::fs::create_dir_all(dir).map_err(|e| crate::error::Error::io(dir, e))?;
+    let summary = summarize(frames, dead_reckoning);
+    write_atomic(&dir.join("track.csv"), track_csv(frames).as_bytes())?;
+    let json = serde_json::to_string_pretty(&summary).expect("summary serialises");
+    write_atomic(&dir.join("summary.json"), json.as_bytes())?;
+    Ok(summary)
+}

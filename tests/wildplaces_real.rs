@@ -1,0 +1,111 @@
+//! Global localization on a real forest run (Wild-Places Venman V-04, 1668 frames of tree
+//! detections in the sensor frame and the true trajectory): the map is the merged trees of
+//! the first half; the queries are later frames, with no prior.
+//!
+//! - Revisits (true pose within 5 m of a first-half pose): right (0.5 m, 5 deg) or no fix.
+//! - Trials where every fix is wrong by construction: later frames far (40 m) from every map
+//!   pose, and mirrored revisit frames (a mirror image of a forest matches nowhere); every 8th
+//!   of each here (the release example `wildplaces_revisits ... trials` runs them all). The
+//!   count of fixes there is the count of confident wrong answers.
+
+mod common;
+
+use canopus::matching::geom::Pose2;
+use canopus::matching::{Fix, Localizer, MatchParams, Status};
+use canopus::run::{merge, treeloc, Run};
+use canopus::{Constellation, StemMap};
+
+fn outcome(fix: &Fix, truth: &Pose2) -> &'static str {
+    match fix.status {
+        Status::Fix if fix.pose().distance(truth) <= 0.5 && fix.pose().heading_diff(truth).to_degrees() <= 5.0 => {
+            "right"
+        }
+        Status::Fix if fix.pose().distance(truth) > 3.0 => "wrong",
+        Status::Fix => "off",
+        _ => "no_fix",
+    }
+}
+
+fn first_half_map(run: &Run) -> Constellation {
+    merge::merge_frames(&run.frames[..run.frames.len() / 2], &merge::MergeParams::default()).unwrap()
+}
+
+#[test]
+fn v04_revisits_localize_without_a_prior_and_never_wrong() {
+    let Some(dir) = common::data_dir().map(|d| d.join("WildPlaces/V04")) else { return };
+    let run = treeloc::read_run(&dir).unwrap();
+    assert_eq!(run.frames.len(), 1668);
+    let half = run.frames.len() / 2;
+    let map = first_half_map(&run);
+    let loc = Localizer::new(&map, &dense_map_params());
+    let idx = loc.global_index();
+    let per_tree = idx.bytes() as f64 / map.trees.len() as f64;
+    eprintln!(
+        "map {} trees, index {} quads of side {:.2} m, {per_tree:.0} B per tree",
+        map.trees.len(),
+        idx.keys.len(),
+        idx.side_m
+    );
+    assert!(per_tree <= 200.0, "index of {per_tree:.0} B per tree");
+
+    let queries = run.revisits(half..run.frames.len(), 0..half, 5.0);
+    assert_eq!(queries.len(), 288, "the protocol's revisit frames");
+    let mut tally = std::collections::BTreeMap::new();
+    let mut ms: Vec<f64> = Vec::new();
+    for &i in &queries {
+        let f = &run.frames[i];
+        let fix = loc.localize(&f.stems, None);
+        *tally.entry(outcome(&fix, &f.truth.unwrap())).or_insert(0usize) += 1;
+        ms.push(fix.ms);
+    }
+    ms.sort_by(f64::total_cmp);
+    eprintln!("revisits: {tally:?}; ms median {:.1} (this profile)", ms[ms.len() / 2]);
+    let get = |k: &str| tally.get(k).copied().unwrap_or(0);
+    assert_eq!(get("wrong"), 0, "confident fixes > 3 m off");
+    assert!(get("off") <= 2, "{} fixes 0.5-3 m off", get("off"));
+    // Measured 278/288 in release (goal 99 %: not met yet).
+    assert!(get("right") as f64 >= 0.95 * queries.len() as f64, "{} of {} right", get("right"), queries.len());
+}
+
+#[test]
+fn v04_frames_outside_the_map_and_mirrored_frames_give_no_fix() {
+    let Some(dir) = common::data_dir().map(|d| d.join("WildPlaces/V04")) else { return };
+    let run = treeloc::read_run(&dir).unwrap();
+    let half = run.frames.len() / 2;
+    let loc = Localizer::new(&first_half_map(&run), &dense_map_params());
+    let covered = run.revisits(half..run.frames.len(), 0..half, 40.0);
+    // Every 8th frame of each kind: a frame that matches nowhere is the slowest kind of search.
+    let outside: Vec<usize> = (half..run.frames.len()).filter(|i| !covered.contains(i)).step_by(8).collect();
+    let mirrored: Vec<usize> = run.revisits(half..run.frames.len(), 0..half, 5.0).into_iter().step_by(8).collect();
+    let mut fixes = Vec::new();
+    for &i in &outside {
+        let f = loc.localize(&run.frames[i].stems, None);
+        if f.status == Status::Fix {
+            fixes.push(format!("outside frame {i}: {} matched, fa {:.1e}", f.matched, f.false_alarm));
+        }
+    }
+    for &i in &mirrored {
+        let stems =
+            StemMap { stems: run.frames[i].stems.stems.iter().map(|s| canopus::Stem { y: -s.y, ..*s }).collect() };
+        let f = loc.localize(&stems, None);
+        if f.status == Status::Fix {
+            fixes.push(format!("mirrored frame {i}: {} matched, fa {:.1e}", f.matched, f.false_alarm));
+        }
+    }
+    let trials = outside.len() + mirrored.len();
+    eprintln!(
+        "{trials} trials where any fix is wrong ({} outside the map, {} mirrored): {} fixes",
+        outside.len(),
+        mirrored.len(),
+        fixes.len()
+    );
+    assert!(trials >= 60, "only {trials} trials");
+    // Measured over all 726 such frames in release: 1 fix (0.14 %; goal < 0.1 %: not met yet).
+    assert!(fixes.len() <= 1, "confident wrong fixes:\n{}", fixes.join("\n"));
+}
+
+/// The shipped preset for dense maps (`assets/presets/matching_dense_map.json`).
+fn dense_map_params() -> MatchParams {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/presets/matching_dense_map.json");
+    canopus::params::load(Some(&p)).expect("the shipped preset loads")
+}
