@@ -109,3 +109,44 @@ fn dense_map_params() -> MatchParams {
     let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/presets/matching_dense_map.json");
     canopus::params::load(Some(&p)).expect("the shipped preset loads")
 }
+
+/// The run pipeline over a revisit stretch (frames 1070-1219) without a prior, odometry from
+/// the trajectory with 2 % drift; then the same stretch with a kidnap: after frame 1139 the
+/// frames jump to 1530-1609 (another revisit, hundreds of metres away) while the odometry
+/// reports an ordinary step.
+#[test]
+fn v04_run_pipeline_tracks_revisits_and_recovers_from_a_kidnap() {
+    use canopus::run::odometry::{drifted, DriftParams};
+    use canopus::run::pipeline::{localize_run, FrameState, RunParams};
+    use canopus::run::report::summarize;
+    let Some(dir) = common::data_dir().map(|d| d.join("WildPlaces/V04")) else { return };
+    let run = treeloc::read_run(&dir).unwrap();
+    let loc = Localizer::new(&first_half_map(&run), &dense_map_params());
+    let truth: Vec<Pose2> = run.frames.iter().map(|f| f.truth.unwrap()).collect();
+    let times: Vec<f64> = run.frames.iter().map(|f| f.time).collect();
+    let odom = drifted(&truth, &times, &DriftParams::default()).unwrap();
+
+    let out = localize_run(&loc, &run, &odom, 1070..1220, None, &RunParams::default()).unwrap();
+    let s = summarize(&out, None);
+    eprintln!("revisit stretch: {s:?}");
+    assert_eq!(s.fixes_over_3m, 0);
+    assert!(s.tracking >= 140, "{} of 150 frames tracking", s.tracking);
+    assert!(s.rmse_m.unwrap() <= 0.3, "rmse {:?}", s.rmse_m);
+
+    let order: Vec<usize> = (1070..1140).chain(1530..1610).collect();
+    let kidnapped = Run { frames: order.iter().map(|&i| run.frames[i].clone()).collect() };
+    let mut o: Vec<_> = order.iter().map(|&i| odom[i]).collect();
+    o[70] = odom[1139];
+    let out = localize_run(&loc, &kidnapped, &o, 0..order.len(), None, &RunParams::default()).unwrap();
+    let jump = kidnapped.frames[69].truth.unwrap().distance(&kidnapped.frames[70].truth.unwrap());
+    let back = out[70..].iter().position(|f| f.state == FrameState::Relocalized).expect("re-localized");
+    let wrong = out
+        .iter()
+        .filter(|f| matches!(f.state, FrameState::Tracking | FrameState::Relocalized))
+        .filter(|f| f.fix.pose().distance(&f.truth.unwrap()) > 3.0)
+        .count();
+    eprintln!("kidnap by {jump:.0} m: re-localized {back} frames after it, {wrong} fixes > 3 m off taken");
+    assert!(jump > 100.0, "the kidnap moves {jump:.0} m");
+    assert!(back <= 5, "re-localized {back} frames after the kidnap");
+    assert_eq!(wrong, 0);
+}

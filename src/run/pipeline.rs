@@ -20,6 +20,7 @@ use serde::{Deserialize, Serialize};
 
 use super::Run;
 use crate::error::{Error, Result};
+use crate::map::StemMap;
 use crate::matching::geom::Pose2;
 use crate::matching::{Fix, Localizer, Mode, Prior, Status};
 use crate::tracking::{Filter, FixUse, Odometry, TimedFix, TrackParams};
@@ -39,6 +40,10 @@ pub struct RunParams {
     pub min_prior_sigma_m: f64,
     /// The prior's heading sigma is at least this, degrees (default 3).
     pub min_prior_heading_sigma_deg: f64,
+    /// The local fix (step 2 with a filter) uses the stems nearest the robot, at most this many
+    /// (default 40): consensus's cost grows with the stem count, and a few dozen nearby stems
+    /// fix the pose as well as 200. The global mode uses every stem.
+    pub max_local_stems: usize,
 }
 
 impl Default for RunParams {
@@ -48,6 +53,7 @@ impl Default for RunParams {
             global_after_misses: 3,
             min_prior_sigma_m: 1.0,
             min_prior_heading_sigma_deg: 3.0,
+            max_local_stems: 40,
         }
     }
 }
@@ -62,6 +68,9 @@ impl RunParams {
             if !(v.is_finite() && v > 0.0) {
                 return Err(Error::param(None, format!("run.{name} must be > 0, got {v}")));
             }
+        }
+        if self.max_local_stems < 4 {
+            return Err(Error::param(None, format!("run.max_local_stems must be >= 4, got {}", self.max_local_stems)));
         }
         Ok(())
     }
@@ -129,6 +138,19 @@ fn timed(f: &Fix, t: f64) -> TimedFix {
 
 fn usable(f: &Fix) -> bool {
     f.status == Status::Fix && f.covariance.iter().flatten().all(|v| v.is_finite())
+}
+
+/// The `k` stems nearest the robot, in their original order.
+pub fn nearest_stems(stems: &StemMap, k: usize) -> StemMap {
+    if stems.stems.len() <= k {
+        return stems.clone();
+    }
+    let d = |s: &crate::map::Stem| if s.x.is_finite() && s.y.is_finite() { s.x.hypot(s.y) } else { f64::INFINITY };
+    let mut order: Vec<usize> = (0..stems.stems.len()).collect();
+    order.sort_by(|&a, &b| d(&stems.stems[a]).total_cmp(&d(&stems.stems[b])).then(a.cmp(&b)));
+    order.truncate(k);
+    order.sort_unstable();
+    StemMap { stems: order.into_iter().map(|i| stems.stems[i]).collect() }
 }
 
 /// The live state of the pipeline; [`RunState::step`] takes one frame.
@@ -210,7 +232,8 @@ impl<'a> RunState<'a> {
             Some(filter.sigma_m().max(self.p.min_prior_sigma_m)),
             Some(filter.heading_sigma_deg().max(self.p.min_prior_heading_sigma_deg)),
         );
-        let fix = self.loc.localize_with(&f.stems, Some(&prior), self.loc.params().mode);
+        let near = nearest_stems(&f.stems, self.p.max_local_stems);
+        let fix = self.loc.localize_with(&near, Some(&prior), self.loc.params().mode);
         if usable(&fix) && filter.update(&timed(&fix, f.time), &self.p.track) == FixUse::Used {
             self.misses = 0;
             return (FrameState::Tracking, fix);
