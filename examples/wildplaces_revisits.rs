@@ -26,8 +26,8 @@ fn main() -> canopus::Result<()> {
         map.trees.len(),
         queries.len()
     );
-    let loc = Localizer::new(&map, &dense_map_params());
-    let gate = loc.gate_for(dense_map_params().global.gate_m);
+    let loc = Localizer::new(&map, &MatchParams::default());
+    let gate = loc.gate_for(MatchParams::default().global.gate_m);
     println!("tree spacing {:.2} m, global gate {gate:.2} m", loc.spacing_m());
     let kd = canopus::matching::kd::TreeIndex::new(map.trees.iter().map(|t| [t.easting, t.northing]).collect());
     let t0 = std::time::Instant::now();
@@ -132,10 +132,4 @@ fn main() -> canopus::Result<()> {
         );
     }
     Ok(())
-}
-
-/// The shipped preset for dense maps (`assets/presets/matching_dense_map.json`).
-fn dense_map_params() -> MatchParams {
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/presets/matching_dense_map.json");
-    canopus::params::load(Some(&p)).expect("the shipped preset loads")
 }

@@ -16,19 +16,3 @@ fn shipped_crown_presets_load() {
     }
     assert!(n >= 1);
 }
-
-#[test]
-fn shipped_matching_presets_load() {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/presets");
-    let mut n = 0;
-    for e in std::fs::read_dir(&dir).unwrap() {
-        let p = e.unwrap().path();
-        if p.file_name().unwrap().to_str().unwrap().starts_with("matching") {
-            let m: canopus::matching::MatchParams = canopus::params::load(Some(&p)).unwrap();
-            m.validate().unwrap();
-            assert_ne!(m, canopus::matching::MatchParams::default(), "{} equals the defaults", p.display());
-            n += 1;
-        }
-    }
-    assert!(n >= 1);
-}

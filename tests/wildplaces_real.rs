@@ -37,7 +37,7 @@ fn v04_revisits_localize_without_a_prior_and_never_wrong() {
     assert_eq!(run.frames.len(), 1668);
     let half = run.frames.len() / 2;
     let map = first_half_map(&run);
-    let loc = Localizer::new(&map, &dense_map_params());
+    let loc = Localizer::new(&map, &MatchParams::default());
     let idx = loc.global_index();
     let per_tree = idx.bytes() as f64 / map.trees.len() as f64;
     eprintln!(
@@ -72,7 +72,7 @@ fn v04_frames_outside_the_map_and_mirrored_frames_give_no_fix() {
     let Some(dir) = common::data_dir().map(|d| d.join("WildPlaces/V04")) else { return };
     let run = treeloc::read_run(&dir).unwrap();
     let half = run.frames.len() / 2;
-    let loc = Localizer::new(&first_half_map(&run), &dense_map_params());
+    let loc = Localizer::new(&first_half_map(&run), &MatchParams::default());
     let covered = run.revisits(half..run.frames.len(), 0..half, 40.0);
     // Every 8th frame of each kind: a frame that matches nowhere is the slowest kind of search.
     let outside: Vec<usize> = (half..run.frames.len()).filter(|i| !covered.contains(i)).step_by(8).collect();
@@ -104,12 +104,6 @@ fn v04_frames_outside_the_map_and_mirrored_frames_give_no_fix() {
     assert!(fixes.len() <= 1, "confident wrong fixes:\n{}", fixes.join("\n"));
 }
 
-/// The shipped preset for dense maps (`assets/presets/matching_dense_map.json`).
-fn dense_map_params() -> MatchParams {
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/presets/matching_dense_map.json");
-    canopus::params::load(Some(&p)).expect("the shipped preset loads")
-}
-
 /// The run pipeline over a revisit stretch (frames 1070-1219) without a prior, odometry from
 /// the trajectory with 2 % drift; then the same stretch with a kidnap: after frame 1139 the
 /// frames jump to 1530-1609 (another revisit, hundreds of metres away) while the odometry
@@ -121,7 +115,7 @@ fn v04_run_pipeline_tracks_revisits_and_recovers_from_a_kidnap() {
     use canopus::run::report::summarize;
     let Some(dir) = common::data_dir().map(|d| d.join("WildPlaces/V04")) else { return };
     let run = treeloc::read_run(&dir).unwrap();
-    let loc = Localizer::new(&first_half_map(&run), &dense_map_params());
+    let loc = Localizer::new(&first_half_map(&run), &MatchParams::default());
     let truth: Vec<Pose2> = run.frames.iter().map(|f| f.truth.unwrap()).collect();
     let times: Vec<f64> = run.frames.iter().map(|f| f.time).collect();
     let odom = drifted(&truth, &times, &DriftParams::default()).unwrap();

@@ -346,8 +346,13 @@ pub struct Localizer {
 
 /// A gate wider than this fraction of the map's median tree spacing cannot tell a tree from
 /// its neighbour: the global gate is capped there (the consensus gate is the user's, set for
-/// the map's error).
+/// the map's error). Where the cap binds the map is dense for the gate: chance hits are
+/// common, so the global mode also runs the null tail and bounds its refinement work
+/// ([`Localizer::global_params`]).
 pub const GATE_PER_SPACING: f64 = 0.4;
+/// The refinement work bound on a map dense for the gate (`global.max_refine_work`): about
+/// 0.1 s for a 150-200-stem frame that matches nowhere (Wild-Places V-04).
+pub const DENSE_REFINE_WORK: usize = 60_000;
 
 impl std::fmt::Debug for Localizer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -493,8 +498,20 @@ impl Localizer {
         h.rmse_m = geom::fit_rmse(&h.pose, &src, &dst);
     }
 
+    /// The global parameters for this map: the gate capped by the tree spacing, and on a map
+    /// dense for the gate (the cap binds) the null tail on and the work bound at most
+    /// [`DENSE_REFINE_WORK`].
+    pub fn global_params(&self) -> GlobalParams {
+        let g = &self.params.global;
+        let gate_m = self.gate_for(g.gate_m);
+        if gate_m >= g.gate_m {
+            return GlobalParams { gate_m, ..g.clone() };
+        }
+        GlobalParams { gate_m, null_tail: true, max_refine_work: g.max_refine_work.min(DENSE_REFINE_WORK), ..g.clone() }
+    }
+
     fn global_fix(&self, scan: &Scan) -> Fix {
-        let p = &GlobalParams { gate_m: self.gate_for(self.params.global.gate_m), ..self.params.global.clone() };
+        let p = &self.global_params();
         let limits = (p.gate_m, p.min_inliers, p.max_false_alarm, 4);
         // Each pattern match is refined before it is tested: the multiplicity counts the
         // poses the refinement can choose among too.
@@ -568,7 +585,7 @@ impl Localizer {
         if let Err(why) = self.cheap_verdict(k, min_inl, max_fa, fa) {
             return (Err(why), fa);
         }
-        let fa = if self.params.global.null_tail { fa.max(false_alarm(n, k, given, null.p0(n), hyps)) } else { fa };
+        let fa = if self.global_params().null_tail { fa.max(false_alarm(n, k, given, null.p0(n), hyps)) } else { fa };
         if fa >= max_fa || !null.beaten_by(k) {
             return (Err("chance (null)"), fa);
         }

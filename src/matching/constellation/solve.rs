@@ -81,15 +81,15 @@ pub struct GlobalParams {
     pub max_verify: usize,
     /// Run the binomial test again with the empirical null's inlier rate as `p0`
     /// ([`crate::matching::verify`], step 4; default false: the margin over the best copy
-    /// alone). Needed on dense, uneven maps (Wild-Places V-04), where the density model
-    /// underestimates chance; on a uniform map it costs a few right fixes.
+    /// alone). Always on where the map is dense for the gate
+    /// ([`crate::matching::GATE_PER_SPACING`]), as on Wild-Places V-04, where the density
+    /// model underestimates chance; on a uniform 350 trees/ha map it costs 4 of 1000 right fixes.
     pub null_tail: bool,
     /// Steps 4-5 stop once refinements have cost this many stem fits (refinements times the
     /// scan's stems; default 4000000, which a 30-stem scan on a uniform 350 trees/ha map
     /// does not reach); the rescue (step 6, at most `rescue_verify` refinements) still runs.
-    /// On a dense map (tree spacing near the gate) a frame that matches nowhere refines
-    /// thousands of chance hypotheses: 60000 bounds such a 150-200-stem frame to about
-    /// 0.1 s (Wild-Places V-04) at a small loss of recall.
+    /// On a map dense for the gate a frame that matches nowhere refines thousands of chance
+    /// hypotheses, and the bound is at most [`crate::matching::DENSE_REFINE_WORK`].
     pub max_refine_work: usize,
     /// Fewest inliers for a fix (default 6).
     pub min_inliers: usize,
