@@ -515,7 +515,7 @@ impl Localizer {
         let limits = (p.gate_m, p.min_inliers, p.max_false_alarm, 4);
         // Each pattern match is refined before it is tested: the multiplicity counts the
         // poses the refinement can choose among too.
-        let nulls = RefCell::default();
+        let nulls = RefCell::new(NullCache::new(p.null_tail));
         let good = |h: &mut Hypothesis, hyps: usize| {
             self.test(scan, h, hyps.saturating_mul(REFINE_FREEDOM), limits, Some(&nulls)).0.is_ok()
         };
@@ -585,7 +585,7 @@ impl Localizer {
         if let Err(why) = self.cheap_verdict(k, min_inl, max_fa, fa) {
             return (Err(why), fa);
         }
-        let fa = if self.global_params().null_tail { fa.max(false_alarm(n, k, given, null.p0(n), hyps)) } else { fa };
+        let fa = if nulls.tail { fa.max(false_alarm(n, k, given, null.p0(n), hyps)) } else { fa };
         if fa >= max_fa || !null.beaten_by(k) {
             return (Err("chance (null)"), fa);
         }

@@ -212,9 +212,15 @@ pub const NULL_BUDGET: usize = 32;
 #[derive(Debug, Default)]
 pub struct NullCache {
     cells: std::collections::HashMap<(i64, i64), NullStats>,
+    /// Run the binomial test again with the null's inlier rate (`global.null_tail`).
+    pub tail: bool,
 }
 
 impl NullCache {
+    /// An empty cache; `tail` as [`NullCache::tail`].
+    pub fn new(tail: bool) -> NullCache {
+        NullCache { cells: Default::default(), tail }
+    }
     /// The null at `pose`'s place: cached, computed within the budget, or `None` past it.
     pub fn get(&mut self, index: &TreeIndex, stems: &[[f64; 2]], pose: &Pose2, gate: f64) -> Option<NullStats> {
         let key = ((pose.e / NULL_CELL_M).floor() as i64, (pose.n / NULL_CELL_M).floor() as i64);
@@ -227,14 +233,6 @@ impl NullCache {
         let s = null_inliers(index, stems, pose, gate);
         self.cells.insert(key, s);
         Some(s)
-    }
-    /// Places tested so far.
-    pub fn len(&self) -> usize {
-        self.cells.len()
-    }
-    /// True before the first test.
-    pub fn is_empty(&self) -> bool {
-        self.cells.is_empty()
     }
 }
 
