@@ -9,13 +9,12 @@ use clap::{Args, ValueEnum};
 use serde::{Deserialize, Serialize};
 
 use canopus::eval::metrics::{summarise, table9, write_poses_csv, write_summary_json, PoseResult, Summary};
-use canopus::lidar::{StemParams, StemStages};
-use canopus::map::StemMap;
+use canopus::lidar::StemParams;
 use canopus::sim::cloudbox::{CloudBoxes, DEFAULT_BOX_M};
 use canopus::sim::output::{read_world, PATH_CSV};
 use canopus::sim::path::{read_paths, RobotPath};
 use canopus::sim::run::{
-    run_path_observed, OdometryOnly, Oracle, PoseLocalizer, PoseObserver, PriorMode, RunParams, ScanInput, ScanSource,
+    run_path_observed, OdometryOnly, Oracle, PoseLocalizer, PoseObserver, PriorMode, RunParams, ScanSource,
     StemDetector, TruthStems, TruthStemsParams,
 };
 use canopus::sim::scan::Scene;
@@ -85,32 +84,6 @@ pub enum DetectorKind {
     Truth,
     /// The stem pipeline (`canopus::lidar`) on ray-cast scans or cloud boxes.
     Lidar,
-}
-
-/// The stem pipeline as a simulator detector (sensor position from the scan).
-struct LidarStems {
-    params: StemParams,
-}
-
-impl StemDetector for LidarStems {
-    fn name(&self) -> String {
-        "lidar".into()
-    }
-    fn detect(&self, input: &ScanInput) -> StemMap {
-        self.detect_stages(input).0
-    }
-    fn detect_stages(&self, input: &ScanInput) -> (StemMap, Option<StemStages>) {
-        let Some(cloud) = input.cloud else {
-            return (StemMap::default(), None);
-        };
-        let mut p = self.params.clone();
-        p.sensor = Some([0.0, 0.0, input.sensor_z_m]);
-        // A failed run is an empty stem map: the localizer then reports too_few.
-        match canopus::lidar::run(cloud, &p) {
-            Ok(s) => (s.stems.clone(), Some(s)),
-            Err(_) => (StemMap::default(), None),
-        }
-    }
 }
 
 /// Localizers.
@@ -195,10 +168,7 @@ pub fn make_detector(kind: DetectorKind, l: &Loaded, p: &SimulateParams) -> Resu
             let w = l.world.as_ref().ok_or_else(|| Error::param(None, "--detector truth needs --world DIR"))?;
             Ok(Box::new(TruthStems::new(w, p.truth_stems.clone())))
         }
-        DetectorKind::Lidar => {
-            canopus::lidar::validate(&p.stems)?;
-            Ok(Box::new(LidarStems { params: p.stems.clone() }))
-        }
+        DetectorKind::Lidar => Ok(Box::new(canopus::sim::lidar_stems::LidarStems::new(&p.stems)?)),
     }
 }
 

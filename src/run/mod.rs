@@ -4,17 +4,25 @@
 //!    frame (x forward, y left, metres; roll and pitch removed), and a frame may carry its true
 //!    pose (evaluation data) as a [`Pose2`] in the map frame.
 //! 2. Readers: [`treeloc::read_run`] for the RealtimeTrees / TreeLoc++ layout
-//!    (`trajectory.txt` + `TreeManagerState_<i>.csv`).
+//!    (`trajectory.txt` + `TreeManagerState_<i>.csv`); [`simulated::ray_cast_run`] for a
+//!    path through a synthetic world.
 //! 3. [`merge::merge_frames`] builds a tree map from the frames of one traversal (each
 //!    frame's stems moved by its pose, repeated detections of one tree merged).
 //! 4. [`odometry`]: the motion between frames, with a seeded drift model for evaluation.
-//! 5. [`pipeline`]: frames -> fix -> filter, with loss detection and global re-localization;
-//!    [`report`]: track.csv and summary.json.
+//! 5. [`submap`]: the stems of the last metres of travel, carried into the current frame.
+//! 6. [`pipeline`]: frames -> submap -> fix -> filter, with loss detection and global
+//!    re-localization; [`report`]: track.csv and summary.json; [`picture`]: the tracks on the
+//!    orthophoto and their errors.
+//! 7. [`simulated`]: runs ray-cast through a synthetic world; [`demo`]: the demo run.
 
+pub mod demo;
 pub mod merge;
 pub mod odometry;
+pub mod picture;
 pub mod pipeline;
 pub mod report;
+pub mod simulated;
+pub mod submap;
 pub mod treeloc;
 
 use crate::map::StemMap;

@@ -2,13 +2,17 @@
 //!
 //! 1. **Predict**: the filter (an EKF over easting, northing, heading,
 //!    [`crate::tracking::Filter`]) moves by the frame's odometry.
-//! 2. **Fix**: with a running filter, the matcher searches around the filter's pose (the
+//! 2. **Submap**: the frame's stems join those of the last metres of travel, carried into
+//!    the current frame by odometry ([`super::submap`]); the matcher sees the submap.
+//! 3. **Fix**: with a running filter, the matcher searches around the filter's pose (the
 //!    prior, with the filter's sigma: consensus in a box of a few sigmas); without one (at the
 //!    start without a prior, or lost), the global mode searches the whole map.
-//! 3. **Filter**: a fix enters the filter unless its innovation fails the chi-square gate.
-//! 4. **Loss and re-localization**: after `global_after_misses` frames in a row without a
+//! 4. **Filter**: a fix enters the filter unless its innovation fails the chi-square gate.
+//! 5. **Loss and re-localization**: after `global_after_misses` frames in a row without a
 //!    usable fix (no fix, or gated), each later frame also asks the global mode; a global fix
 //!    that the filter's gate rejects restarts the filter there (a kidnapped robot recovers).
+//!    On entering this state the submap restarts from the current frame: after a kidnap its
+//!    older frames belong to another place.
 //!    A global fix is trusted this far because the global mode says no fix rather than guess
 //!    (its calibrated test, [`crate::matching`]).
 //!
@@ -18,6 +22,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::submap::{Submap, SubmapParams};
 use super::Run;
 use crate::error::{Error, Result};
 use crate::map::StemMap;
@@ -44,6 +49,8 @@ pub struct RunParams {
     /// (default 40): consensus's cost grows with the stem count, and a few dozen nearby stems
     /// fix the pose as well as 200. The global mode uses every stem.
     pub max_local_stems: usize,
+    /// The stem submap (step 2).
+    pub submap: SubmapParams,
 }
 
 impl Default for RunParams {
@@ -54,6 +61,7 @@ impl Default for RunParams {
             min_prior_sigma_m: 1.0,
             min_prior_heading_sigma_deg: 3.0,
             max_local_stems: 40,
+            submap: SubmapParams::default(),
         }
     }
 }
@@ -72,7 +80,7 @@ impl RunParams {
         if self.max_local_stems < 4 {
             return Err(Error::param(None, format!("run.max_local_stems must be >= 4, got {}", self.max_local_stems)));
         }
-        Ok(())
+        self.submap.validate()
     }
 }
 
@@ -119,6 +127,10 @@ pub struct FrameResult {
     pub fix: Fix,
     /// Stems in the frame.
     pub n_stems: usize,
+    /// Stems in the submap the matcher saw.
+    pub n_submap: usize,
+    /// The submap itself, in the robot frame (with the submap off: the frame's stems).
+    pub submap: StemMap,
     /// Time spent on the frame, milliseconds.
     pub ms: f64,
     /// The frame's true pose, when known.
@@ -159,6 +171,7 @@ pub struct RunState<'a> {
     p: RunParams,
     filter: Option<Filter>,
     misses: usize,
+    submap: Submap,
 }
 
 impl<'a> RunState<'a> {
@@ -178,19 +191,21 @@ impl<'a> RunState<'a> {
             };
             Filter::from_fix(&tf, &p.track)
         });
-        Ok(RunState { loc, p: p.clone(), filter, misses: 0 })
+        Ok(RunState { loc, p: p.clone(), filter, misses: 0, submap: Submap::new(&p.submap)? })
     }
 
-    /// Steps 1-4 of the module docs for one frame with its odometry from the previous frame.
+    /// Steps 1-5 of the module docs for one frame with its odometry from the previous frame.
     pub fn step(&mut self, frame: usize, run: &Run, odom: &Odometry) -> FrameResult {
         let t0 = web_time::Instant::now();
         let f = &run.frames[frame];
         if let Some(filter) = self.filter.as_mut() {
             filter.predict(odom, &self.p.track);
         }
+        self.submap.push(odom, &f.stems);
+        let stems = self.submap.stems();
         let (state, fix) = match self.filter {
-            None => self.start(f),
-            Some(_) => self.track(f),
+            None => self.start(f.time, &stems),
+            Some(_) => self.track(f.time, &stems),
         };
         let (pose, covariance) = match &self.filter {
             Some(filter) => {
@@ -208,45 +223,51 @@ impl<'a> RunState<'a> {
             covariance,
             fix,
             n_stems: f.stems.stems.len(),
+            n_submap: stems.stems.len(),
+            submap: stems,
             ms,
             truth: f.truth,
         }
     }
 
     /// No filter: a global fix starts one.
-    fn start(&mut self, f: &super::Frame) -> (FrameState, Fix) {
-        let fix = self.loc.localize_with(&f.stems, None, Mode::Global);
+    fn start(&mut self, time: f64, stems: &StemMap) -> (FrameState, Fix) {
+        let fix = self.loc.localize_with(stems, None, Mode::Global);
         if !usable(&fix) {
             return (FrameState::Lost, fix);
         }
-        self.filter = Some(Filter::from_fix(&timed(&fix, f.time), &self.p.track));
+        self.filter = Some(Filter::from_fix(&timed(&fix, time), &self.p.track));
         self.misses = 0;
         (FrameState::Relocalized, fix)
     }
 
     /// A running filter: a local fix around it, and the global mode after repeated misses.
-    fn track(&mut self, f: &super::Frame) -> (FrameState, Fix) {
+    fn track(&mut self, time: f64, stems: &StemMap) -> (FrameState, Fix) {
         let filter = self.filter.as_mut().expect("a running filter");
-        let pt = filter.point(f.time, FixUse::None);
+        let pt = filter.point(time, FixUse::None);
         let prior = Prior::new(pt.easting, pt.northing, Some(pt.heading_deg)).with_sigma(
             Some(filter.sigma_m().max(self.p.min_prior_sigma_m)),
             Some(filter.heading_sigma_deg().max(self.p.min_prior_heading_sigma_deg)),
         );
-        let near = nearest_stems(&f.stems, self.p.max_local_stems);
+        let near = nearest_stems(stems, self.p.max_local_stems);
         let fix = self.loc.localize_with(&near, Some(&prior), self.loc.params().mode);
-        if usable(&fix) && filter.update(&timed(&fix, f.time), &self.p.track) == FixUse::Used {
+        if usable(&fix) && filter.update(&timed(&fix, time), &self.p.track) == FixUse::Used {
             self.misses = 0;
             return (FrameState::Tracking, fix);
         }
         self.misses += 1;
-        if self.misses < self.p.global_after_misses.max(1) {
+        let lost_after = self.p.global_after_misses.max(1);
+        if self.misses < lost_after {
             return (FrameState::Coasting, fix);
         }
-        let global = self.loc.localize_with(&f.stems, None, Mode::Global);
+        if self.misses == lost_after {
+            self.submap.restart();
+        }
+        let global = self.loc.localize_with(stems, None, Mode::Global);
         if !usable(&global) {
             return (FrameState::Coasting, fix);
         }
-        let tf = timed(&global, f.time);
+        let tf = timed(&global, time);
         if filter.update(&tf, &self.p.track) == FixUse::Used {
             self.misses = 0;
             return (FrameState::Tracking, global);

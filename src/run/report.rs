@@ -11,7 +11,7 @@ use crate::io::maps::write_atomic;
 use crate::matching::geom::Pose2;
 
 /// Header of `track.csv`.
-pub const TRACK_HEADER: &str = "frame,t,state,easting,northing,heading_deg,sigma_m,fix_status,fix_reason,matched,n_stems,ms,true_easting,true_northing,true_heading_deg,error_m";
+pub const TRACK_HEADER: &str = "frame,t,state,easting,northing,heading_deg,sigma_m,fix_status,fix_reason,fix_easting,fix_northing,fix_heading_deg,matched,n_stems,n_submap,ms,true_easting,true_northing,true_heading_deg,error_m";
 
 /// Figures of a localized run.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -92,9 +92,10 @@ pub fn track_csv(frames: &[FrameResult]) -> String {
     for f in frames {
         let p = f.pose;
         let sigma = (0.5 * (f.covariance[0][0] + f.covariance[1][1])).sqrt();
+        let fixed = (f.fix.status == crate::matching::Status::Fix).then(|| f.fix.pose());
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{:.2},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.2},{},{},{},{}",
             f.frame,
             f.time,
             f.state.as_str(),
@@ -104,8 +105,12 @@ pub fn track_csv(frames: &[FrameResult]) -> String {
             num(Some(sigma)),
             f.fix.status.as_str(),
             f.fix.reason,
+            num(fixed.map(|p| p.e)),
+            num(fixed.map(|p| p.n)),
+            num(fixed.map(|p| p.theta.to_degrees().rem_euclid(360.0))),
             f.fix.matched,
             f.n_stems,
+            f.n_submap,
             f.ms,
             num(f.truth.map(|t| t.e)),
             num(f.truth.map(|t| t.n)),

@@ -7,10 +7,12 @@
 //! 4. [`scan`]: ray-cast LiDAR scans (VLP-16, OS1-64, panoramic) in the robot frame.
 //! 5. [`run`]: the per-pose loop: scan -> stems -> localization, against the
 //!    [`run::StemDetector`] and [`run::PoseLocalizer`] traits.
+//!    [`lidar_stems::LidarStems`] is the stem pipeline as a detector.
 //! 6. [`output`]: the files `canopus synth` writes.
 
 pub mod cloudbox;
 pub mod index;
+pub mod lidar_stems;
 pub mod matcher;
 pub mod noise;
 pub mod output;

@@ -14,6 +14,8 @@
 //!    (`metrics/error_m`); [`Recorder::log_simulation`] then logs the true and estimated paths
 //!    (`world/path/true`, `world/path/estimated`), the error histogram (`metrics/histogram`)
 //!    and Table 9 (`report/table9`).
+//! 5. A localized run ([`Recorder::log_run`]), on the `frame` timeline: the paths, the
+//!    filtered pose and the submap (`world/submap`).
 //!
 //! Frames: the map frame of `world/**` is `x = easting - E0`, `y = -(northing - N0)` in
 //! metres, so north is up in Rerun's y-down 2D view and f32 keeps centimetres; `(E0, N0)` is
@@ -38,6 +40,8 @@ use crate::map::{Constellation, StemMap};
 use crate::matching::{Fix, Status};
 use crate::overhead::{render, CrownStages, Verdict};
 use crate::raster::Grid;
+use crate::matching::geom::Pose2;
+use crate::run::pipeline::FrameResult;
 use crate::sim::path::RobotPath;
 use crate::sim::run::{PoseDetail, PoseObserver};
 
@@ -74,6 +78,8 @@ mod path {
     pub const CONSTELLATION: &str = "world/constellation";
     pub const PATH_TRUE: &str = "world/path/true";
     pub const PATH_EST: &str = "world/path/estimated";
+    pub const PATH_DR: &str = "world/path/dead_reckoning";
+    pub const SUBMAP: &str = "world/submap";
     pub const ROBOT_TRUE: &str = "world/robot/true";
     pub const ROBOT_FIX: &str = "world/robot/fix";
     pub const FIX_COV: &str = "world/robot/fix/covariance";
@@ -307,6 +313,42 @@ impl Recorder {
         log_static(&self.rec, path::HISTOGRAM, &chart)?;
         let text = format!("# Table 9\n\n```\n{}```\n\noverflow (>= last edge): {}\n", table9(summary), h.overflow);
         log_static(&self.rec, path::TABLE9, &rerun::TextDocument::from_markdown(text))
+    }
+
+    /// Logs a localized run: the true path, dead reckoning and the track as static strips
+    /// (`world/path/{true,dead_reckoning,estimated}`), then per frame of the `frame`
+    /// timeline the true pose, the filtered pose, the submap at the filtered pose
+    /// (`world/submap`) and the error (`metrics/error_m`).
+    pub fn log_run(&mut self, frames: &[FrameResult], dead_reckoning: &[Pose2]) -> Result<()> {
+        if let Some(t) = frames.iter().find_map(|f| f.truth) {
+            self.set_origin(t.e, t.n)?;
+        }
+        let strip = |poses: &mut dyn Iterator<Item = Pose2>| -> Vec<[f32; 2]> { poses.map(|p| self.xy(p.e, p.n)).collect() };
+        let truth = strip(&mut frames.iter().filter_map(|f| f.truth));
+        let est = strip(&mut frames.iter().filter_map(|f| f.pose));
+        let dr = strip(&mut dead_reckoning.iter().copied());
+        for (entity, line, colour) in [(path::PATH_TRUE, truth, WHITE), (path::PATH_DR, dr, RED), (path::PATH_EST, est, CYAN)] {
+            log_static(&self.rec, entity, &rerun::LineStrips2D::new([line]).with_colors([colour]).with_draw_order(10.0))?;
+        }
+        for f in frames {
+            self.rec.set_time_sequence("frame", f.frame as i64);
+            if let Some(t) = f.truth {
+                self.log_pose_marker(path::ROBOT_TRUE, [t.e, t.n, t.theta.to_degrees()], WHITE, "true")?;
+            }
+            let Some(p) = f.pose else {
+                log(&self.rec, path::ROBOT_FIX, &rerun::Clear::recursive())?;
+                log(&self.rec, path::SUBMAP, &rerun::Clear::recursive())?;
+                continue;
+            };
+            self.log_pose_marker(path::ROBOT_FIX, [p.e, p.n, p.theta.to_degrees()], CYAN, f.state.as_str())?;
+            let pts: Vec<[f32; 2]> = f.submap.stems.iter().map(|s| p.apply([s.x, s.y])).map(|w| self.xy(w[0], w[1])).collect();
+            let n = pts.len();
+            log(&self.rec, path::SUBMAP, &rerun::Points2D::new(pts).with_radii(vec![0.4; n]).with_colors([ORANGE]))?;
+            if let Some(e) = f.error_m() {
+                log(&self.rec, path::ERROR, &rerun::Scalars::single(e))?;
+            }
+        }
+        Ok(())
     }
 
     /// Fixes the map-frame origin at the first coordinate seen (rounded) and logs it.
