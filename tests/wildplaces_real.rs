@@ -104,34 +104,88 @@ fn v04_frames_outside_the_map_and_mirrored_frames_give_no_fix() {
     assert!(fixes.len() <= 1, "confident wrong fixes:\n{}", fixes.join("\n"));
 }
 
-/// The run pipeline over a revisit stretch (frames 1070-1219) without a prior, odometry from
-/// the trajectory with 2 % drift; then the same stretch with a kidnap: after frame 1139 the
-/// frames jump to 1530-1609 (another revisit, hundreds of metres away) while the odometry
-/// reports an ordinary step.
-#[test]
-fn v04_run_pipeline_tracks_revisits_and_recovers_from_a_kidnap() {
+fn lidar_run_params() -> canopus::run::pipeline::RunParams {
+    let mut rp = canopus::run::pipeline::RunParams::default();
+    rp.track.fix_sigma_floor_m = merge::LIDAR_MAP_SIGMA_M;
+    rp
+}
+
+fn drifted_odometry(run: &Run) -> Vec<canopus::tracking::Odometry> {
     use canopus::run::odometry::{drifted, DriftParams};
-    use canopus::run::pipeline::{localize_run, FrameState, RunParams};
+    let truth: Vec<Pose2> = run.frames.iter().map(|f| f.truth.unwrap()).collect();
+    let times: Vec<f64> = run.frames.iter().map(|f| f.time).collect();
+    drifted(&truth, &times, &DriftParams::default()).unwrap()
+}
+
+/// The protocol: map = the merged trees of frames 0-833; the run pipeline without a
+/// prior over frames 834-1667, odometry from the trajectory with 2 % drift. Where the map
+/// covers the frame (true pose within 5 m of a map frame's): tracked to 0.1 m RMS, no fix
+/// more than 3 m off anywhere; far from the map (40 m from every map frame) the track
+/// coasts and says so; on each re-entry into the map it tracks again within 10 frames.
+#[test]
+fn v04_second_half_over_a_first_half_map_tracks_where_covered_and_coasts_elsewhere() {
+    use canopus::run::pipeline::{localize_run, FrameState};
+    use canopus::run::report::summarize_covered;
+    let Some(dir) = common::data_dir().map(|d| d.join("WildPlaces/V04")) else { return };
+    let run = treeloc::read_run(&dir).unwrap();
+    let half = run.frames.len() / 2;
+    let loc = Localizer::new(&first_half_map(&run), &MatchParams::default());
+    let odom = drifted_odometry(&run);
+    let out = localize_run(&loc, &run, &odom, half..run.frames.len(), None, &lidar_run_params()).unwrap();
+    let covered = run.revisits(half..run.frames.len(), 0..half, 5.0);
+    let s = summarize_covered(&out, None, &covered);
+    let c = s.covered.clone().unwrap();
+    eprintln!("second half: {s:?}");
+    assert_eq!(s.fixes_over_3m, 0, "confident fixes > 3 m off");
+    assert_eq!(c.frames, 288);
+    assert!(c.fixed >= 280, "{} of {} covered frames fixed", c.fixed, c.frames);
+    assert!(c.rmse_m.unwrap() <= 0.1, "covered RMSE {:?}", c.rmse_m);
+    let near = run.revisits(half..run.frames.len(), 0..half, 40.0);
+    let far: Vec<&_> = out.iter().filter(|f| !near.contains(&f.frame)).collect();
+    assert!(far.len() > 200, "{} frames far from the map", far.len());
+    assert!(far.iter().all(|f| f.state == FrameState::Coasting), "a frame far from the map took a fix");
+    let entries: Vec<usize> = covered.iter().copied().filter(|&k| !covered.contains(&(k - 1))).collect();
+    for e in &entries {
+        let next = out.iter().filter(|f| f.frame >= *e).take(10);
+        assert!(
+            next.into_iter().any(|f| matches!(f.state, FrameState::Tracking | FrameState::Relocalized)),
+            "no fix within 10 frames of re-entering the map at frame {e}"
+        );
+    }
+    eprintln!("{} re-entries into the map, each re-acquired within 10 frames", entries.len());
+}
+
+/// The whole run from frame 0, without a prior, against the map of the whole run.
+#[test]
+fn v04_whole_run_over_its_own_map_tracks_every_frame() {
+    use canopus::run::pipeline::localize_run;
     use canopus::run::report::summarize;
     let Some(dir) = common::data_dir().map(|d| d.join("WildPlaces/V04")) else { return };
     let run = treeloc::read_run(&dir).unwrap();
-    let loc = Localizer::new(&first_half_map(&run), &MatchParams::default());
-    let truth: Vec<Pose2> = run.frames.iter().map(|f| f.truth.unwrap()).collect();
-    let times: Vec<f64> = run.frames.iter().map(|f| f.time).collect();
-    let odom = drifted(&truth, &times, &DriftParams::default()).unwrap();
-
-    let out = localize_run(&loc, &run, &odom, 1070..1220, None, &RunParams::default()).unwrap();
+    let map = merge::merge_frames(&run.frames, &merge::MergeParams::default()).unwrap();
+    let loc = Localizer::new(&map, &MatchParams::default());
+    let out = localize_run(&loc, &run, &drifted_odometry(&run), 0..run.frames.len(), None, &lidar_run_params()).unwrap();
     let s = summarize(&out, None);
-    eprintln!("revisit stretch: {s:?}");
+    eprintln!("whole run: {s:?}");
     assert_eq!(s.fixes_over_3m, 0);
-    assert!(s.tracking >= 140, "{} of 150 frames tracking", s.tracking);
-    assert!(s.rmse_m.unwrap() <= 0.3, "rmse {:?}", s.rmse_m);
+    assert!(s.tracking + s.relocalized >= 1600, "{} of 1668 frames fixed", s.tracking + s.relocalized);
+    assert!(s.rmse_m.unwrap() <= 0.1, "rmse {:?}", s.rmse_m);
+}
 
+/// A kidnap: after frame 1139 the frames jump to 1530-1609 (another revisit, hundreds of
+/// metres away) while the odometry reports an ordinary step.
+#[test]
+fn v04_run_pipeline_recovers_from_a_kidnap() {
+    use canopus::run::pipeline::{localize_run, FrameState};
+    let Some(dir) = common::data_dir().map(|d| d.join("WildPlaces/V04")) else { return };
+    let run = treeloc::read_run(&dir).unwrap();
+    let loc = Localizer::new(&first_half_map(&run), &MatchParams::default());
+    let odom = drifted_odometry(&run);
     let order: Vec<usize> = (1070..1140).chain(1530..1610).collect();
     let kidnapped = Run { frames: order.iter().map(|&i| run.frames[i].clone()).collect() };
     let mut o: Vec<_> = order.iter().map(|&i| odom[i]).collect();
     o[70] = odom[1139];
-    let out = localize_run(&loc, &kidnapped, &o, 0..order.len(), None, &RunParams::default()).unwrap();
+    let out = localize_run(&loc, &kidnapped, &o, 0..order.len(), None, &lidar_run_params()).unwrap();
     let jump = kidnapped.frames[69].truth.unwrap().distance(&kidnapped.frames[70].truth.unwrap());
     let back = out[70..].iter().position(|f| f.state == FrameState::Relocalized).expect("re-localized");
     let wrong = out

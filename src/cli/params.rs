@@ -23,6 +23,10 @@ pub enum Stage {
     Matching,
     /// Canopy height model of a cloud (`CanopyParams`, for `canopus chm`).
     Canopy,
+    /// A localized run (`canopus run --params`: matching and the run pipeline).
+    Run,
+    /// The demo (`DemoParams`, for `canopus demo --params`).
+    Demo,
 }
 
 /// Prints the defaults.
@@ -32,6 +36,8 @@ pub fn run(a: ParamsArgs) -> Result<()> {
         Stage::Stems => to_json(&canopus::lidar::StemParams::default()),
         Stage::Matching => to_json(&canopus::matching::MatchParams::default()),
         Stage::Canopy => to_json(&canopus::lidar::canopy::CanopyParams::default()),
+        Stage::Run => to_json(&super::run::RunFileParams::default()),
+        Stage::Demo => to_json(&canopus::run::demo::DemoParams::default()),
     };
     println!("{json}");
     Ok(())

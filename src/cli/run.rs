@@ -37,9 +37,20 @@ pub struct RunArgs {
     /// Seed of the drift model.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Matching parameters JSON (`canopus params matching`).
+    /// Parameters JSON: `{"matching": {..}, "run": {..}}` (`canopus params matching`,
+    /// `canopus params run`); absent fields keep their defaults.
     #[arg(long)]
     pub params: Option<PathBuf>,
+    /// With --map-frames: a frame counts as covered by the map when its true pose lies
+    /// within this of a map frame's, metres (the covered figures of summary.json).
+    #[arg(long, default_value_t = 5.0)]
+    pub covered_radius: f64,
+    /// The map's own position error, 1 sigma, metres: the filter adds it to each fix's
+    /// sigma (`run.track.fix_sigma_floor_m`). Default: 0.05 for a map merged from the run's
+    /// own frames (--map-frames: LiDAR trees, centimetres apart from the frames' own),
+    /// else the params' value (0.5 m, for maps from overhead images).
+    #[arg(long)]
+    pub map_sigma: Option<f64>,
     /// Output folder: track.csv, summary.json.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -53,24 +64,41 @@ fn range(s: &str, n: usize, what: &str) -> Result<std::ops::Range<usize>> {
     (a < b && b <= n).then_some(a..b).ok_or_else(bad)
 }
 
+/// What `--params` holds.
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunFileParams {
+    /// The matcher.
+    pub matching: MatchParams,
+    /// The run pipeline (submap, filter).
+    pub run: RunParams,
+}
+
 /// Runs the command.
 pub fn run(a: RunArgs) -> Result<()> {
-    let p: MatchParams = canopus::params::load(a.params.as_deref())?;
+    let all: RunFileParams = canopus::params::load(a.params.as_deref())?;
+    let (p, mut rp) = (all.matching, all.run);
+    if let Some(s) = a.map_sigma.or(a.map_frames.as_ref().map(|_| merge::LIDAR_MAP_SIGMA_M)) {
+        rp.track.fix_sigma_floor_m = s;
+    }
     p.validate()?;
+    rp.validate()?;
     let run = treeloc::read_run(&a.run)?;
     let n = run.frames.len();
     if n == 0 {
         return Err(Error::format(&a.run, "the run has no frames"));
     }
-    let loc = match (&a.map, &a.map_frames) {
+    let map_frames = a.map_frames.as_deref().map(|r| range(r, n, "map-frames")).transpose()?;
+    let loc = match (&a.map, &map_frames) {
         (Some(m), None) => load_localizer(m, &p)?,
         (None, Some(r)) => {
-            let map = merge::merge_frames(&run.frames[range(r, n, "map-frames")?], &merge::MergeParams::default())?;
+            let map = merge::merge_frames(&run.frames[r.clone()], &merge::MergeParams::default())?;
             canopus::matching::Localizer::new(&map, &p)
         }
         _ => return Err(Error::param(None, "give exactly one of --map FILE or --map-frames A..B")),
     };
     let frames = a.frames.as_deref().map_or(Ok(0..n), |r| range(r, n, "frames"))?;
+    let covered = map_frames.map(|m| run.revisits(frames.clone(), m, a.covered_radius));
     let truth: Vec<_> = run
         .frames
         .iter()
@@ -81,11 +109,15 @@ pub fn run(a: RunArgs) -> Result<()> {
     let drift = DriftParams { drift_frac: a.drift / 100.0, seed: a.seed, ..DriftParams::default() };
     let odom = drifted(&truth, &times, &drift)?;
     let t0 = std::time::Instant::now();
-    let out = localize_run(&loc, &run, &odom, frames.clone(), a.prior.as_ref(), &RunParams::default())?;
+    let out = localize_run(&loc, &run, &odom, frames.clone(), a.prior.as_ref(), &rp)?;
     let secs = t0.elapsed().as_secs_f64();
     let mut dr = vec![truth[frames.start]; n];
     dr[frames.clone()].copy_from_slice(&dead_reckon(truth[frames.start], &odom[frames.clone()]));
-    let s = report::write(&a.output, &out, Some(&dr))?;
+    let s = match &covered {
+        Some(c) => report::summarize_covered(&out, Some(&dr), c),
+        None => report::summarize(&out, Some(&dr)),
+    };
+    let s = report::write_summary(&a.output, &out, s)?;
     let f2 = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.3}"));
     eprintln!(
         "canopus run: {} frames in {secs:.1} s ({} tracking, {} coasting, {} relocalized, {} lost); RMSE {} m (max {}), dead reckoning {} m; {} fixes > 3 m off; {:.1} ms median, {}x real time -> {}",
@@ -93,5 +125,11 @@ pub fn run(a: RunArgs) -> Result<()> {
         s.realtime_factor.map_or("-".into(), |r| format!("{r:.0}")),
         a.output.display()
     );
+    if let Some(c) = &s.covered {
+        eprintln!(
+            "covered by the map: {} frames, {} fixed; RMSE {} m (max {}); {} fixes > 3 m off",
+            c.frames, c.fixed, f2(c.rmse_m), f2(c.max_error_m), c.fixes_over_3m
+        );
+    }
     Ok(())
 }

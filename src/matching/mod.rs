@@ -266,7 +266,7 @@ pub struct Fix {
     pub ms: f64,
     /// Why there is no fix (empty with a fix): `too few stems`, `empty map`, `no prior`, `no
     /// map tree near the prior`, `no candidate`, `too few inliers`, `chance (density)`,
-    /// `chance (null)`, `search budget`.
+    /// `chance (null)`, `search budget`; from the run pipeline, `prior too uncertain`.
     #[serde(default)]
     pub reason: String,
 }
@@ -417,14 +417,22 @@ impl Localizer {
 
     /// Localizes with an explicit mode; a local mode without a prior gives `no_fix`.
     pub fn localize_with(&self, stems: &StemMap, prior: Option<&Prior>, mode: Mode) -> Fix {
+        self.localize_tracked(stems, prior, mode, None)
+    }
+
+    /// [`Localizer::localize_with`] where the caller gates the fix again: consensus then
+    /// accepts false-alarm probabilities below `max_false_alarm` instead of
+    /// `consensus.max_false_alarm` (a tracking filter, whose innovation test rejects a fix
+    /// far from its prediction, passes its own).
+    pub fn localize_tracked(&self, stems: &StemMap, prior: Option<&Prior>, mode: Mode, max_false_alarm: Option<f64>) -> Fix {
         let t0 = Instant::now();
         let scan = Scan::new(stems);
-        let mut fix = self.dispatch(&scan, prior, mode);
+        let mut fix = self.dispatch(&scan, prior, mode, max_false_alarm);
         fix.ms = t0.elapsed().as_secs_f64() * 1e3;
         fix
     }
 
-    fn dispatch(&self, scan: &Scan, prior: Option<&Prior>, mode: Mode) -> Fix {
+    fn dispatch(&self, scan: &Scan, prior: Option<&Prior>, mode: Mode, max_false_alarm: Option<f64>) -> Fix {
         let n = scan.pts.len();
         if n < self.params.min_stems.max(1) {
             return Fix::refused(Status::TooFew, mode, n, "too few stems");
@@ -445,7 +453,7 @@ impl Localizer {
         }
         match mode {
             Mode::Thesis => self.thesis_fix(scan, prior),
-            _ => self.consensus_fix(scan, prior),
+            _ => self.consensus_fix(scan, prior, max_false_alarm),
         }
     }
 
@@ -479,7 +487,7 @@ impl Localizer {
         fix
     }
 
-    fn consensus_fix(&self, scan: &Scan, prior: &Prior) -> Fix {
+    fn consensus_fix(&self, scan: &Scan, prior: &Prior, max_false_alarm: Option<f64>) -> Fix {
         let p = &self.params.consensus;
         let region = consensus::region(prior, self.params.search_box_m, p);
         let mut out = consensus::consensus(&self.trees, &scan.pts, &region, p);
@@ -487,7 +495,7 @@ impl Localizer {
             self.polish(scan, best, p.gate_m, p.polish_rounds);
         }
         let hyps = consensus::effective_hypotheses(&region, &scan.pts, p.gate_m);
-        let limits = (p.gate_m, p.min_inliers, p.max_false_alarm, 0);
+        let limits = (p.gate_m, p.min_inliers, max_false_alarm.unwrap_or(p.max_false_alarm), 0);
         self.accept(scan, Mode::Consensus, &out.selection, hyps, limits, None)
     }
 

@@ -11,10 +11,10 @@
 //! 5. **Loss and re-localization**: after `global_after_misses` frames in a row without a
 //!    usable fix (no fix, or gated), each later frame also asks the global mode; a global fix
 //!    that the filter's gate rejects restarts the filter there (a kidnapped robot recovers).
-//!    On entering this state the submap restarts from the current frame: after a kidnap its
-//!    older frames belong to another place.
-//!    A global fix is trusted this far because the global mode says no fix rather than guess
-//!    (its calibrated test, [`crate::matching`]).
+//!    The global mode then sees only the submap's last `lost_submap_m` of travel: after a
+//!    kidnap the older frames belong to another place; and a restart at a global fix also
+//!    restarts the submap. A global fix is trusted this far because the global mode says
+//!    no fix rather than guess (its calibrated test, [`crate::matching`]).
 //!
 //! Each frame reports its state: `tracking` (a fix entered the filter), `coasting` (the
 //! filter predicted on odometry alone), `relocalized` (restarted at a global fix) or `lost`
@@ -51,6 +51,20 @@ pub struct RunParams {
     pub max_local_stems: usize,
     /// The stem submap (step 2).
     pub submap: SubmapParams,
+    /// The local fix's false-alarm bound while the filter runs (default 0.03, against the
+    /// matcher's own 0.01): the filter's innovation gate tests each fix again. Measured on
+    /// the demo run (orthophoto map, seed 1): 0.01 fixes 49 % of the frames, 0.03 62 %, the
+    /// same track error.
+    pub tracking_max_false_alarm: f64,
+    /// The local fix (step 3) runs only while the filter's position sigma is at most this,
+    /// metres (default 5): after a long coast the prediction is no prior worth the name, and a
+    /// box of many sigmas over a dense map collects chance inliers (measured on Wild-Places
+    /// V-04: after 40 m of coasting, 4 local fixes 48-74 m off passed); the global mode,
+    /// with its calibrated test, takes over.
+    pub max_local_sigma_m: f64,
+    /// While lost (step 5), the global mode matches the submap's frames of the last this many
+    /// metres of travel (default 5).
+    pub lost_submap_m: f64,
 }
 
 impl Default for RunParams {
@@ -62,6 +76,9 @@ impl Default for RunParams {
             min_prior_heading_sigma_deg: 3.0,
             max_local_stems: 40,
             submap: SubmapParams::default(),
+            tracking_max_false_alarm: 0.03,
+            lost_submap_m: 5.0,
+            max_local_sigma_m: 5.0,
         }
     }
 }
@@ -70,6 +87,8 @@ impl RunParams {
     /// Checks ranges; the error names the field.
     pub fn validate(&self) -> Result<()> {
         for (name, v) in [
+            ("lost_submap_m", self.lost_submap_m),
+            ("max_local_sigma_m", self.max_local_sigma_m),
             ("min_prior_sigma_m", self.min_prior_sigma_m),
             ("min_prior_heading_sigma_deg", self.min_prior_heading_sigma_deg),
         ] {
@@ -79,6 +98,14 @@ impl RunParams {
         }
         if self.max_local_stems < 4 {
             return Err(Error::param(None, format!("run.max_local_stems must be >= 4, got {}", self.max_local_stems)));
+        }
+        let floor = self.track.fix_sigma_floor_m;
+        if !(floor.is_finite() && floor >= 0.0) {
+            return Err(Error::param(None, format!("run.track.fix_sigma_floor_m must be >= 0, got {floor}")));
+        }
+        let fa = self.tracking_max_false_alarm;
+        if !(fa > 0.0 && fa <= 1.0) {
+            return Err(Error::param(None, format!("run.tracking_max_false_alarm must be in (0, 1], got {fa}")));
         }
         self.submap.validate()
     }
@@ -250,31 +277,42 @@ impl<'a> RunState<'a> {
             Some(filter.heading_sigma_deg().max(self.p.min_prior_heading_sigma_deg)),
         );
         let near = nearest_stems(stems, self.p.max_local_stems);
-        let fix = self.loc.localize_with(&near, Some(&prior), self.loc.params().mode);
+        let fa = Some(self.p.tracking_max_false_alarm);
+        let mode = self.loc.params().mode;
+        let fix = if filter.sigma_m() <= self.p.max_local_sigma_m {
+            self.loc.localize_tracked(&near, Some(&prior), mode, fa)
+        } else {
+            Fix::refused(Status::NoFix, mode, near.stems.len(), "prior too uncertain")
+        };
         if usable(&fix) && filter.update(&timed(&fix, time), &self.p.track) == FixUse::Used {
             self.misses = 0;
             return (FrameState::Tracking, fix);
         }
         self.misses += 1;
-        let lost_after = self.p.global_after_misses.max(1);
-        if self.misses < lost_after {
+        if self.misses < self.p.global_after_misses.max(1) {
             return (FrameState::Coasting, fix);
         }
-        if self.misses == lost_after {
-            self.submap.restart();
-        }
-        let global = self.loc.localize_with(stems, None, Mode::Global);
+        let recent = self.submap.stems_since(self.p.lost_submap_m);
+        let global = self.loc.localize_with(&recent, None, Mode::Global);
         if !usable(&global) {
             return (FrameState::Coasting, fix);
         }
-        let tf = timed(&global, time);
+        self.take(time, global)
+    }
+
+    /// A global fix found while lost: it enters the filter if the gate lets it, else the
+    /// filter and the submap restart there (the submap's older frames may belong to the place
+    /// the robot was taken from).
+    fn take(&mut self, time: f64, fix: Fix) -> (FrameState, Fix) {
+        let filter = self.filter.as_mut().expect("a running filter");
+        let tf = timed(&fix, time);
+        self.misses = 0;
         if filter.update(&tf, &self.p.track) == FixUse::Used {
-            self.misses = 0;
-            return (FrameState::Tracking, global);
+            return (FrameState::Tracking, fix);
         }
         *filter = Filter::from_fix(&tf, &self.p.track);
-        self.misses = 0;
-        (FrameState::Relocalized, global)
+        self.submap.restart();
+        (FrameState::Relocalized, fix)
     }
 }
 

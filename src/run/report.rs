@@ -40,6 +40,24 @@ pub struct Summary {
     pub p95_ms: f64,
     /// The run's duration over the processing time (> 1: faster than real time).
     pub realtime_factor: Option<f64>,
+    /// The same figures over the frames the map covers, when known ([`summarize_covered`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub covered: Option<Covered>,
+}
+
+/// Figures over the frames whose true pose the map covers.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Covered {
+    /// Covered frames.
+    pub frames: usize,
+    /// Of them, frames where a fix entered the filter (tracking or relocalized).
+    pub fixed: usize,
+    /// RMS error of the filtered pose there, metres.
+    pub rmse_m: Option<f64>,
+    /// Largest error there, metres.
+    pub max_error_m: Option<f64>,
+    /// Fixes taken there more than 3 m from the truth.
+    pub fixes_over_3m: usize,
 }
 
 fn rms(v: &[f64]) -> Option<f64> {
@@ -78,7 +96,24 @@ pub fn summarize(frames: &[FrameResult], dead_reckoning: Option<&[Pose2]>) -> Su
         median_ms: pick(0.5),
         p95_ms: pick(0.95),
         realtime_factor: (span > 0.0 && busy > 0.0).then(|| span / busy),
+        covered: None,
     }
+}
+
+/// [`summarize`], with the figures over the frames listed in `covered` (frame numbers).
+pub fn summarize_covered(frames: &[FrameResult], dead_reckoning: Option<&[Pose2]>, covered: &[usize]) -> Summary {
+    let mut s = summarize(frames, dead_reckoning);
+    let set: std::collections::HashSet<usize> = covered.iter().copied().collect();
+    let inside: Vec<FrameResult> = frames.iter().filter(|f| set.contains(&f.frame)).cloned().collect();
+    let c = summarize(&inside, None);
+    s.covered = Some(Covered {
+        frames: c.frames,
+        fixed: c.tracking + c.relocalized,
+        rmse_m: c.rmse_m,
+        max_error_m: c.max_error_m,
+        fixes_over_3m: c.fixes_over_3m,
+    });
+    s
 }
 
 fn num(v: Option<f64>) -> String {
@@ -123,8 +158,12 @@ pub fn track_csv(frames: &[FrameResult]) -> String {
 
 /// Writes `dir/track.csv` and `dir/summary.json` (each atomically); returns the summary.
 pub fn write(dir: &Path, frames: &[FrameResult], dead_reckoning: Option<&[Pose2]>) -> Result<Summary> {
+    write_summary(dir, frames, summarize(frames, dead_reckoning))
+}
+
+/// Writes `dir/track.csv` and `summary` as `dir/summary.json` (each atomically).
+pub fn write_summary(dir: &Path, frames: &[FrameResult], summary: Summary) -> Result<Summary> {
     std::fs::create_dir_all(dir).map_err(|e| crate::error::Error::io(dir, e))?;
-    let summary = summarize(frames, dead_reckoning);
     write_atomic(&dir.join("track.csv"), track_csv(frames).as_bytes())?;
     let json = serde_json::to_string_pretty(&summary).expect("summary serialises");
     write_atomic(&dir.join("summary.json"), json.as_bytes())?;

@@ -23,7 +23,10 @@ use crate::tracking::Odometry;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SubmapParams {
-    /// Travel kept in the submap, metres (default 15; 0 = the frame's own stems only).
+    /// Travel kept in the submap, metres (default 25; 0 = the frame's own stems only).
+    /// Measured on the demo run (OS1-64 scans, 7 stems each; orthophoto map): 15 m gives 21
+    /// stems and fixes 34 % of the frames, 25 m 28 stems and 49 %, 40 m 35 stems and 54 % but
+    /// with fixes 9 m off (odometry drift bends a long submap).
     pub length_m: f64,
     /// Detections of two frames closer than this in the current frame are one stem, metres
     /// (default 0.5).
@@ -31,11 +34,16 @@ pub struct SubmapParams {
     /// Frames kept at most, whatever the distance (default 60: a robot standing still
     /// does not grow its submap without bound).
     pub max_frames: usize,
+    /// A frame with at least this many stems is matched alone (default 30): it already is a
+    /// submap. RealtimeTrees' tree-manager frames hold the trees of the last tens of metres
+    /// (~150 each on Wild-Places V-04), and topping them up with 25 m of drifting odometry
+    /// raised the track error over the revisits from 0.21 m to 0.41 m.
+    pub min_frame_stems: usize,
 }
 
 impl Default for SubmapParams {
     fn default() -> Self {
-        SubmapParams { length_m: 15.0, merge_radius_m: 0.5, max_frames: 60 }
+        SubmapParams { length_m: 25.0, merge_radius_m: 0.5, max_frames: 60, min_frame_stems: 30 }
     }
 }
 
@@ -113,33 +121,47 @@ impl Submap {
 
     /// The merged stems in the current frame.
     pub fn merged(&self) -> Vec<SubmapStem> {
+        self.merged_since(f64::INFINITY)
+    }
+
+    /// The merged stems of the frames added in the last `travel_m` metres of travel (the
+    /// latest frame always), in the current frame; the latest frame alone when it has
+    /// `min_frame_stems` stems.
+    pub fn merged_since(&self, travel_m: f64) -> Vec<SubmapStem> {
         let Some((_, _, latest)) = self.frames.back() else { return Vec::new() };
-        if self.frames.len() == 1 {
+        let kept: Vec<&(Pose2, f64, StemMap)> =
+            self.frames.iter().filter(|f| self.travelled_m - f.1 <= travel_m).collect();
+        if kept.len() <= 1 || latest.stems.len() >= self.p.min_frame_stems {
             return latest.stems.iter().map(|s| SubmapStem { stem: *s, count: 1, score: 1.0 }).collect();
         }
         let here = self.pose;
-        let points = self.frames.iter().flat_map(|(pose, _, stems)| {
+        let n_kept = kept.len() as f64;
+        let points = kept.into_iter().flat_map(|(pose, _, stems)| {
             stems.stems.iter().map(move |s| {
                 let w = pose.apply([s.x, s.y]);
                 (here.inverse_apply(w), s.radius_m)
             })
         });
         let mp = MergeParams { radius_m: self.p.merge_radius_m, min_count: 1 };
-        let kept = self.frames.len() as f64;
         merge_points(points, &mp)
             .expect("validated merge radius")
             .into_iter()
             .map(|m| SubmapStem {
                 stem: Stem { radius_m: m.radius_m, ..Stem::at(m.pos[0], m.pos[1]) },
                 count: m.count,
-                score: (m.count as f64 / kept).min(1.0),
+                score: (m.count as f64 / n_kept).min(1.0),
             })
             .collect()
     }
 
     /// [`Submap::merged`] as a stem map for the matcher.
     pub fn stems(&self) -> StemMap {
-        StemMap { stems: self.merged().into_iter().map(|m| m.stem).collect() }
+        self.stems_since(f64::INFINITY)
+    }
+
+    /// [`Submap::merged_since`] as a stem map for the matcher.
+    pub fn stems_since(&self, travel_m: f64) -> StemMap {
+        StemMap { stems: self.merged_since(travel_m).into_iter().map(|m| m.stem).collect() }
     }
 }
 
@@ -176,7 +198,14 @@ mod tests {
             sm.push(&step, &frame_at(k as f64, &[]));
         }
         assert!(sm.frames() <= 4, "{} frames after 6 m with a 3 m submap", sm.frames());
+        sm.push(&step, &frame_at(7.0, &trees[1..]));
+        assert_eq!(sm.stems_since(0.0).stems.len(), 1, "the latest frame alone");
+        assert_eq!(sm.stems_since(0.0).stems[0], Stem::at(1.0, -3.0));
         assert!(sm.merged().is_empty());
         assert!(Submap::new(&SubmapParams { merge_radius_m: 0.0, ..SubmapParams::default() }).is_err());
+        let mut rich = Submap::new(&SubmapParams { min_frame_stems: 2, ..SubmapParams::default() }).unwrap();
+        rich.push(&Odometry { dx: 0.0, ..step }, &frame_at(0.0, &trees[..1]));
+        rich.push(&step, &frame_at(1.0, &trees));
+        assert_eq!(rich.stems(), frame_at(1.0, &trees), "a frame of 2 stems is matched alone");
     }
 }
