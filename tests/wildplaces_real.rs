@@ -164,7 +164,8 @@ fn v04_whole_run_over_its_own_map_tracks_every_frame() {
     let run = treeloc::read_run(&dir).unwrap();
     let map = merge::merge_frames(&run.frames, &merge::MergeParams::default()).unwrap();
     let loc = Localizer::new(&map, &MatchParams::default());
-    let out = localize_run(&loc, &run, &drifted_odometry(&run), 0..run.frames.len(), None, &lidar_run_params()).unwrap();
+    let out =
+        localize_run(&loc, &run, &drifted_odometry(&run), 0..run.frames.len(), None, &lidar_run_params()).unwrap();
     let s = summarize(&out, None);
     eprintln!("whole run: {s:?}");
     assert_eq!(s.fixes_over_3m, 0);

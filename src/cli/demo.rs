@@ -65,18 +65,17 @@ pub fn run(a: DemoArgs) -> Result<()> {
     finish(rec, &a.viz)?;
     println!("\npicture: {} (white: true path, red: dead reckoning, blue: track on the orthophoto map,", png.display());
     println!("yellow: thesis matcher, green: track on the CHM map; below, error against distance)");
-    println!("tracks: {}/<track>/track.csv and summary.json; {:.1} s in all", dir.display(), t0.elapsed().as_secs_f64());
+    println!(
+        "tracks: {}/<track>/track.csv and summary.json; {:.1} s in all",
+        dir.display(),
+        t0.elapsed().as_secs_f64()
+    );
     Ok(())
 }
 
 fn print_header(d: &Demo, dir: &std::path::Path, length_m: f64) {
     let stems: usize = d.run.frames.iter().map(|f| f.stems.stems.len()).sum();
-    println!(
-        "demo world: {0:.0} m x {0:.0} m, {1} trees ({2})",
-        d.world.size_m(),
-        d.world.trees.len(),
-        dir.display()
-    );
+    println!("demo world: {0:.0} m x {0:.0} m, {1} trees ({2})", d.world.size_m(), d.world.trees.len(), dir.display());
     println!(
         "run: {:.0} m in {} frames (one every {:.1} m), {:.1} stems per ray-cast OS1-64 scan, odometry with 2 % drift",
         d.length_m,
@@ -93,9 +92,13 @@ fn print_header(d: &Demo, dir: &std::path::Path, length_m: f64) {
 }
 
 fn print_table(d: &Demo) {
-    println!("| {:<36} | {:>9} | {:>8} | {:>6} | {:>6} | {:>9} | {:>9} |", "track", "map trees", "fix rate", "RMSE m", "max m", "map floor", "median ms");
+    println!(
+        "| {:<36} | {:>9} | {:>8} | {:>6} | {:>6} | {:>9} | {:>9} |",
+        "track", "map trees", "fix rate", "RMSE m", "max m", "map floor", "median ms"
+    );
     println!("|{:-<38}|{:->11}|{:->10}|{:->8}|{:->8}|{:->11}|{:->11}|", "", "", "", "", "", "", "");
-    let dr_max = d.run.frames.iter().zip(&d.dead_reckoning).filter_map(|(f, p)| Some(f.truth?.distance(p))).fold(0.0, f64::max);
+    let dr_max =
+        d.run.frames.iter().zip(&d.dead_reckoning).filter_map(|(f, p)| Some(f.truth?.distance(p))).fold(0.0, f64::max);
     println!(
         "| {:<36} | {:>9} | {:>8} | {:>6.2} | {:>6.2} | {:>9} | {:>9} |",
         "dead reckoning (no map)", "-", "-", d.dead_reckoning_rmse_m, dr_max, "-", "-"
@@ -121,7 +124,8 @@ fn dash(v: Option<f64>) -> String {
 }
 
 fn slug(name: &str) -> String {
-    let s: String = name.chars().map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { '_' }).collect();
+    let s: String =
+        name.chars().map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { '_' }).collect();
     s.split('_').filter(|w| !w.is_empty()).collect::<Vec<_>>().join("_")
 }
 

@@ -128,7 +128,11 @@ pub fn run(a: RunArgs) -> Result<()> {
     if let Some(c) = &s.covered {
         eprintln!(
             "covered by the map: {} frames, {} fixed; RMSE {} m (max {}); {} fixes > 3 m off",
-            c.frames, c.fixed, f2(c.rmse_m), f2(c.max_error_m), c.fixes_over_3m
+            c.frames,
+            c.fixed,
+            f2(c.rmse_m),
+            f2(c.max_error_m),
+            c.fixes_over_3m
         );
     }
     Ok(())

@@ -424,7 +424,13 @@ impl Localizer {
     /// accepts false-alarm probabilities below `max_false_alarm` instead of
     /// `consensus.max_false_alarm` (a tracking filter, whose innovation test rejects a fix
     /// far from its prediction, passes its own).
-    pub fn localize_tracked(&self, stems: &StemMap, prior: Option<&Prior>, mode: Mode, max_false_alarm: Option<f64>) -> Fix {
+    pub fn localize_tracked(
+        &self,
+        stems: &StemMap,
+        prior: Option<&Prior>,
+        mode: Mode,
+        max_false_alarm: Option<f64>,
+    ) -> Fix {
         let t0 = Instant::now();
         let scan = Scan::new(stems);
         let mut fix = self.dispatch(&scan, prior, mode, max_false_alarm);

@@ -45,8 +45,8 @@ pub fn run_picture(ortho: &Raster, truth: &[Pose2], traces: &[Trace]) -> Grid<[u
     }
     let to_px = |p: &Pose2| ortho.georef.transform.invert(p.e, p.n).map(|(c, r)| (c * scale, r * scale));
     let truth_opt: Vec<Option<Pose2>> = truth.iter().copied().map(Some).collect();
-    for (colour, poses) in std::iter::once(([255, 255, 255], truth_opt.as_slice()))
-        .chain(traces.iter().map(|t| (t.colour, t.poses)))
+    for (colour, poses) in
+        std::iter::once(([255, 255, 255], truth_opt.as_slice())).chain(traces.iter().map(|t| (t.colour, t.poses)))
     {
         let pts: Vec<Option<(f64, f64)>> = poses.iter().map(|p| p.as_ref().and_then(to_px)).collect();
         polyline(&mut pic, &pts, colour, 0, top_h);
@@ -85,7 +85,9 @@ fn error_panel(pic: &mut Grid<[u8; 3]>, top: usize, truth: &[Pose2], traces: &[T
     }
     for t in traces {
         let pts: Vec<Option<(f64, f64)>> = (0..truth.len())
-            .map(|k| err(t, k).filter(|e| e.is_finite()).map(|e| (x0 + w * dist[k] / total, y0 + h * (1.0 - e / max_err))))
+            .map(|k| {
+                err(t, k).filter(|e| e.is_finite()).map(|e| (x0 + w * dist[k] / total, y0 + h * (1.0 - e / max_err)))
+            })
             .collect();
         polyline(pic, &pts, t.colour, top, pic.height);
     }
@@ -119,7 +121,7 @@ mod tests {
         assert_eq!(grid_step(10.0), 2.0);
         assert_eq!(grid_step(0.7), 0.2);
         assert_eq!(grid_step(42.0), 10.0);
-        let gt = crate::geo::GeoTransform::north_up(0.0, 100.0, 1.0, -1.0);
+        let gt = crate::geo::GeoTransform::north_up(0.0, 100.0, 1.0, 1.0);
         let georef = crate::geo::GeoRef::new(gt, crate::geo::Crs::Utm { epsg: 32633, zone: 33, north: true }, 100, 100);
         let ortho = Raster {
             bands: vec![Grid::filled(100, 100, 110f32); 3],

@@ -198,10 +198,10 @@ mod tests {
             sm.push(&step, &frame_at(k as f64, &[]));
         }
         assert!(sm.frames() <= 4, "{} frames after 6 m with a 3 m submap", sm.frames());
+        assert!(sm.merged().is_empty());
         sm.push(&step, &frame_at(7.0, &trees[1..]));
         assert_eq!(sm.stems_since(0.0).stems.len(), 1, "the latest frame alone");
         assert_eq!(sm.stems_since(0.0).stems[0], Stem::at(1.0, -3.0));
-        assert!(sm.merged().is_empty());
         assert!(Submap::new(&SubmapParams { merge_radius_m: 0.0, ..SubmapParams::default() }).is_err());
         let mut rich = Submap::new(&SubmapParams { min_frame_stems: 2, ..SubmapParams::default() }).unwrap();
         rich.push(&Odometry { dx: 0.0, ..step }, &frame_at(0.0, &trees[..1]));

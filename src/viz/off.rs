@@ -69,7 +69,11 @@ impl Recorder {
     pub fn log_simulation(&mut self, _paths: &[RobotPath], _results: &[PoseResult], _summary: &Summary) -> Result<()> {
         match self.never {}
     }
-    pub fn log_run(&mut self, _frames: &[crate::run::pipeline::FrameResult], _dr: &[crate::matching::geom::Pose2]) -> Result<()> {
+    pub fn log_run(
+        &mut self,
+        _frames: &[crate::run::pipeline::FrameResult],
+        _dr: &[crate::matching::geom::Pose2],
+    ) -> Result<()> {
         match self.never {}
     }
 }

@@ -37,10 +37,10 @@ use crate::io::cloud::Cloud;
 use crate::io::geotiff::Raster;
 use crate::lidar::StemStages;
 use crate::map::{Constellation, StemMap};
+use crate::matching::geom::Pose2;
 use crate::matching::{Fix, Status};
 use crate::overhead::{render, CrownStages, Verdict};
 use crate::raster::Grid;
-use crate::matching::geom::Pose2;
 use crate::run::pipeline::FrameResult;
 use crate::sim::path::RobotPath;
 use crate::sim::run::{PoseDetail, PoseObserver};
@@ -323,12 +323,19 @@ impl Recorder {
         if let Some(t) = frames.iter().find_map(|f| f.truth) {
             self.set_origin(t.e, t.n)?;
         }
-        let strip = |poses: &mut dyn Iterator<Item = Pose2>| -> Vec<[f32; 2]> { poses.map(|p| self.xy(p.e, p.n)).collect() };
+        let strip =
+            |poses: &mut dyn Iterator<Item = Pose2>| -> Vec<[f32; 2]> { poses.map(|p| self.xy(p.e, p.n)).collect() };
         let truth = strip(&mut frames.iter().filter_map(|f| f.truth));
         let est = strip(&mut frames.iter().filter_map(|f| f.pose));
         let dr = strip(&mut dead_reckoning.iter().copied());
-        for (entity, line, colour) in [(path::PATH_TRUE, truth, WHITE), (path::PATH_DR, dr, RED), (path::PATH_EST, est, CYAN)] {
-            log_static(&self.rec, entity, &rerun::LineStrips2D::new([line]).with_colors([colour]).with_draw_order(10.0))?;
+        for (entity, line, colour) in
+            [(path::PATH_TRUE, truth, WHITE), (path::PATH_DR, dr, RED), (path::PATH_EST, est, CYAN)]
+        {
+            log_static(
+                &self.rec,
+                entity,
+                &rerun::LineStrips2D::new([line]).with_colors([colour]).with_draw_order(10.0),
+            )?;
         }
         for f in frames {
             self.rec.set_time_sequence("frame", f.frame as i64);
@@ -341,7 +348,8 @@ impl Recorder {
                 continue;
             };
             self.log_pose_marker(path::ROBOT_FIX, [p.e, p.n, p.theta.to_degrees()], CYAN, f.state.as_str())?;
-            let pts: Vec<[f32; 2]> = f.submap.stems.iter().map(|s| p.apply([s.x, s.y])).map(|w| self.xy(w[0], w[1])).collect();
+            let pts: Vec<[f32; 2]> =
+                f.submap.stems.iter().map(|s| p.apply([s.x, s.y])).map(|w| self.xy(w[0], w[1])).collect();
             let n = pts.len();
             log(&self.rec, path::SUBMAP, &rerun::Points2D::new(pts).with_radii(vec![0.4; n]).with_colors([ORANGE]))?;
             if let Some(e) = f.error_m() {
