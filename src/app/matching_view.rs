@@ -2,7 +2,9 @@
 //! global mode; matched pairs as lines, the fix with its covariance ellipse, the true pose.
 //!
 //! Inputs: the loaded (or computed) map and stems when both exist, else one pose of the
-//! demo/world path (truth-stem detector) against the map of the world's orthophoto.
+//! demo/world path against the map of the world's orthophoto: the submap of the truth-stem
+//! detector's stems over the last 25 m of the path ([`crate::run::submap`]), as the run
+//! pipeline matches it.
 //! In thesis mode the outcome also holds the start grid, stepped through by [`MatchSteps`].
 
 use std::sync::Arc;
@@ -13,8 +15,11 @@ use egui_plot::{Line, MarkerShape, Plot, Points};
 use crate::map::{Constellation, StemMap};
 use crate::matching::trace::StartGrid;
 use crate::matching::{localize, Fix, MatchParams, Mode, Prior};
+use crate::run::odometry::relative;
+use crate::run::submap::{Submap, SubmapParams};
 use crate::sim::path::Pose;
 use crate::sim::run::{ScanInput, StemDetector, TruthStems, TruthStemsParams};
+use crate::tracking::Odometry;
 
 use super::data::Data;
 use super::demo::DemoWorld;
@@ -57,13 +62,29 @@ pub fn run_match(
     MatchOutcome { fix, map, stems, truth, prior, source, grid }
 }
 
-/// The stems the truth detector sees at pose `k` of the first path, with the true pose.
+/// The submap at pose `k` of the first path (the truth detector's stems of the poses of the
+/// last [`SubmapParams::length_m`], moved into pose `k`'s frame), with the true pose.
 pub fn demo_scan(w: &DemoWorld, k: usize) -> Option<(StemMap, Pose)> {
     let path = w.paths.first()?;
-    let pose = *path.poses.get(k.min(path.poses.len().saturating_sub(1)))?;
+    let k = k.min(path.poses.len().checked_sub(1)?);
     let det = TruthStems::new(&w.world, TruthStemsParams::default());
-    let input = ScanInput { cloud: None, sensor_z_m: 0.0, pose_index: k, true_pose: pose };
-    Some((det.detect(&input), pose))
+    let sp = SubmapParams::default();
+    let mut sm = Submap::new(&sp).ok()?;
+    let pose2 = crate::run::simulated::pose2;
+    let (mut first, mut travelled) = (k, 0.0);
+    while first > 0 && travelled <= sp.length_m {
+        travelled += pose2(&path.poses[first - 1]).distance(&pose2(&path.poses[first]));
+        first -= 1;
+    }
+    for j in first..=k {
+        let (dx, dy, dh) = match j.checked_sub(1).filter(|_| j > first) {
+            Some(i) => relative(&pose2(&path.poses[i]), &pose2(&path.poses[j])),
+            None => (0.0, 0.0, 0.0),
+        };
+        let input = ScanInput { cloud: None, sensor_z_m: 0.0, pose_index: j, true_pose: path.poses[j] };
+        sm.push(&Odometry { t: j as f64, dx, dy, dheading_deg: dh.to_degrees() }, &det.detect(&input));
+    }
+    Some((sm.stems(), path.poses[k]))
 }
 
 /// A prior near the true pose.
@@ -96,13 +117,26 @@ pub fn side(ui: &mut egui::Ui, st: &mut AppState, data: &Data, steps: &mut Match
     run
 }
 
+/// `v` with `digits` decimals, or "-" when it is not a number.
+pub fn or_dash(v: f64, digits: usize) -> String {
+    if v.is_finite() {
+        format!("{v:.digits$}")
+    } else {
+        "-".into()
+    }
+}
+
 fn fix_summary(ui: &mut egui::Ui, m: &MatchOutcome) {
     let f = &m.fix;
-    ui.label(format!("{}: {:?} ({:?} mode, {:.0} ms)", m.source, f.status, f.mode, f.ms));
-    ui.label(format!("E {:.2}  N {:.2}  heading {:.1}°", f.easting, f.northing, f.heading_deg));
-    ui.label(format!("{} of {} stems matched, rmse {:.2} m, quality {:.2}", f.matched, f.n_stems, f.rmse_m, f.quality));
+    let why = if f.reason.is_empty() { String::new() } else { format!(": {}", f.reason) };
+    ui.label(format!("{}: {:?}{why} ({:?} mode, {:.0} ms)", m.source, f.status, f.mode, f.ms));
+    let (e, n, h) = (or_dash(f.easting, 2), or_dash(f.northing, 2), or_dash(f.heading_deg, 1));
+    ui.label(format!("E {e}  N {n}  heading {h}°"));
+    let (rmse, q) = (or_dash(f.rmse_m, 2), or_dash(f.quality, 2));
+    ui.label(format!("{} of {} stems matched, rmse {rmse} m, quality {q}", f.matched, f.n_stems));
     if let Some(t) = &m.truth {
-        ui.label(format!("error vs truth {:.2} m", (f.easting - t.easting).hypot(f.northing - t.northing)));
+        let err = (f.easting - t.easting).hypot(f.northing - t.northing);
+        ui.label(format!("error vs truth {} m", or_dash(err, 2)));
     }
 }
 

@@ -7,10 +7,11 @@ use clap::Args;
 use canopus::matching::{MatchParams, Prior};
 use canopus::run::odometry::{dead_reckon, drifted, DriftParams};
 use canopus::run::pipeline::{localize_run, RunParams};
-use canopus::run::{merge, report, treeloc};
+use canopus::run::{merge, report, simulated, stem_folder, treeloc};
 use canopus::{Error, Result};
 
 use super::localize::load_localizer;
+use super::rerun_args::RerunArgs;
 
 /// Arguments of `canopus run`.
 #[derive(Debug, Args)]
@@ -22,7 +23,10 @@ pub struct RunArgs {
     /// poses and merged): a map from one traversal, for evaluation.
     #[arg(long)]
     pub map_frames: Option<String>,
-    /// The run folder: `trajectory.txt` + `TreeManagerState_<i>.csv` (RealtimeTrees / TreeLoc++).
+    /// The run folder, one of: `trajectory.txt` + `TreeManagerState_<i>.csv` (RealtimeTrees /
+    /// TreeLoc++); `odometry.csv` + `stems/*.csv` [+ `truth.csv`] (stem maps with their
+    /// odometry); a `canopus synth` world folder with `scans/` (its first path's scans, stems
+    /// by the stem pipeline).
     #[arg(long)]
     pub run: PathBuf,
     /// Frames to localize, A..B (default: all).
@@ -31,7 +35,8 @@ pub struct RunArgs {
     /// Prior pose of the first frame E,N[,HEADING]; without it the run starts lost (global mode).
     #[arg(long, allow_hyphen_values = true)]
     pub prior: Option<Prior>,
-    /// Odometry from the true trajectory with this scale drift, percent of distance (default 2).
+    /// Odometry from the true trajectory with this scale drift, percent of distance (default
+    /// 2); a stem folder's own `odometry.csv` is used as given.
     #[arg(long, default_value_t = 2.0)]
     pub drift: f64,
     /// Seed of the drift model.
@@ -51,6 +56,9 @@ pub struct RunArgs {
     /// else the params' value (0.5 m, for maps from overhead images).
     #[arg(long)]
     pub map_sigma: Option<f64>,
+    /// Rerun sink: the paths, then per frame the poses, the submap and the error.
+    #[command(flatten)]
+    pub viz: RerunArgs,
     /// Output folder: track.csv, summary.json.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -74,6 +82,18 @@ pub struct RunFileParams {
     pub run: RunParams,
 }
 
+/// Reads a run in any of the `--run` layouts, with its own odometry when the layout has one.
+fn read_any_run(dir: &std::path::Path) -> Result<(canopus::run::Run, Option<Vec<canopus::tracking::Odometry>>)> {
+    if stem_folder::is_stem_folder(dir) {
+        let (run, odom) = stem_folder::read_stem_folder(dir)?;
+        return Ok((run, Some(odom)));
+    }
+    if simulated::has_scans(dir) {
+        return Ok((simulated::read_scan_run(dir, None, &simulated::SimRunParams::default())?, None));
+    }
+    Ok((treeloc::read_run(dir)?, None))
+}
+
 /// Runs the command.
 pub fn run(a: RunArgs) -> Result<()> {
     let all: RunFileParams = canopus::params::load(a.params.as_deref())?;
@@ -83,7 +103,7 @@ pub fn run(a: RunArgs) -> Result<()> {
     }
     p.validate()?;
     rp.validate()?;
-    let run = treeloc::read_run(&a.run)?;
+    let (run, given_odom) = read_any_run(&a.run)?;
     let n = run.frames.len();
     if n == 0 {
         return Err(Error::format(&a.run, "the run has no frames"));
@@ -99,25 +119,39 @@ pub fn run(a: RunArgs) -> Result<()> {
     };
     let frames = a.frames.as_deref().map_or(Ok(0..n), |r| range(r, n, "frames"))?;
     let covered = map_frames.map(|m| run.revisits(frames.clone(), m, a.covered_radius));
-    let truth: Vec<_> = run
-        .frames
-        .iter()
-        .map(|f| f.truth)
-        .collect::<Option<Vec<_>>>()
-        .ok_or_else(|| Error::format(&a.run, "odometry comes from the true trajectory, and a frame has no pose"))?;
-    let times: Vec<f64> = run.frames.iter().map(|f| f.time).collect();
-    let drift = DriftParams { drift_frac: a.drift / 100.0, seed: a.seed, ..DriftParams::default() };
-    let odom = drifted(&truth, &times, &drift)?;
+    let truth: Option<Vec<_>> = run.frames.iter().map(|f| f.truth).collect();
+    let odom = match given_odom {
+        Some(o) => o,
+        None => {
+            let truth = truth.as_ref().ok_or_else(|| {
+                Error::format(&a.run, "odometry comes from the true trajectory, and a frame has no pose")
+            })?;
+            let times: Vec<f64> = run.frames.iter().map(|f| f.time).collect();
+            drifted(
+                truth,
+                &times,
+                &DriftParams { drift_frac: a.drift / 100.0, seed: a.seed, ..DriftParams::default() },
+            )?
+        }
+    };
     let t0 = std::time::Instant::now();
     let out = localize_run(&loc, &run, &odom, frames.clone(), a.prior.as_ref(), &rp)?;
     let secs = t0.elapsed().as_secs_f64();
-    let mut dr = vec![truth[frames.start]; n];
-    dr[frames.clone()].copy_from_slice(&dead_reckon(truth[frames.start], &odom[frames.clone()]));
+    let dr = truth.map(|t| {
+        let mut dr = vec![t[frames.start]; n];
+        dr[frames.clone()].copy_from_slice(&dead_reckon(t[frames.start], &odom[frames.clone()]));
+        dr
+    });
     let s = match &covered {
-        Some(c) => report::summarize_covered(&out, Some(&dr), c),
-        None => report::summarize(&out, Some(&dr)),
+        Some(c) => report::summarize_covered(&out, dr.as_deref(), c),
+        None => report::summarize(&out, dr.as_deref()),
     };
     let s = report::write_summary(&a.output, &out, s)?;
+    let mut rec = a.viz.open()?;
+    if let Some(r) = rec.as_mut() {
+        r.log_run(&out, dr.as_ref().map_or(&[][..], |d| &d[frames.clone()]))?;
+    }
+    super::rerun_args::finish(rec, &a.viz)?;
     let f2 = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.3}"));
     eprintln!(
         "canopus run: {} frames in {secs:.1} s ({} tracking, {} coasting, {} relocalized, {} lost); RMSE {} m (max {}), dead reckoning {} m; {} fixes > 3 m off; {:.1} ms median, {}x real time -> {}",

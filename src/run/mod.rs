@@ -4,8 +4,10 @@
 //!    frame (x forward, y left, metres; roll and pitch removed), and a frame may carry its true
 //!    pose (evaluation data) as a [`Pose2`] in the map frame.
 //! 2. Readers: [`treeloc::read_run`] for the RealtimeTrees / TreeLoc++ layout
-//!    (`trajectory.txt` + `TreeManagerState_<i>.csv`); [`simulated::ray_cast_run`] for a
-//!    path through a synthetic world.
+//!    (`trajectory.txt` + `TreeManagerState_<i>.csv`); [`stem_folder::read_stem_folder`] for
+//!    a folder of stem CSVs with their odometry; [`simulated::ray_cast_run`] for a path
+//!    through a synthetic world, [`simulated::read_scan_run`] for the scans `canopus synth`
+//!    wrote.
 //! 3. [`merge::merge_frames`] builds a tree map from the frames of one traversal (each
 //!    frame's stems moved by its pose, repeated detections of one tree merged).
 //! 4. [`odometry`]: the motion between frames, with a seeded drift model for evaluation.
@@ -22,6 +24,7 @@ pub mod picture;
 pub mod pipeline;
 pub mod report;
 pub mod simulated;
+pub mod stem_folder;
 pub mod submap;
 pub mod treeloc;
 
