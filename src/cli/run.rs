@@ -35,6 +35,10 @@ pub struct RunArgs {
     /// Prior pose of the first frame E,N[,HEADING]; without it the run starts lost (global mode).
     #[arg(long, allow_hyphen_values = true)]
     pub prior: Option<Prior>,
+    /// The prior's 1-sigma position error, metres (default 3; at most the run params'
+    /// `max_local_sigma_m`, 5, for the first frames to search around it).
+    #[arg(long)]
+    pub prior_sigma: Option<f64>,
     /// Odometry from the true trajectory with this scale drift, percent of distance (default
     /// 2); a stem folder's own `odometry.csv` is used as given.
     #[arg(long, default_value_t = 2.0)]
@@ -135,7 +139,11 @@ pub fn run(a: RunArgs) -> Result<()> {
         }
     };
     let t0 = std::time::Instant::now();
-    let out = localize_run(&loc, &run, &odom, frames.clone(), a.prior.as_ref(), &rp)?;
+    if let Some(s) = a.prior_sigma.filter(|s| !(s.is_finite() && *s > 0.0)) {
+        return Err(Error::param(None, format!("--prior-sigma must be > 0, got {s}")));
+    }
+    let prior = a.prior.map(|p| Prior { sigma_m: a.prior_sigma.or(p.sigma_m), ..p });
+    let out = localize_run(&loc, &run, &odom, frames.clone(), prior.as_ref(), &rp)?;
     let secs = t0.elapsed().as_secs_f64();
     let dr = truth.map(|t| {
         let mut dr = vec![t[frames.start]; n];

@@ -30,6 +30,10 @@ use crate::matching::geom::Pose2;
 use crate::matching::{Fix, Localizer, Mode, Prior, Status};
 use crate::tracking::{Filter, FixUse, Odometry, TimedFix, TrackParams};
 
+/// The sigma of a start prior given without one, metres: a GNSS fix at the forest's edge,
+/// inside `max_local_sigma_m` so that the first frames search locally.
+pub const DEFAULT_PRIOR_SIGMA_M: f64 = 3.0;
+
 /// Run-pipeline parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -202,12 +206,13 @@ pub struct RunState<'a> {
 }
 
 impl<'a> RunState<'a> {
-    /// A pipeline over `loc`'s map, started at `prior` (with its sigma, default 5 m and 10 deg
+    /// A pipeline over `loc`'s map, started at `prior` (with its sigma, default
+    /// [`DEFAULT_PRIOR_SIGMA_M`] and 10 deg
     /// when not given) or, without one, lost (the first frames search globally).
     pub fn new(loc: &'a Localizer, prior: Option<&Prior>, p: &RunParams) -> Result<RunState<'a>> {
         p.validate()?;
         let filter = prior.map(|pr| {
-            let (s, h) = (pr.sigma_m.unwrap_or(5.0), pr.heading_sigma_deg.unwrap_or(10.0));
+            let (s, h) = (pr.sigma_m.unwrap_or(DEFAULT_PRIOR_SIGMA_M), pr.heading_sigma_deg.unwrap_or(10.0));
             let cov = [[s * s, 0.0, 0.0], [0.0, s * s, 0.0], [0.0, 0.0, h * h]];
             let tf = TimedFix {
                 t: 0.0,
