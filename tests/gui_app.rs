@@ -210,3 +210,27 @@ fn thesis_starts_and_icp_iterates_are_stepped_through() {
     h.get_by_label_contains("iterate 0 of");
     h.get_by_label_contains(&format!("E = {e0:.3} m"));
 }
+
+#[test]
+fn the_matching_views_first_look_at_the_demo_world_is_a_working_fix() {
+    let mut h = harness_with(AppState::default(), Files::default(), View::Matching);
+    settle(&mut h);
+    let m = h.state().data.fix.as_ref().expect("a fix was computed");
+    let f = &m.fix;
+    assert_eq!(
+        f.status,
+        canopus::matching::Status::Fix,
+        "first look: {:?} ({}), {} of {} matched, fa {:e}, {}",
+        f.status,
+        f.reason,
+        f.matched,
+        f.n_stems,
+        f.false_alarm,
+        m.source
+    );
+    let t = m.truth.expect("the demo pose's truth");
+    let err = (f.easting - t.easting).hypot(f.northing - t.northing);
+    assert!(err < 3.0, "first-look fix {err:.2} m from the truth (the map's own error is about 2 m)");
+    h.get_by_label_contains(&format!("E {:.2}", f.easting));
+    assert!(h.query_by_label_contains("NaN").is_none(), "a missing value reads NaN");
+}

@@ -87,10 +87,10 @@ pub fn demo_scan(w: &DemoWorld, k: usize) -> Option<(StemMap, Pose)> {
     Some((sm.stems(), path.poses[k]))
 }
 
-/// A prior near the true pose.
+/// A prior near the true pose, with the sigmas a tracking filter would give it.
 pub fn demo_prior(t: &Pose) -> Prior {
     let (dx, dy, dh) = DEMO_PRIOR_OFFSET;
-    Prior::new(t.easting + dx, t.northing + dy, Some(t.heading_deg + dh))
+    Prior::new(t.easting + dx, t.northing + dy, Some(t.heading_deg + dh)).with_sigma(Some(3.0), Some(5.0))
 }
 
 /// Side panel: mode, pose, run button, fix summary, start stepping, MatchParams sliders.
@@ -102,9 +102,10 @@ pub fn side(ui: &mut egui::Ui, st: &mut AppState, data: &Data, steps: &mut Match
             run |= ui.selectable_value(&mut st.matching.mode, m, name).changed();
         }
     });
-    if data.stem_map_for_matching().is_none() || data.constellation().is_none() {
-        let n = data.demo.as_ref().and_then(|d| d.paths.first()).map_or(1, |p| p.poses.len());
-        run |= ui.add(egui::Slider::new(&mut st.demo_pose, 0..=n.saturating_sub(1)).text("demo pose")).changed();
+    let demo_path = data.demo.as_ref().and_then(|d| d.paths.first());
+    if let Some(path) = demo_path.filter(|_| data.stem_map_for_matching().is_none() || data.constellation().is_none()) {
+        let last = path.poses.len().saturating_sub(1);
+        run |= ui.add(egui::Slider::new(&mut st.demo_pose.0, 0..=last).text("demo pose")).changed();
     }
     run |= ui.button("Localize").clicked();
     if let Some(m) = &data.fix {

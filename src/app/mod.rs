@@ -260,7 +260,7 @@ impl CanopusApp {
             return true;
         }
         let Some(w) = self.data.demo.clone() else { return false };
-        let k = self.state.demo_pose;
+        let k = self.state.demo_pose.0;
         self.data.jobs.fix.start("localize", ctx, move |_| {
             let (stems, truth) = matching_view::demo_scan(&w, k)
                 .ok_or_else(|| crate::Error::param(None, "the world has no path poses"))?;

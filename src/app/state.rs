@@ -149,5 +149,17 @@ pub struct AppState {
     /// Click adds / drag moves labels instead of panning.
     pub label_mode: bool,
     /// Matching view: pose of the demo path to localize.
-    pub demo_pose: usize,
+    pub demo_pose: DemoPose,
+}
+
+/// The demo pose the Matching view localizes; by default the first whose submap holds the
+/// full 25 m of travel (50 poses 0.5 m apart).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct DemoPose(pub usize);
+
+impl Default for DemoPose {
+    fn default() -> Self {
+        DemoPose(50)
+    }
 }
