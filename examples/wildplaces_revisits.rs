@@ -3,7 +3,8 @@
 //! Map: the merged trees of the first half of the run; queries: every later frame whose true
 //! pose lies within 5 m of a first-half pose. Prints, per mode, how many fixes land within
 //! 0.5 m and 5 deg, how many are confident and more than 3 m off, how many say no fix, and the
-//! time per fix.
+//! time per fix. Consensus runs with a prior 8 m and 10 deg off, twice: on the 40 stems nearest
+//! the robot (`consensus.max_stems`, the default) and on every stem, for the ratio.
 //!
 //! `cargo run --release --example wildplaces_revisits [RUN_DIR] [global|consensus|both]`
 use std::path::PathBuf;
@@ -33,13 +34,19 @@ fn main() -> canopus::Result<()> {
     let t0 = std::time::Instant::now();
     let _ = loc.global_index();
     println!("index: {} quads in {:.2} s", loc.global_index().keys.len(), t0.elapsed().as_secs_f64());
-    let modes: Vec<Mode> = match which.as_str() {
-        "global" => vec![Mode::Global],
-        "trials" | "mirrored" => vec![],
-        "consensus" => vec![Mode::Consensus],
-        _ => vec![Mode::Global, Mode::Consensus],
+    let all_stems = {
+        let mut p = MatchParams::default();
+        p.consensus.max_stems = 0;
+        Localizer::new(&map, &p)
     };
-    for mode in modes {
+    let modes: Vec<(Mode, &str)> = match which.as_str() {
+        "global" => vec![(Mode::Global, "")],
+        "trials" | "mirrored" => vec![],
+        "consensus" => vec![(Mode::Consensus, ""), (Mode::Consensus, " (every stem)")],
+        _ => vec![(Mode::Global, ""), (Mode::Consensus, ""), (Mode::Consensus, " (every stem)")],
+    };
+    for (mode, label) in modes {
+        let loc = if label.is_empty() { &loc } else { &all_stems };
         let (mut good, mut wrong, mut nofix, mut other) = (0, 0, 0, 0);
         let mut ms = Vec::new();
         for &i in &queries {
@@ -80,7 +87,7 @@ fn main() -> canopus::Result<()> {
         ms.sort_by(f64::total_cmp);
         let n = queries.len();
         println!(
-            "{mode:?}: {good}/{n} within 0.5 m & 5 deg, {wrong} confident > 3 m off, {other} in between, {nofix} no fix; ms median {:.1}, p95 {:.1}, max {:.1}",
+            "{mode:?}{label}: {good}/{n} within 0.5 m & 5 deg, {wrong} confident > 3 m off, {other} in between, {nofix} no fix; ms median {:.1}, p95 {:.1}, max {:.1}",
             ms[n / 2], ms[n * 95 / 100], ms[n - 1]
         );
     }

@@ -4,9 +4,13 @@
 // the page panics, logs an error, or a step does not finish in time. With a GEOTIFF, it then
 // drops that file on the page (as a user dragging it from the desktop), waits until it is read
 // from bytes and its crowns are computed, opens the Overhead tab and takes a third screenshot.
+// With RUN_DIR (a track folder of `canopus demo`), it drops that folder's track.csv and
+// submaps.csv, waits until the run is read and its submaps added, and takes a fourth screenshot
+// (the Simulation view playing it).
 //
 //   node web_check.mjs URL OUT_DIR [GEOTIFF]
-// Env: PW_DIR (folder where playwright-core is installed), CHROMIUM (default /usr/bin/chromium).
+// Env: PW_DIR (folder where playwright-core is installed), CHROMIUM (default /usr/bin/chromium),
+// RUN_DIR.
 
 import { createRequire } from 'node:module';
 import { mkdtempSync, readFileSync, rmSync } from 'node:fs';
@@ -46,17 +50,17 @@ function waitForLog(text) {
 }
 
 /** Drops the file at `path` on the canvas, as a user dragging it from the desktop would. */
-async function dropFile(page, path) {
+async function dropFile(page, path, type = 'image/tiff') {
   const b64 = readFileSync(path).toString('base64');
-  await page.evaluate(([name, data]) => {
+  await page.evaluate(([name, data, type]) => {
     const bytes = Uint8Array.from(atob(data), (c) => c.charCodeAt(0));
     const dt = new DataTransfer();
-    dt.items.add(new File([bytes], name, { type: 'image/tiff' }));
+    dt.items.add(new File([bytes], name, { type }));
     const canvas = document.getElementById('canopus_canvas');
     for (const type of ['dragenter', 'dragover', 'drop']) {
       canvas.dispatchEvent(new DragEvent(type, { dataTransfer: dt, bubbles: true, cancelable: true }));
     }
-  }, [basename(path), b64]);
+  }, [basename(path), b64, type]);
 }
 
 const profile = mkdtempSync(join(tmpdir(), 'canopus-chromium-'));
@@ -112,6 +116,17 @@ try {
     if (OVERHEAD_TAB.x > 0) await page.mouse.click(OVERHEAD_TAB.x, OVERHEAD_TAB.y);
     await page.waitForTimeout(3000);
     await page.screenshot({ path: join(outDir, 'web_drop.png') });
+  }
+  if (process.env.RUN_DIR) {
+    t0 = Date.now();
+    await dropFile(page, join(process.env.RUN_DIR, 'track.csv'), 'text/csv');
+    await waitForLog('opened track.csv as run');
+    await waitForLog('canopus: read run done');
+    await dropFile(page, join(process.env.RUN_DIR, 'submaps.csv'), 'text/csv');
+    await waitForLog('opened submaps.csv as run submaps');
+    console.log(`web_check: the run in ${process.env.RUN_DIR} read ${secs()} s after the drop`);
+    await page.waitForTimeout(3000);
+    await page.screenshot({ path: join(outDir, 'web_run.png') });
   }
   if (problems.length) throw new Error(problems.join('\n'));
 } catch (e) {

@@ -5,7 +5,9 @@
 #   3. serve OUT/site on 127.0.0.1 (python3 -m http.server), load it in headless Chromium with
 #      software WebGL, screenshot the app, click "Demo world", wait for the world and its
 #      simulation to run in the page, screenshot again, drop OSBS_029.tif on the page (when
-#      ../shared/data has it; required under CI=true) and screenshot its crowns (web_check.mjs);
+#      ../shared/data has it; required under CI=true) and screenshot its crowns, then drop the
+#      track.csv and submaps.csv of a 60 m `canopus demo` run (made here with the native
+#      binary) and screenshot the Simulation view playing it (web_check.mjs);
 #   4. fail on a panic or an error in the page, or a screenshot with < 64 distinct colours
 #      (counted by scripts/png_colours.py, Python's standard library only).
 # Usage: scripts/web_check.sh [OUT_DIR] [GEOTIFF]   (default target/web-check). Prints seconds per step.
@@ -55,7 +57,12 @@ elif [ "${CI:-}" = "true" ]; then
 else
   echo "web_check: NOTICE: $TIF not found; skipping the dropped-GeoTIFF step"
 fi
-PW_DIR="$PW_DIR" node scripts/web_check.mjs "http://127.0.0.1:$PORT/index.html" "$OUT" "${drop[@]}"
+# A run to drop: the orthophoto track of a short demo (the native dev binary; built by the
+# tests in CI).
+cargo run --quiet -- demo --length 60 --out "$OUT/demo-run" >"$OUT/demo-run.log" 2>&1 ||
+  { cat "$OUT/demo-run.log" >&2; echo "web_check: FAILED: canopus demo" >&2; exit 1; }
+lap "a 60 m demo run to drop"
+RUN_DIR="$OUT/demo-run/consensus_orthophoto_crowns" PW_DIR="$PW_DIR" node scripts/web_check.mjs "http://127.0.0.1:$PORT/index.html" "$OUT" "${drop[@]}"
 lap "browser check"
 
 # 4. Screenshots must show the app, not a blank canvas or the loading text.

@@ -2,7 +2,8 @@
 //! the green-threshold slider changes the crown count on OSBS_029; a label added by a click is
 //! saved and found again after reopening, and so is a radius edited in the side panel (with
 //! undo and redo); a loaded cloud gets its stems drawn; the thesis matcher's grid starts and
-//! ICP iterates are stepped through and the shown E follows.
+//! ICP iterates are stepped through and the shown E follows; the Simulation view plays the demo
+//! world's run and a run folder written like `canopus run`'s.
 #![cfg(feature = "gui")]
 
 mod common;
@@ -233,4 +234,75 @@ fn the_matching_views_first_look_at_the_demo_world_is_a_working_fix() {
     assert!(err < 3.0, "first-look fix {err:.2} m from the truth (the map's own error is about 2 m)");
     h.get_by_label_contains(&format!("E {:.2}", f.easting));
     assert!(h.query_by_label_contains("NaN").is_none(), "a missing value reads NaN");
+}
+
+/// The shown run's playback and the player's frame.
+fn shown(h: &Harness<'static, CanopusApp>) -> (canopus::run::playback::Playback, usize) {
+    let run = canopus::app::sim_view::shown_run(&h.state().data).expect("a run to play");
+    (run.playback.clone(), h.state().player.frame)
+}
+
+#[test]
+fn the_simulation_view_plays_the_demo_worlds_run() {
+    let mut h = harness(Files::default(), View::Simulation);
+    settle(&mut h);
+    let (pb, frame) = shown(&h);
+    assert_eq!(frame, 0);
+    assert!(pb.frames.len() > 200, "{} frames", pb.frames.len());
+    let fixed = pb.frames.iter().filter(|f| f.fix.is_some()).count();
+    assert!(fixed * 2 > pb.frames.len(), "{fixed} fixes in {} frames", pb.frames.len());
+    let rmse = pb.rmse_m().expect("errors against the truth");
+    let dr: Vec<f64> = pb.frames.iter().filter_map(|f| f.dead_reckoning_error_m()).collect();
+    let dr_rmse = (dr.iter().map(|e| e * e).sum::<f64>() / dr.len() as f64).sqrt();
+    assert!(rmse < 0.7 * dr_rmse, "track RMSE {rmse:.2} m, dead reckoning {dr_rmse:.2} m");
+    // The slider moves the player; the side panel shows that frame.
+    h.get_by_role_and_label(Role::Slider, "frame").set_value_accesskit(120.0);
+    h.run_steps(2);
+    assert_eq!(h.state().player.frame, 120);
+    let f = &pb.frames[120];
+    h.get_by_label_contains(&format!("frame 120: {}, submap {} stems", f.state.as_str(), f.n_submap));
+    assert!(!f.submap.is_empty(), "frame 120 draws no submap");
+    // Play advances by itself.
+    h.get_by_label("Play").click();
+    let t0 = Instant::now();
+    while h.state().player.frame == 120 && t0.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(30));
+        h.step();
+    }
+    assert!(h.state().player.frame > 120, "Play did not advance the frame");
+    // The frame that took the click drew the button before it; the next one reads "Pause".
+    h.step();
+    h.get_by_label("Pause").click();
+    h.step();
+    assert!(!h.state().player.playing);
+}
+
+#[test]
+fn a_run_folder_written_like_canopus_run_is_opened_and_played() {
+    let w = canopus::app::demo::generate(3, &canopus::overhead::CrownParams::default()).unwrap();
+    let (frames, dr) = canopus::app::sim_view::demo_run_frames(&w, &Default::default()).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().to_path_buf();
+    canopus::run::report::write(&dir, &frames, Some(&dr)).unwrap();
+    let mut h = harness(Files { run: Some(dir.clone()), ..Files::default() }, View::Simulation);
+    settle(&mut h);
+    let run = h.state().data.run.as_ref().expect("the run folder was read");
+    assert_eq!(run.source, dir.display().to_string());
+    let pb = &run.playback;
+    assert_eq!(pb.frames.len(), frames.len());
+    let placed = |f: &&canopus::run::pipeline::FrameResult| f.fix.status == canopus::matching::Status::Fix || f.pose.is_some();
+    let subs: usize = frames.iter().filter(placed).map(|f| f.submap.stems.len()).sum();
+    assert_eq!(pb.frames.iter().map(|f| f.submap.len()).sum::<usize>(), subs, "submaps.csv lost stems");
+    h.get_by_label_contains(&format!("Run: {}", dir.display()));
+    // A broken track.csv is an error naming the file, and the app goes on.
+    std::fs::write(dir.join("track.csv"), "frame,state\n0,flying\n").unwrap();
+    let mut h = harness(Files { run: Some(dir.clone()), ..Files::default() }, View::Simulation);
+    h.step();
+    let t0 = Instant::now();
+    while h.state().data.log.is_empty() && t0.elapsed() < WAIT {
+        std::thread::sleep(Duration::from_millis(20));
+        h.step();
+    }
+    let log = h.state().data.log.join("\n");
+    assert!(log.contains("track.csv") && log.contains("unknown state 'flying'"), "{log}");
 }

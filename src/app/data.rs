@@ -18,6 +18,7 @@ use crate::overhead::{CrownParams, CrownStages};
 use super::demo::DemoWorld;
 use super::jobs::Slot;
 use super::matching_view::MatchOutcome;
+use super::run_view::ShownRun;
 use super::sim_view::SimOutcome;
 use super::state::AppState;
 
@@ -47,6 +48,11 @@ pub struct Data {
     pub demo: Option<Arc<DemoWorld>>,
     pub fix: Option<MatchOutcome>,
     pub sim: Option<SimOutcome>,
+    /// A run opened from files (track.csv + submaps.csv); the Simulation view plays it.
+    pub run: Option<ShownRun>,
+    /// A `submaps.csv` that arrived before its `track.csv` (the web page reads dropped files in
+    /// any order): added when the run is read.
+    pub pending_submaps: Option<(PathBuf, Vec<u8>)>,
     pub generation: u64,
     /// Counts new rasters and new crown runs (the overhead texture keys on what it shows).
     pub raster_gen: u64,
@@ -70,6 +76,7 @@ pub struct Jobs {
     pub demo: Slot<DemoWorld>,
     pub fix: Slot<MatchOutcome>,
     pub sim: Slot<SimOutcome>,
+    pub run: Slot<ShownRun>,
 }
 
 impl Jobs {
@@ -85,6 +92,7 @@ impl Jobs {
             self.demo.status(),
             self.fix.status(),
             self.sim.status(),
+            self.run.status(),
         ]
         .into_iter()
         .flatten()
@@ -101,6 +109,7 @@ impl Jobs {
         self.demo.cancel();
         self.fix.cancel();
         self.sim.cancel();
+        self.run.cancel();
     }
 }
 
@@ -124,6 +133,39 @@ impl Data {
     pub fn open_stem_map(&mut self, ctx: &egui::Context, path: &Path) {
         let p = path.to_path_buf();
         self.jobs.stem_map.start("read stems", ctx, move |_| crate::io::maps::read_stems(&p));
+    }
+
+    /// Starts reading a run's output folder (`track.csv`, and `submaps.csv` when present); `path`
+    /// is the folder or its `track.csv`.
+    #[cfg(not(target_arch = "wasm32"))]
+    pub fn open_run(&mut self, ctx: &egui::Context, path: &Path) {
+        let dir = if path.is_dir() { path.to_path_buf() } else { path.parent().unwrap_or(Path::new(".")).to_path_buf() };
+        self.jobs.run.start("read run", ctx, move |_| {
+            let playback = crate::run::playback::Playback::read(&dir)?;
+            Ok(ShownRun { playback, source: dir.display().to_string() })
+        });
+    }
+    /// Runs are opened from bytes in the browser ([`super::web`]).
+    #[cfg(target_arch = "wasm32")]
+    pub fn open_run(&mut self, _ctx: &egui::Context, path: &Path) {
+        self.log.push(format!("{}: drop the run's track.csv and submaps.csv on the page", path.display()));
+    }
+
+    /// Adds a `submaps.csv` to the shown run now, or when the run has been read.
+    pub fn add_submaps(&mut self, name: PathBuf, bytes: Vec<u8>) {
+        self.pending_submaps = Some((name, bytes));
+        if !self.jobs.run.busy() {
+            self.add_pending_submaps();
+        }
+    }
+
+    fn add_pending_submaps(&mut self) {
+        let Some(run) = self.run.as_mut() else { return };
+        let Some((name, bytes)) = self.pending_submaps.take() else { return };
+        match run.playback.add_submaps(&name, &bytes) {
+            Ok(()) => self.generation += 1,
+            Err(e) => self.log.push(e.to_string()),
+        }
     }
 
     /// Collects finished jobs and starts the stage runs that are out of date.
@@ -186,6 +228,10 @@ impl Data {
         }
         if let Some(r) = self.jobs.sim.poll() {
             self.sim = self.note(r).or(self.sim.take());
+        }
+        if let Some(r) = self.jobs.run.poll() {
+            self.run = self.note(r).or(self.run.take());
+            self.add_pending_submaps();
         }
     }
 
@@ -255,6 +301,12 @@ pub fn open_by_extension(
     path: PathBuf,
 ) -> Result<&'static str, String> {
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    if path.is_dir() || path.file_name().is_some_and(|n| n == crate::run::playback::TRACK_CSV) {
+        data.open_run(ctx, &path);
+        st.files.run = Some(path);
+        st.view = super::state::View::Simulation;
+        return Ok("run");
+    }
     let what = match ext.as_str() {
         "tif" | "tiff" => {
             data.open_ortho(ctx, &path);

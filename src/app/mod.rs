@@ -27,6 +27,7 @@ pub mod params_ui;
 pub mod plot_util;
 pub mod rerun_send;
 pub mod screenshot;
+pub mod run_view;
 pub mod sim_view;
 pub mod state;
 #[cfg(target_arch = "wasm32")]
@@ -64,6 +65,8 @@ pub struct CanopusApp {
     pub lidar: LidarView,
     /// Matching view: the grid start and ICP iterate being stepped through.
     pub steps: MatchSteps,
+    /// Simulation view: the run player.
+    pub player: run_view::RunPlayer,
     pub screenshot: Option<screenshot::Screenshot>,
     /// Run the matcher / simulator at the next frame.
     pub want_match: bool,
@@ -86,6 +89,7 @@ impl CanopusApp {
             overhead: OverheadView::default(),
             lidar: LidarView::default(),
             steps: MatchSteps::default(),
+            player: run_view::RunPlayer::default(),
             screenshot: None,
             want_match: false,
             want_sim: false,
@@ -117,6 +121,9 @@ impl CanopusApp {
         }
         if let Some(p) = &f.labels {
             self.reload_labels(p.clone());
+        }
+        if let Some(p) = &f.run {
+            self.data.open_run(ctx, p);
         }
     }
 
@@ -204,7 +211,7 @@ impl CanopusApp {
                 View::Matching => {
                     self.want_match |= matching_view::side(ui, &mut self.state, &self.data, &mut self.steps)
                 }
-                View::Simulation => self.want_sim |= sim_view::side(ui, &self.data),
+                View::Simulation => self.want_sim |= sim_view::side(ui, &self.data, &mut self.player),
             });
         });
     }
@@ -214,7 +221,7 @@ impl CanopusApp {
             View::Overhead => self.overhead.central(ui, &self.state, &self.data, &mut self.labels),
             View::Lidar => self.lidar.central(ui, &self.state, &self.data, &mut self.labels),
             View::Matching => matching_view::central(ui, &self.data, &self.steps),
-            View::Simulation => sim_view::central(ui, &self.data),
+            View::Simulation => sim_view::central(ui, &self.data, &mut self.player),
         }
     }
 
@@ -301,4 +308,5 @@ fn merge_files(into: &mut Files, from: &Files) {
     pick(&mut into.labels, &from.labels);
     pick(&mut into.world, &from.world);
     pick(&mut into.params, &from.params);
+    pick(&mut into.run, &from.run);
 }

@@ -69,6 +69,13 @@ pub fn open_menu(app: &mut CanopusApp, ui: &mut egui::Ui) {
             }
         }
     }
+    if ui.button("Open run folder… (track.csv, submaps.csv)").clicked() {
+        if let Some(p) = rfd::FileDialog::new().pick_folder() {
+            app.data.open_run(&ctx, &p);
+            app.state.files.run = Some(p);
+            app.state.view = super::state::View::Simulation;
+        }
+    }
     if ui.button("Open stem map…").clicked() {
         if let Some(p) = rfd::FileDialog::new().add_filter("stem map", &["csv"]).pick_file() {
             app.data.open_stem_map(&ctx, &p);

@@ -50,6 +50,8 @@ pub struct Files {
     pub world: Option<PathBuf>,
     /// Parameter preset (JSON with `crowns`, `stems`, `matching`).
     pub params: Option<PathBuf>,
+    /// A localized run's output folder (`track.csv`, `submaps.csv`).
+    pub run: Option<PathBuf>,
 }
 
 /// Raster layer shown under the crowns in the overhead view.

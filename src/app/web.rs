@@ -97,7 +97,21 @@ fn open_by_extension(
     name: PathBuf,
     bytes: Vec<u8>,
 ) -> Result<&'static str, String> {
+    use crate::run::playback::{Playback, SUBMAPS_CSV, TRACK_CSV};
     let ext = name.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let file = name.file_name().and_then(|n| n.to_str()).unwrap_or("");
+    if file == TRACK_CSV {
+        app.state.view = super::state::View::Simulation;
+        app.data.jobs.run.start("read run", ctx, move |_| {
+            let playback = Playback::parse(&name, &bytes, None)?;
+            Ok(super::run_view::ShownRun { playback, source: name.display().to_string() })
+        });
+        return Ok("run");
+    }
+    if file == SUBMAPS_CSV {
+        app.data.add_submaps(name, bytes);
+        return Ok("run submaps");
+    }
     let jobs = &mut app.data.jobs;
     match ext.as_str() {
         "tif" | "tiff" => {
@@ -176,6 +190,9 @@ pub fn open_menu(app: &mut CanopusApp, ui: &mut egui::Ui) {
     }
     if ui.button("Open params preset…").clicked() {
         pick(&ctx, "preset", &["json"], Want::Preset);
+    }
+    if ui.button("Open run… (track.csv, then submaps.csv)").clicked() {
+        pick(&ctx, "run", &["csv"], Want::ByExtension);
     }
     ui.label("files can also be dropped on the page");
 }

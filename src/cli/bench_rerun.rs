@@ -14,7 +14,7 @@ use canopus::viz::Recorder;
 use canopus::{Error, Result};
 
 use super::bench_synth::cpu_seconds;
-use super::simulate::{load, simulate_observed, DetectorKind, LocalizerKind, Mode, SimSetup, SimulateParams};
+use canopus::sim::setup::{load, simulate_observed, DetectorKind, LocalizerKind, Mode, SimInputs, SimulateParams};
 
 /// Arguments of `canopus bench rerun`.
 #[derive(Debug, Args)]
@@ -39,7 +39,7 @@ struct Timing {
 
 /// Runs the benchmark and prints a table.
 pub fn run(a: BenchRerunArgs) -> Result<()> {
-    let s = SimSetup {
+    let s = SimInputs {
         world: Some(a.world.clone()),
         path: None,
         mode: Mode::Local,
@@ -47,7 +47,6 @@ pub fn run(a: BenchRerunArgs) -> Result<()> {
         localizer: LocalizerKind::Consensus,
         map: None,
         cloud: None,
-        params: None,
     };
     let p = SimulateParams::default();
     let l = load(&s)?;

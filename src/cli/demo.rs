@@ -22,13 +22,13 @@ pub struct DemoArgs {
     /// system's temporary folder, replaced on each run).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// World seed.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// Path length, metres (a frame every 1.5 m).
-    #[arg(long, default_value_t = 1000.0)]
-    pub length: f64,
-    /// JSON file of `DemoParams` (seed and length flags override it).
+    /// World seed (default 1).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Path length, metres, a frame every 1.5 m (default 1000).
+    #[arg(long)]
+    pub length: Option<f64>,
+    /// JSON file of `DemoParams` (the seed and length flags, when given, override it).
     #[arg(long)]
     pub params: Option<PathBuf>,
     /// Rerun sink: the map, the true path and the first track are logged.
@@ -42,8 +42,8 @@ const COLOURS: [[u8; 3]; 4] = [[255, 80, 80], [80, 220, 255], [255, 200, 60], [1
 /// Runs the demo and prints its table.
 pub fn run(a: DemoArgs) -> Result<()> {
     let mut p: DemoParams = canopus::params::load(a.params.as_deref())?;
-    p.seed = a.seed;
-    p.length_m = a.length;
+    p.seed = a.seed.unwrap_or(p.seed);
+    p.length_m = a.length.unwrap_or(p.length_m);
     let dir = a.out.clone().unwrap_or_else(|| std::env::temp_dir().join("canopus-demo"));
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
     let mut rec = a.viz.open()?;

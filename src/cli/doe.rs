@@ -13,7 +13,9 @@ use canopus::eval::metrics::PathSummary;
 use canopus::io::maps::write_atomic;
 use canopus::{Error, Result};
 
-use super::simulate::{load, simulate, SimSetup, SimulateParams};
+use canopus::sim::setup::{load, simulate, SimulateParams};
+
+use super::simulate::SimSetup;
 
 /// Arguments of `canopus doe`.
 #[derive(Debug, Args)]
@@ -52,10 +54,11 @@ pub fn run(a: DoeArgs) -> Result<()> {
     let base: SimulateParams = canopus::params::load(a.setup.params.as_deref())?;
     // Check every setting applies before running any.
     let params = settings.iter().map(|s| apply(&base, s)).collect::<Result<Vec<_>>>()?;
-    let loaded = load(&a.setup)?;
+    let inputs = a.setup.inputs();
+    let loaded = load(&inputs)?;
     let mut sums = Vec::with_capacity(settings.len());
     for (i, p) in params.iter().enumerate() {
-        let (_, summary) = simulate(&a.setup, &loaded, p)?;
+        let (_, summary) = simulate(&inputs, &loaded, p)?;
         eprintln!(
             "doe {}/{}: {:?} -> rmse {:.3} m, fix rate {:.3}",
             i + 1,

@@ -1,5 +1,6 @@
 //! `canopus gui [--ortho X.tif] [--cloud Y.laz] [--map S.csv] [--stems M.csv] [--labels L.csv]
-//! [--world DIR] [--params P.json] [--view V] [--screenshot OUT.png]`: the inspection tool.
+//! [--world DIR] [--params P.json] [--run DIR] [--view V] [--screenshot OUT.png]`: the
+//! inspection tool.
 
 use std::path::PathBuf;
 
@@ -33,6 +34,10 @@ pub struct GuiArgs {
     /// Parameter preset: {"crowns":..,"stems":..,"matching":..} or a CrownParams file.
     #[arg(long)]
     pub params: Option<PathBuf>,
+    /// A run to play in the Simulation view: the output folder of `canopus run` or of one of
+    /// `canopus demo`'s tracks (`track.csv`, `submaps.csv`).
+    #[arg(long)]
+    pub run: Option<PathBuf>,
     /// View to open.
     #[arg(long, value_enum)]
     pub view: Option<ViewArg>,
@@ -52,12 +57,12 @@ pub enum ViewArg {
 
 /// Opens the window (or takes the screenshot).
 pub fn run(a: GuiArgs) -> Result<()> {
-    for p in [&a.ortho, &a.cloud, &a.map, &a.stems, &a.world, &a.params].into_iter().flatten() {
+    for p in [&a.ortho, &a.cloud, &a.map, &a.stems, &a.world, &a.params, &a.run].into_iter().flatten() {
         if !p.exists() {
             return Err(Error::param(None, format!("{}: no such file or folder", p.display())));
         }
     }
-    let view = a.view.map(|v| match v {
+    let view = a.view.or(a.run.as_ref().map(|_| ViewArg::Simulation)).map(|v| match v {
         ViewArg::Overhead => View::Overhead,
         ViewArg::Lidar => View::Lidar,
         ViewArg::Matching => View::Matching,
@@ -71,6 +76,7 @@ pub fn run(a: GuiArgs) -> Result<()> {
         labels: a.labels,
         world: a.world,
         params: a.params,
+        run: a.run,
     };
     let launch = Launch { files, view, screenshot: a.screenshot };
     canopus::app::native::run_native(launch).map_err(Error::Invalid)

@@ -154,7 +154,7 @@ pub fn run(a: RunArgs) -> Result<()> {
         Some(c) => report::summarize_covered(&out, dr.as_deref(), c),
         None => report::summarize(&out, dr.as_deref()),
     };
-    let s = report::write_summary(&a.output, &out, s)?;
+    let s = report::write_summary(&a.output, &out, dr.as_deref(), s)?;
     let mut rec = a.viz.open()?;
     if let Some(r) = rec.as_mut() {
         r.log_run(&out, dr.as_ref().map_or(&[][..], |d| &d[frames.clone()]))?;

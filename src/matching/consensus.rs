@@ -52,6 +52,11 @@ pub struct ConsensusParams {
     /// EM rounds of the final fit that down-weights chance pairs in the gate
     /// ([`super::polish`]); 0 keeps plain least squares (default 10).
     pub polish_rounds: usize,
+    /// The search, its test and the fix use the stems nearest the robot, at most this many
+    /// (default 40; 0 = all): the search's cost grows with the stem count, and a few dozen
+    /// stems around the robot fix its pose as well as 200, with less odometry bend in them
+    /// when they come from a submap.
+    pub max_stems: usize,
 }
 
 impl Default for ConsensusParams {
@@ -66,6 +71,7 @@ impl Default for ConsensusParams {
             min_half_box_m: 3.0,
             min_heading_dev_deg: 5.0,
             polish_rounds: 10,
+            max_stems: 40,
         }
     }
 }

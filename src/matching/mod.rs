@@ -140,6 +140,13 @@ impl MatchParams {
         if self.global.index.max_side_m / self.global.index.quantum_m > 255.0 {
             return Err(Error::param(None, "matching.global.index: max_side_m / quantum_m must be <= 255"));
         }
+        let c = &self.consensus;
+        if c.max_stems != 0 && c.max_stems < c.min_inliers.max(self.min_stems) {
+            return Err(Error::param(
+                None,
+                format!("matching.consensus.max_stems must be 0 or >= min_inliers and min_stems, got {}", c.max_stems),
+            ));
+        }
         if !(0.0..=1.0).contains(&self.icp.trim_fraction) {
             return Err(Error::param(None, "matching.icp.trim_fraction must be in 0..1"));
         }
@@ -332,6 +339,19 @@ impl Scan {
     fn reach(&self) -> f64 {
         self.pts.iter().map(|p| p[0].hypot(p[1])).fold(0.0, f64::max)
     }
+    /// The `k` stems nearest the robot (all when `k` is 0 or at least their count), in their
+    /// input order, with their input indices.
+    fn nearest(&self, k: usize) -> Scan {
+        if k == 0 || self.pts.len() <= k {
+            return Scan { pts: self.pts.clone(), ids: self.ids.clone() };
+        }
+        let mut order: Vec<usize> = (0..self.pts.len()).collect();
+        let range = |i: &usize| self.pts[*i][0].hypot(self.pts[*i][1]);
+        order.select_nth_unstable_by(k - 1, |a, b| range(a).total_cmp(&range(b)));
+        order.truncate(k);
+        order.sort_unstable();
+        Scan { pts: order.iter().map(|&i| self.pts[i]).collect(), ids: order.iter().map(|&i| self.ids[i]).collect() }
+    }
 }
 
 /// Matches stem maps against one constellation; build once, reuse across poses.
@@ -493,8 +513,9 @@ impl Localizer {
         fix
     }
 
-    fn consensus_fix(&self, scan: &Scan, prior: &Prior, max_false_alarm: Option<f64>) -> Fix {
+    fn consensus_fix(&self, all: &Scan, prior: &Prior, max_false_alarm: Option<f64>) -> Fix {
         let p = &self.params.consensus;
+        let scan = &all.nearest(p.max_stems);
         let region = consensus::region(prior, self.params.search_box_m, p);
         let mut out = consensus::consensus(&self.trees, &scan.pts, &region, p);
         if let Some(best) = out.selection.best.as_mut() {
@@ -502,7 +523,8 @@ impl Localizer {
         }
         let hyps = consensus::effective_hypotheses(&region, &scan.pts, p.gate_m);
         let limits = (p.gate_m, p.min_inliers, max_false_alarm.unwrap_or(p.max_false_alarm), 0);
-        self.accept(scan, Mode::Consensus, &out.selection, hyps, limits, None)
+        let fix = self.accept(scan, Mode::Consensus, &out.selection, hyps, limits, None);
+        Fix { n_stems: all.pts.len(), ..fix }
     }
 
     /// The robust final fit of `h` on its own pairs ([`polish::polish`]).

@@ -14,7 +14,8 @@
 //! 5. [`submap`]: the stems of the last metres of travel, carried into the current frame.
 //! 6. [`pipeline`]: frames -> submap -> fix -> filter, with loss detection and global
 //!    re-localization; [`report`]: track.csv and summary.json; [`picture`]: the tracks on the
-//!    orthophoto and their errors.
+//!    orthophoto and their errors; [`playback`]: a localized run frame by frame, from the
+//!    pipeline or read back from track.csv and submaps.csv.
 //! 7. [`simulated`]: runs ray-cast through a synthetic world; [`demo`]: the demo run.
 
 pub mod demo;
@@ -22,6 +23,7 @@ pub mod merge;
 pub mod odometry;
 pub mod picture;
 pub mod pipeline;
+pub mod playback;
 pub mod report;
 pub mod simulated;
 pub mod stem_folder;

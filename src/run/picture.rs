@@ -4,7 +4,8 @@
 //! The top panel is the orthophoto (scaled to [`PANEL_PX`] wide) with each track drawn as a
 //! coloured line in map coordinates; the bottom panel plots each track's error (metres,
 //! vertical, from 0 to the largest error) against the distance travelled (horizontal), with
-//! grid lines every [`grid_step`] metres of error.
+//! grid lines every [`grid_step`] metres of error, each labelled on the left, and the
+//! distance at both ends of the axis (digits in a built-in 3 x 5 pixel font, drawn 2x).
 
 use crate::io::geotiff::Raster;
 use crate::matching::geom::Pose2;
@@ -75,14 +76,20 @@ fn error_panel(pic: &mut Grid<[u8; 3]>, top: usize, truth: &[Pose2], traces: &[T
         .filter(|e| e.is_finite())
         .fold(0.0f64, f64::max)
         .max(0.5);
-    let (x0, y0, w, h) = (40.0, top as f64 + 10.0, PANEL_PX as f64 - 50.0, PLOT_PX as f64 - 20.0);
+    let (x0, y0, w, h) = (40.0, top as f64 + 10.0, PANEL_PX as f64 - 50.0, PLOT_PX as f64 - 24.0);
     let step = grid_step(max_err);
     let mut g = 0.0;
     while g <= max_err {
         let y = y0 + h * (1.0 - g / max_err);
         polyline(pic, &[Some((x0, y)), Some((x0 + w, y))], [70, 70, 70], top, pic.height);
+        let decimals = if step < 1.0 { 1 } else { 0 };
+        text(pic, 2, (y as usize).saturating_sub(5), &format!("{g:.decimals$}m"));
         g += step;
     }
+    let bottom = (y0 + h) as usize + 1;
+    text(pic, x0 as usize, bottom, "0m");
+    let end = format!("{total:.0}m");
+    text(pic, (x0 + w) as usize - 8 * end.len(), bottom, &end);
     for t in traces {
         let pts: Vec<Option<(f64, f64)>> = (0..truth.len())
             .map(|k| {
@@ -90,6 +97,46 @@ fn error_panel(pic: &mut Grid<[u8; 3]>, top: usize, truth: &[Pose2], traces: &[T
             })
             .collect();
         polyline(pic, &pts, t.colour, top, pic.height);
+    }
+}
+
+/// 3 x 5 glyphs of the characters the axes need, one row per 3 bits (top row first).
+fn glyph(c: char) -> Option<[u8; 5]> {
+    Some(match c {
+        '0' => [7, 5, 5, 5, 7],
+        '1' => [2, 6, 2, 2, 7],
+        '2' => [7, 1, 7, 4, 7],
+        '3' => [7, 1, 7, 1, 7],
+        '4' => [5, 5, 7, 1, 1],
+        '5' => [7, 4, 7, 1, 7],
+        '6' => [7, 4, 7, 5, 7],
+        '7' => [7, 1, 1, 1, 1],
+        '8' => [7, 5, 7, 5, 7],
+        '9' => [7, 5, 7, 1, 7],
+        '.' => [0, 0, 0, 0, 2],
+        'm' => [0, 0, 7, 7, 5],
+        _ => return None,
+    })
+}
+
+/// Writes `s` in light grey with its top-left corner at pixel (`x`, `y`), 2 px per font
+/// pixel, 8 px per character; characters without a glyph are skipped.
+fn text(pic: &mut Grid<[u8; 3]>, x: usize, y: usize, s: &str) {
+    for (i, c) in s.chars().enumerate() {
+        let Some(rows) = glyph(c) else { continue };
+        for (r, bits) in rows.iter().enumerate() {
+            for b in 0..3 {
+                if bits & (4 >> b) == 0 {
+                    continue;
+                }
+                for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                    let (px, py) = (x + 8 * i + 2 * b + dx, y + 2 * r + dy);
+                    if px < pic.width && py < pic.height {
+                        *pic.get_mut(px, py) = [200, 200, 200];
+                    }
+                }
+            }
+        }
     }
 }
 
@@ -136,5 +183,8 @@ mod tests {
         let red = pic.data.iter().filter(|v| **v == [255, 0, 0]).count();
         let white = pic.data.iter().filter(|v| **v == [255, 255, 255]).count();
         assert!(red > 400 && white > 400, "red {red} white {white}");
+        // The error axis is labelled: its grid labels are drawn in the left margin.
+        let labels = (0..40).flat_map(|c| (0..pic.height).map(move |r| (c, r))).filter(|&(c, r)| *pic.get(c, r) == [200, 200, 200]);
+        assert!(labels.count() > 50, "no axis labels");
     }
 }

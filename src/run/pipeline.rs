@@ -139,6 +139,12 @@ impl FrameState {
             FrameState::Lost => "lost",
         }
     }
+    /// Reads the CSV spelling.
+    pub fn parse(s: &str) -> Option<FrameState> {
+        [FrameState::Tracking, FrameState::Coasting, FrameState::Relocalized, FrameState::Lost]
+            .into_iter()
+            .find(|f| f.as_str() == s)
+    }
 }
 
 /// One frame's result.

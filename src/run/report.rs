@@ -1,4 +1,7 @@
-//! What a localized run writes: `track.csv` (one row per frame) and `summary.json`.
+//! What a localized run writes: `track.csv` (one row per frame: state, filtered pose and its
+//! covariance, the fix, stem counts, time, truth and dead reckoning when known),
+//! `submaps.csv` (the submap's stems in the map frame, [`super::playback`]) and
+//! `summary.json`.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -6,12 +9,15 @@ use std::path::Path;
 use serde::Serialize;
 
 use super::pipeline::{FrameResult, FrameState};
+use super::playback::{submaps_csv, SUBMAPS_CSV, TRACK_CSV};
 use crate::error::Result;
 use crate::io::maps::write_atomic;
 use crate::matching::geom::Pose2;
 
 /// Header of `track.csv`.
-pub const TRACK_HEADER: &str = "frame,t,state,easting,northing,heading_deg,sigma_m,fix_status,fix_reason,fix_easting,fix_northing,fix_heading_deg,matched,n_stems,n_submap,ms,true_easting,true_northing,true_heading_deg,error_m";
+/// `cov_*` is the filtered pose's covariance (easting, northing in m, heading in deg);
+/// `sigma_m` the RMS of its two position sigmas.
+pub const TRACK_HEADER: &str = "frame,t,state,easting,northing,heading_deg,sigma_m,cov_ee,cov_en,cov_nn,cov_eh,cov_nh,cov_hh,fix_status,fix_reason,fix_easting,fix_northing,fix_heading_deg,matched,n_stems,n_submap,ms,true_easting,true_northing,true_heading_deg,error_m,dr_easting,dr_northing,dr_heading_deg,dr_error_m";
 
 /// Figures of a localized run.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -120,51 +126,72 @@ fn num(v: Option<f64>) -> String {
     v.filter(|x| x.is_finite()).map_or(String::new(), |x| format!("{x:.4}"))
 }
 
-/// `track.csv` text of `frames` (empty cells where a value is unknown).
-pub fn track_csv(frames: &[FrameResult]) -> String {
+fn deg(p: Option<Pose2>) -> String {
+    num(p.map(|p| p.theta.to_degrees().rem_euclid(360.0)))
+}
+
+/// `track.csv` text of `frames` (empty cells where a value is unknown); `dead_reckoning[k]`
+/// is frame `k`'s dead-reckoned pose, if known.
+pub fn track_csv(frames: &[FrameResult], dead_reckoning: Option<&[Pose2]>) -> String {
     let mut s = String::from(TRACK_HEADER);
     s.push('\n');
     for f in frames {
         let p = f.pose;
-        let sigma = (0.5 * (f.covariance[0][0] + f.covariance[1][1])).sqrt();
+        let c = &f.covariance;
+        let sigma = (0.5 * (c[0][0] + c[1][1])).sqrt();
+        let cov = [c[0][0], c[0][1], c[1][1], c[0][2], c[1][2], c[2][2]].map(|v| num(Some(v))).join(",");
         let fixed = (f.fix.status == crate::matching::Status::Fix).then(|| f.fix.pose());
+        let dr = dead_reckoning.and_then(|d| d.get(f.frame).copied());
+        let dr_error = dr.zip(f.truth).map(|(d, t)| d.distance(&t));
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.2},{},{},{},{}",
+            "{},{},{},{},{},{},{},{cov},{},{},{},{},{},{},{},{},{:.2},{},{},{},{},{},{},{},{}",
             f.frame,
             f.time,
             f.state.as_str(),
             num(p.map(|p| p.e)),
             num(p.map(|p| p.n)),
-            num(p.map(|p| p.theta.to_degrees().rem_euclid(360.0))),
+            deg(p),
             num(Some(sigma)),
             f.fix.status.as_str(),
             f.fix.reason,
             num(fixed.map(|p| p.e)),
             num(fixed.map(|p| p.n)),
-            num(fixed.map(|p| p.theta.to_degrees().rem_euclid(360.0))),
+            deg(fixed),
             f.fix.matched,
             f.n_stems,
             f.n_submap,
             f.ms,
             num(f.truth.map(|t| t.e)),
             num(f.truth.map(|t| t.n)),
-            num(f.truth.map(|t| t.theta.to_degrees().rem_euclid(360.0))),
+            deg(f.truth),
             num(f.error_m()),
+            num(dr.map(|d| d.e)),
+            num(dr.map(|d| d.n)),
+            deg(dr),
+            num(dr_error),
         );
     }
     s
 }
 
-/// Writes `dir/track.csv` and `dir/summary.json` (each atomically); returns the summary.
+/// Writes `dir/track.csv`, `dir/submaps.csv` and `dir/summary.json` (each atomically);
+/// returns the summary.
 pub fn write(dir: &Path, frames: &[FrameResult], dead_reckoning: Option<&[Pose2]>) -> Result<Summary> {
-    write_summary(dir, frames, summarize(frames, dead_reckoning))
+    write_summary(dir, frames, dead_reckoning, summarize(frames, dead_reckoning))
 }
 
-/// Writes `dir/track.csv` and `summary` as `dir/summary.json` (each atomically).
-pub fn write_summary(dir: &Path, frames: &[FrameResult], summary: Summary) -> Result<Summary> {
+/// Writes `dir/track.csv`, `dir/submaps.csv` and `summary` as `dir/summary.json` (each
+/// atomically).
+pub fn write_summary(
+    dir: &Path,
+    frames: &[FrameResult],
+    dead_reckoning: Option<&[Pose2]>,
+    summary: Summary,
+) -> Result<Summary> {
     std::fs::create_dir_all(dir).map_err(|e| crate::error::Error::io(dir, e))?;
-    write_atomic(&dir.join("track.csv"), track_csv(frames).as_bytes())?;
+    write_atomic(&dir.join(TRACK_CSV), track_csv(frames, dead_reckoning).as_bytes())?;
+    write_atomic(&dir.join(SUBMAPS_CSV), submaps_csv(frames).as_bytes())?;
     let json = serde_json::to_string_pretty(&summary).expect("summary serialises");
     write_atomic(&dir.join("summary.json"), json.as_bytes())?;
     Ok(summary)

@@ -22,7 +22,7 @@ use crate::sim::lidar_stems::LidarStems;
 use crate::sim::noise::hash64;
 use crate::sim::output::{ScanSidecar, SCANS_DIR};
 use crate::sim::path::RobotPath;
-use crate::sim::run::scan_to_cloud;
+use crate::sim::run::{scan_to_cloud, ScanInput, StemDetector, TruthStems, TruthStemsParams};
 use crate::sim::scan::{LocalPose, ScanParams, ScanPattern, Scene};
 use crate::sim::world::World;
 
@@ -70,6 +70,21 @@ pub fn ray_cast_run(world: &World, path: &RobotPath, p: &SimRunParams) -> Result
             let pts = scene.scan(lp, hash64(0x5CA, k as u64, 0, 0), &p.scan);
             let (stems, _) = detector.stems_of(&scan_to_cloud(&pts), pts.sensor_z_m);
             Frame { time: times[k], stems, truth: Some(pose2(pose)) }
+        })
+        .collect();
+    Ok(Run { frames })
+}
+
+/// The run of `path` with the truth detector's stems ([`TruthStems`]: the world's stems in its
+/// range, with its noise and misses) instead of ray-cast scans: a quick run for a first look
+/// (the GUI's Simulation view, in the browser too).
+pub fn truth_stem_run(world: &World, path: &RobotPath, p: &TruthStemsParams, speed_m_s: f64) -> Result<Run> {
+    let det = TruthStems::new(world, p.clone());
+    let times = times_of(&path.poses.iter().map(pose2).collect::<Vec<_>>(), speed_m_s)?;
+    let frames = (path.poses.iter().enumerate())
+        .map(|(k, pose)| {
+            let input = ScanInput { cloud: None, sensor_z_m: 0.0, pose_index: k, true_pose: *pose };
+            Frame { time: times[k], stems: det.detect(&input), truth: Some(pose2(pose)) }
         })
         .collect();
     Ok(Run { frames })

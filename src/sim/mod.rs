@@ -9,6 +9,7 @@
 //!    [`run::StemDetector`] and [`run::PoseLocalizer`] traits.
 //!    [`lidar_stems::LidarStems`] is the stem pipeline as a detector.
 //! 6. [`output`]: the files `canopus synth` writes.
+//! 7. [`setup`]: a simulation from its inputs: detector, map, localizer, every path.
 
 pub mod cloudbox;
 pub mod index;
@@ -21,6 +22,7 @@ pub mod render;
 pub mod replay;
 pub mod run;
 pub mod scan;
+pub mod setup;
 pub mod species;
 pub mod surface;
 pub mod terrain;
