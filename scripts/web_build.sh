@@ -28,7 +28,7 @@ lap "wasm-bindgen-cli $BINDGEN"
 
 cargo build --bin canopus --target "$TARGET" --no-default-features --features gui --profile "$PROFILE"
 dir=$([ "$PROFILE" = dev ] && echo debug || echo "$PROFILE")
-wasm="target/$TARGET/$dir/canopus.wasm"
+wasm="${CARGO_TARGET_DIR:-target}/$TARGET/$dir/canopus.wasm"
 lap "cargo build ($PROFILE)"
 
 mkdir -p "$OUT"

@@ -34,8 +34,10 @@ fn the_demo_beats_dead_reckoning_and_comes_near_each_maps_floor() {
     assert!(ortho.2 <= 0.5 * dr.2, "track {} vs dead reckoning {}", ortho.2, dr.2);
     assert!(ortho.2 <= ortho.4 + 0.3, "track {} vs the map floor {}", ortho.2, ortho.4);
     assert!(ortho.1 >= 0.5, "fix rate {}", ortho.1);
-    // Measured 0.59 m (goal 0.5 m, not met: the CHM's crown tops stand 0.8 m RMS from the
-    // stems in this world, and the fixes keep about 0.5 m of that).
+    // Measured 0.59 m (goal 0.5 m, not met): the fixes on this map are 0.54 m RMS, 0.49 m with
+    // drift-free odometry, against a 0.23 m floor. The crown tops stand about 1 m from the
+    // stems in this world (3 deg lean over 20-30 m, 0.4 m apex offset), consecutive fixes share
+    // most of their trees, so the filter cannot average that away.
     assert!(chm.2 <= 0.7, "track on the CHM map {}", chm.2);
     assert!(chm.1 >= 0.8, "fix rate on the CHM map {}", chm.1);
     assert!(thesis.2.is_finite(), "the thesis matcher's RMSE is reported: {thesis:?}");

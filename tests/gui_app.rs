@@ -290,7 +290,8 @@ fn a_run_folder_written_like_canopus_run_is_opened_and_played() {
     assert_eq!(run.source, dir.display().to_string());
     let pb = &run.playback;
     assert_eq!(pb.frames.len(), frames.len());
-    let placed = |f: &&canopus::run::pipeline::FrameResult| f.fix.status == canopus::matching::Status::Fix || f.pose.is_some();
+    let placed =
+        |f: &&canopus::run::pipeline::FrameResult| f.fix.status == canopus::matching::Status::Fix || f.pose.is_some();
     let subs: usize = frames.iter().filter(placed).map(|f| f.submap.stems.len()).sum();
     assert_eq!(pb.frames.iter().map(|f| f.submap.len()).sum::<usize>(), subs, "submaps.csv lost stems");
     h.get_by_label_contains(&format!("Run: {}", dir.display()));

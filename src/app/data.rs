@@ -139,7 +139,8 @@ impl Data {
     /// is the folder or its `track.csv`.
     #[cfg(not(target_arch = "wasm32"))]
     pub fn open_run(&mut self, ctx: &egui::Context, path: &Path) {
-        let dir = if path.is_dir() { path.to_path_buf() } else { path.parent().unwrap_or(Path::new(".")).to_path_buf() };
+        let dir =
+            if path.is_dir() { path.to_path_buf() } else { path.parent().unwrap_or(Path::new(".")).to_path_buf() };
         self.jobs.run.start("read run", ctx, move |_| {
             let playback = crate::run::playback::Playback::read(&dir)?;
             Ok(ShownRun { playback, source: dir.display().to_string() })

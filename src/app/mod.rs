@@ -26,8 +26,8 @@ pub mod overhead_view;
 pub mod params_ui;
 pub mod plot_util;
 pub mod rerun_send;
-pub mod screenshot;
 pub mod run_view;
+pub mod screenshot;
 pub mod sim_view;
 pub mod state;
 #[cfg(target_arch = "wasm32")]

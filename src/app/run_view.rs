@@ -99,11 +99,7 @@ fn frame_figures(ui: &mut egui::Ui, f: &PlaybackFrame) {
     let err = |v: Option<f64>| v.map_or("-".into(), |e| or_dash(e, 2));
     ui.label(format!("frame {}: {}, submap {} stems", f.frame, f.state.as_str(), f.n_submap));
     ui.label(format!("{} fix; {:.0} m travelled", if f.fix.is_some() { "a" } else { "no" }, f.distance_m));
-    ui.label(format!(
-        "error: track {} m, dead reckoning {} m",
-        err(f.error_m()),
-        err(f.dead_reckoning_error_m())
-    ));
+    ui.label(format!("error: track {} m, dead reckoning {} m", err(f.error_m()), err(f.dead_reckoning_error_m())));
 }
 
 fn xy(p: Option<crate::matching::geom::Pose2>) -> Option<[f64; 2]> {
@@ -118,9 +114,8 @@ pub fn paths_plot(ui: &mut egui::Ui, pb: &Playback, map: Option<&Constellation>,
             let trees: Vec<[f64; 2]> = m.trees.iter().map(|t| [t.easting, t.northing]).collect();
             pui.points(Points::new("map trees", trees).radius(1.5).color(MAP).allow_hover(false));
         }
-        let line = |pick: fn(&PlaybackFrame) -> Option<[f64; 2]>| -> Vec<[f64; 2]> {
-            upto.iter().filter_map(pick).collect()
-        };
+        let line =
+            |pick: fn(&PlaybackFrame) -> Option<[f64; 2]>| -> Vec<[f64; 2]> { upto.iter().filter_map(pick).collect() };
         pui.line(Line::new("true path", line(|f| xy(f.truth))).color(TRUTH).width(2.0));
         pui.line(Line::new("dead reckoning", line(|f| xy(f.dead_reckoning))).color(DEAD_RECKONING).width(1.5));
         pui.line(Line::new("track", line(|f| xy(f.pose))).color(TRACK).width(2.0));

@@ -9,14 +9,14 @@ use egui::Color32;
 use egui_plot::{Bar, BarChart, Line, Plot, Points};
 
 use crate::eval::metrics::{summarise, PathSummary, PoseResult, Summary};
-use crate::matching::{MatchParams, Mode};
-use crate::sim::matcher::MatcherLocalizer;
 use crate::matching::geom::Pose2;
 use crate::matching::{Localizer, Prior};
+use crate::matching::{MatchParams, Mode};
 use crate::run::odometry::{dead_reckon, drifted, DriftParams};
 use crate::run::pipeline::{localize_run, FrameResult, RunParams as PipelineParams};
 use crate::run::playback::Playback;
 use crate::run::simulated::truth_stem_run;
+use crate::sim::matcher::MatcherLocalizer;
 use crate::sim::path::{generate_paths, PathParams};
 use crate::sim::run::{run_path, RunParams, TruthStems, TruthStemsParams};
 
@@ -150,8 +150,9 @@ pub fn central(ui: &mut egui::Ui, data: &Data, player: &mut RunPlayer) {
     let h = ui.available_height();
     if let Some(r) = shown_run(data) {
         player.tick(ui.ctx(), r.playback.frames.len());
-        let map = data.constellation().or_else(|| data.demo.as_ref().map(|w| Arc::new(w.map.clone())));
-        paths_plot(ui, &r.playback, map.as_deref(), player.frame, h * 0.5);
+        let opened = data.constellation();
+        let map = opened.as_deref().or(data.demo.as_ref().map(|w| &w.map));
+        paths_plot(ui, &r.playback, map, player.frame, h * 0.5);
         error_plot(ui, &r.playback, player.frame, h * 0.2);
         if let Some(s) = &data.sim {
             histogram(ui, &s.summary.all);

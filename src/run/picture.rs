@@ -184,7 +184,9 @@ mod tests {
         let white = pic.data.iter().filter(|v| **v == [255, 255, 255]).count();
         assert!(red > 400 && white > 400, "red {red} white {white}");
         // The error axis is labelled: its grid labels are drawn in the left margin.
-        let labels = (0..40).flat_map(|c| (0..pic.height).map(move |r| (c, r))).filter(|&(c, r)| *pic.get(c, r) == [200, 200, 200]);
+        let labels = (0..40)
+            .flat_map(|c| (0..pic.height).map(move |r| (c, r)))
+            .filter(|&(c, r)| *pic.get(c, r) == [200, 200, 200]);
         assert!(labels.count() > 50, "no axis labels");
     }
 }

@@ -215,9 +215,9 @@ fn add_submaps(pb: &mut Playback, name: &Path, bytes: &[u8]) -> Result<()> {
         pb.frames.iter().enumerate().map(|(i, f)| (f.frame, i)).collect();
     for r in 0..t.len() {
         let frame = t.number(r, fc)? as usize;
-        let i = *index.get(&frame).ok_or_else(|| {
-            Error::format(name, format!("line {}: frame {frame} is not in the track", r + 2))
-        })?;
+        let i = *index
+            .get(&frame)
+            .ok_or_else(|| Error::format(name, format!("line {}: frame {frame} is not in the track", r + 2)))?;
         pb.frames[i].submap.push([t.number(r, ec)?, t.number(r, nc)?]);
     }
     Ok(())
@@ -257,9 +257,12 @@ mod tests {
         let direct = Playback::from_frames(&frames, Some(&dr));
         let track = crate::run::report::track_csv(&frames, Some(&dr));
         let subs = submaps_csv(&frames);
-        let read =
-            Playback::parse(Path::new("track.csv"), track.as_bytes(), Some((Path::new("submaps.csv"), subs.as_bytes())))
-                .unwrap();
+        let read = Playback::parse(
+            Path::new("track.csv"),
+            track.as_bytes(),
+            Some((Path::new("submaps.csv"), subs.as_bytes())),
+        )
+        .unwrap();
         assert_eq!(read.frames.len(), 4);
         for (a, b) in direct.frames.iter().zip(&read.frames) {
             assert_eq!(a.state, b.state);
@@ -286,9 +289,13 @@ mod tests {
         let e = Playback::parse(Path::new("t.csv"), b"frame,state\n0,flying\n", None).unwrap_err().to_string();
         assert!(e.contains("unknown state 'flying'"), "{e}");
         let track = crate::run::report::track_csv(&[frame(0, true)], None);
-        let e = Playback::parse(Path::new("t.csv"), track.as_bytes(), Some((Path::new("s.csv"), b"frame,easting,northing\n7,1,2\n")))
-            .unwrap_err()
-            .to_string();
+        let e = Playback::parse(
+            Path::new("t.csv"),
+            track.as_bytes(),
+            Some((Path::new("s.csv"), b"frame,easting,northing\n7,1,2\n")),
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("s.csv") && e.contains("frame 7 is not in the track"), "{e}");
     }
 }
