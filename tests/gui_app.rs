@@ -247,8 +247,8 @@ fn the_simulation_view_plays_the_demo_worlds_run() {
     let mut h = harness(Files::default(), View::Simulation);
     settle(&mut h);
     let (pb, frame) = shown(&h);
-    assert_eq!(frame, 0);
     assert!(pb.frames.len() > 200, "{} frames", pb.frames.len());
+    assert_eq!(frame, pb.frames.len() - 1, "the first look shows the whole run");
     let fixed = pb.frames.iter().filter(|f| f.fix.is_some()).count();
     assert!(fixed * 2 > pb.frames.len(), "{fixed} fixes in {} frames", pb.frames.len());
     let rmse = pb.rmse_m().expect("errors against the truth");

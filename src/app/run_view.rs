@@ -35,7 +35,8 @@ pub struct ShownRun {
 /// Where the player stands.
 #[derive(Debug, Clone)]
 pub struct RunPlayer {
-    /// The shown frame (an index into the playback's frames).
+    /// The shown frame (an index into the playback's frames); it starts past the end, at the
+    /// last frame, so that a first look shows the whole run.
     pub frame: usize,
     /// Whether the frame advances by itself.
     pub playing: bool,
@@ -47,7 +48,7 @@ pub struct RunPlayer {
 
 impl Default for RunPlayer {
     fn default() -> Self {
-        RunPlayer { frame: 0, playing: false, fps: 20.0, last: 0.0 }
+        RunPlayer { frame: usize::MAX, playing: false, fps: 20.0, last: 0.0 }
     }
 }
 
@@ -78,6 +79,7 @@ impl RunPlayer {
         let fixed = pb.frames.iter().filter(|f| f.fix.is_some()).count();
         ui.label(format!("{} frames, {fixed} fixes, track RMSE {rmse} m", pb.frames.len()));
         let last = pb.frames.len().saturating_sub(1);
+        self.frame = self.frame.min(last);
         ui.add(egui::Slider::new(&mut self.frame, 0..=last).text("frame"));
         ui.horizontal(|ui| {
             let label = if self.playing { "Pause" } else { "Play" };
