@@ -150,8 +150,11 @@ pub fn central(ui: &mut egui::Ui, data: &Data, player: &mut RunPlayer) {
     let h = ui.available_height();
     if let Some(r) = shown_run(data) {
         player.tick(ui.ctx(), r.playback.frames.len());
+        // A run opened from files is drawn over the opened map only: the demo world's trees
+        // stand somewhere else.
         let opened = data.constellation();
-        let map = opened.as_deref().or(data.demo.as_ref().map(|w| &w.map));
+        let demo_map = data.demo.as_ref().filter(|_| data.run.is_none()).map(|w| &w.map);
+        let map = opened.as_deref().or(demo_map);
         paths_plot(ui, &r.playback, map, player.frame, h * 0.5);
         error_plot(ui, &r.playback, player.frame, h * 0.2);
         if let Some(s) = &data.sim {
