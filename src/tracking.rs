@@ -220,8 +220,8 @@ fn fix_cov(f: &TimedFix, p: &TrackParams) -> M3 {
 }
 
 /// One Kalman update with a fix; `None` if gated or singular.
-fn update(x: &V3, p: &M3, f: &TimedFix, tp: &TrackParams) -> Option<(V3, M3)> {
-    let r = fix_cov(f, tp);
+fn update(x: &V3, p: &M3, f: &TimedFix, tp: &TrackParams, inflation: f64) -> Option<(V3, M3)> {
+    let r = fix_cov(f, tp) * inflation.max(1.0);
     let gate = tp.gate_chi2;
     let z = V3::new(f.easting, f.northing, f.heading_deg.to_radians());
     let y = V3::new(z[0] - x[0], z[1] - x[1], wrap_angle(z[2] - x[2]));
@@ -257,7 +257,12 @@ impl Filter {
     }
     /// Updates with a fix unless it fails the chi-square gate; says which.
     pub fn update(&mut self, f: &TimedFix, p: &TrackParams) -> FixUse {
-        match update(&self.x, &self.p, f, p) {
+        self.update_inflated(f, p, 1.0)
+    }
+    /// [`Filter::update`] with the fix's covariance (floors included) times `inflation`
+    /// (at least 1): a fix whose errors it shares with the fixes before it.
+    pub fn update_inflated(&mut self, f: &TimedFix, p: &TrackParams, inflation: f64) -> FixUse {
+        match update(&self.x, &self.p, f, p, inflation) {
             Some((x, p)) => {
                 (self.x, self.p) = (x, p);
                 FixUse::Used

@@ -34,11 +34,9 @@ fn the_demo_beats_dead_reckoning_and_comes_near_each_maps_floor() {
     assert!(ortho.2 <= 0.5 * dr.2, "track {} vs dead reckoning {}", ortho.2, dr.2);
     assert!(ortho.2 <= ortho.4 + 0.3, "track {} vs the map floor {}", ortho.2, ortho.4);
     assert!(ortho.1 >= 0.5, "fix rate {}", ortho.1);
-    // Measured 0.59 m (goal 0.5 m, not met): the fixes on this map are 0.54 m RMS, 0.49 m with
-    // drift-free odometry, against a 0.23 m floor. The crown tops stand about 1 m from the
-    // stems in this world (3 deg lean over 20-30 m, 0.4 m apex offset), consecutive fixes share
-    // most of their trees, so the filter cannot average that away.
-    assert!(chm.2 <= 0.7, "track on the CHM map {}", chm.2);
+    // The fixes on this map are about 0.5 m RMS against a 0.23 m floor: the crown tops stand
+    // about 1 m from the stems in this world (3 deg lean over 20-30 m, 0.4 m apex offset).
+    assert!(chm.2 <= 0.5, "track on the CHM map {}", chm.2);
     assert!(chm.1 >= 0.8, "fix rate on the CHM map {}", chm.1);
     assert!(thesis.2.is_finite(), "the thesis matcher's RMSE is reported: {thesis:?}");
     let png = std::fs::read(out.join("demo.png")).unwrap();
@@ -47,6 +45,17 @@ fn the_demo_beats_dead_reckoning_and_comes_near_each_maps_floor() {
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("consensus_orthophoto_crowns/summary.json")).unwrap()).unwrap();
     assert_eq!(summary["frames"].as_u64(), Some(668));
+    // The drift model's scale is 1 +- 2 % (sign from the seed): the run learns its inverse from
+    // the fixes on the CHM map to within 1 % (measured 0.9 %: the map's smooth warp stretches
+    // the distances between fixes too).
+    let chm_summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("consensus_chm_crowns_good_map/summary.json")).unwrap())
+            .unwrap();
+    let scale = chm_summary["odometry_scale"].as_f64().expect("odometry_scale");
+    let off = (scale * 1.02 - 1.0).abs().min((scale * 0.98 - 1.0).abs());
+    assert!(off < 0.01, "learnt odometry scale {scale}");
+    let drift = chm_summary["odometry_heading_drift_deg_per_m"].as_f64().expect("heading drift");
+    assert!((drift.abs() - 0.05).abs() < 0.02, "learnt heading drift {drift} deg/m (the model's: +-0.05)");
     let track = std::fs::read_to_string(out.join("consensus_orthophoto_crowns/track.csv")).unwrap();
     assert_eq!(track.lines().count(), 669);
     let _ = std::fs::remove_dir_all(&out);

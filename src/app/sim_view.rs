@@ -37,7 +37,7 @@ pub struct SimOutcome {
 /// Runs every path of `w` (called on a worker; checks cancel between paths).
 pub fn simulate(w: Arc<DemoWorld>, p: &MatchParams, progress: &Progress) -> crate::Result<SimOutcome> {
     let det = TruthStems::new(&w.world, TruthStemsParams::default());
-    let mode = if p.mode == Mode::Global { Mode::Consensus } else { p.mode };
+    let mode = run_mode(p);
     let mut loc = MatcherLocalizer::new(&w.map, p, mode);
     let rp = RunParams::default();
     let mut results = Vec::new();
@@ -75,8 +75,8 @@ pub fn demo_run_frames(w: &DemoWorld, p: &MatchParams) -> crate::Result<(Vec<Fra
     Ok((frames, dr))
 }
 
-/// The matcher of the demo run: the Matching tab's mode, consensus for global (the pipeline
-/// asks the global mode itself when lost).
+/// The matcher of the simulated paths and the demo run: the Matching tab's mode, consensus for
+/// global (the paths start from a prior; the run pipeline asks the global mode itself when lost).
 fn run_mode(p: &MatchParams) -> Mode {
     if p.mode == Mode::Global {
         Mode::Consensus

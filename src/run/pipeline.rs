@@ -1,5 +1,7 @@
 //! Localizing a run, frame by frame, as a robot does it live:
 //!
+//! 0. **Calibrate**: the frame's odometry loses the scale and heading drift learnt from the
+//!    fixes so far ([`super::calibration`]).
 //! 1. **Predict**: the filter (an EKF over easting, northing, heading,
 //!    [`crate::tracking::Filter`]) moves by the frame's odometry.
 //! 2. **Submap**: the frame's stems join those of the last metres of travel, carried into
@@ -22,6 +24,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::calibration::{Calibration, CalibrationParams};
 use super::submap::{Submap, SubmapParams};
 use super::Run;
 use crate::error::{Error, Result};
@@ -55,6 +58,16 @@ pub struct RunParams {
     pub max_local_stems: usize,
     /// The stem submap (step 2).
     pub submap: SubmapParams,
+    /// The odometry's scale and heading drift, learnt from the fixes and taken out of the
+    /// odometry before steps 1 and 2 ([`super::calibration`]).
+    pub calibration: CalibrationParams,
+    /// Consecutive fixes of a submap share most of its stems, and so most of their errors. A
+    /// fix's covariance is multiplied by `fix_overlap_weight` x (the travel its submap spans
+    /// over the travel since the last fix that entered the filter), at least 1 and at most
+    /// `max_fix_inflation` (defaults 0.5 and 16; weight 0 = each fix independent).
+    pub fix_overlap_weight: f64,
+    /// See `fix_overlap_weight`.
+    pub max_fix_inflation: f64,
     /// The local fix's false-alarm bound while the filter runs (default 0.03, against the
     /// matcher's own 0.01): the filter's innovation gate tests each fix again. Measured on
     /// the demo run (orthophoto map, seed 1): 0.01 fixes 49 % of the frames, 0.03 62 %, the
@@ -80,7 +93,10 @@ impl Default for RunParams {
             min_prior_heading_sigma_deg: 3.0,
             max_local_stems: 40,
             submap: SubmapParams::default(),
+            calibration: CalibrationParams::default(),
             tracking_max_false_alarm: 0.03,
+            fix_overlap_weight: 0.5,
+            max_fix_inflation: 16.0,
             lost_submap_m: 5.0,
             max_local_sigma_m: 5.0,
         }
@@ -100,6 +116,14 @@ impl RunParams {
                 return Err(Error::param(None, format!("run.{name} must be > 0, got {v}")));
             }
         }
+        let w = self.fix_overlap_weight;
+        if !(w.is_finite() && w >= 0.0) {
+            return Err(Error::param(None, format!("run.fix_overlap_weight must be >= 0, got {w}")));
+        }
+        let m = self.max_fix_inflation;
+        if !(m.is_finite() && m >= 1.0) {
+            return Err(Error::param(None, format!("run.max_fix_inflation must be >= 1, got {m}")));
+        }
         if self.max_local_stems < 4 {
             return Err(Error::param(None, format!("run.max_local_stems must be >= 4, got {}", self.max_local_stems)));
         }
@@ -111,7 +135,8 @@ impl RunParams {
         if !(fa > 0.0 && fa <= 1.0) {
             return Err(Error::param(None, format!("run.tracking_max_false_alarm must be in (0, 1], got {fa}")));
         }
-        self.submap.validate()
+        self.submap.validate()?;
+        self.calibration.validate()
     }
 }
 
@@ -172,6 +197,9 @@ pub struct FrameResult {
     pub ms: f64,
     /// The frame's true pose, when known.
     pub truth: Option<Pose2>,
+    /// The odometry calibration applied at this frame: true distance per odometry metre, and
+    /// the odometry's heading excess in degrees per metre ([`super::calibration`]).
+    pub odometry_calibration: (f64, f64),
 }
 
 impl FrameResult {
@@ -183,6 +211,10 @@ impl FrameResult {
 
 fn timed(f: &Fix, t: f64) -> TimedFix {
     TimedFix { t, easting: f.easting, northing: f.northing, heading_deg: f.heading_deg, covariance: f.covariance }
+}
+
+fn fix_pose(f: &Fix) -> Pose2 {
+    Pose2::new(f.easting, f.northing, f.heading_deg.to_radians())
 }
 
 fn usable(f: &Fix) -> bool {
@@ -209,6 +241,9 @@ pub struct RunState<'a> {
     filter: Option<Filter>,
     misses: usize,
     submap: Submap,
+    calibration: Calibration,
+    /// The submap's travel at the last fix that entered the filter.
+    last_fix_m: f64,
 }
 
 impl<'a> RunState<'a> {
@@ -229,17 +264,26 @@ impl<'a> RunState<'a> {
             };
             Filter::from_fix(&tf, &p.track)
         });
-        Ok(RunState { loc, p: p.clone(), filter, misses: 0, submap: Submap::new(&p.submap)? })
+        Ok(RunState {
+            loc,
+            p: p.clone(),
+            filter,
+            misses: 0,
+            submap: Submap::new(&p.submap)?,
+            calibration: Calibration::new(&p.calibration)?,
+            last_fix_m: f64::NEG_INFINITY,
+        })
     }
 
     /// Steps 1-5 of the module docs for one frame with its odometry from the previous frame.
     pub fn step(&mut self, frame: usize, run: &Run, odom: &Odometry) -> FrameResult {
         let t0 = web_time::Instant::now();
         let f = &run.frames[frame];
+        let odom = self.calibration.correct(odom);
         if let Some(filter) = self.filter.as_mut() {
-            filter.predict(odom, &self.p.track);
+            filter.predict(&odom, &self.p.track);
         }
-        self.submap.push(odom, &f.stems);
+        self.submap.push(&odom, &f.stems);
         let stems = self.submap.stems();
         let (state, fix) = match self.filter {
             None => self.start(f.time, &stems),
@@ -265,6 +309,7 @@ impl<'a> RunState<'a> {
             submap: stems,
             ms,
             truth: f.truth,
+            odometry_calibration: (self.calibration.scale(), self.calibration.heading_drift_deg_per_m()),
         }
     }
 
@@ -276,6 +321,9 @@ impl<'a> RunState<'a> {
         }
         self.filter = Some(Filter::from_fix(&timed(&fix, time), &self.p.track));
         self.misses = 0;
+        self.calibration.interrupt();
+        self.calibration.observe(fix_pose(&fix));
+        self.last_fix_m = self.submap.travelled_m();
         (FrameState::Relocalized, fix)
     }
 
@@ -295,8 +343,12 @@ impl<'a> RunState<'a> {
         } else {
             Fix::refused(Status::NoFix, mode, near.stems.len(), "prior too uncertain")
         };
-        if usable(&fix) && filter.update(&timed(&fix, time), &self.p.track) == FixUse::Used {
+        let inflation = self.inflation();
+        let filter = self.filter.as_mut().expect("a running filter");
+        if usable(&fix) && filter.update_inflated(&timed(&fix, time), &self.p.track, inflation) == FixUse::Used {
             self.misses = 0;
+            self.last_fix_m = self.submap.travelled_m();
+            self.calibration.observe(fix_pose(&fix));
             return (FrameState::Tracking, fix);
         }
         self.misses += 1;
@@ -311,6 +363,12 @@ impl<'a> RunState<'a> {
         self.take(time, global)
     }
 
+    /// The factor on the next fix's covariance (see [`RunParams::fix_overlap_weight`]).
+    fn inflation(&self) -> f64 {
+        let since = (self.submap.travelled_m() - self.last_fix_m).max(1e-3);
+        (self.p.fix_overlap_weight * self.submap.span_m() / since).clamp(1.0, self.p.max_fix_inflation.max(1.0))
+    }
+
     /// A global fix found while lost: it enters the filter if the gate lets it, else the
     /// filter and the submap restart there (the submap's older frames may belong to the place
     /// the robot was taken from).
@@ -318,11 +376,15 @@ impl<'a> RunState<'a> {
         let filter = self.filter.as_mut().expect("a running filter");
         let tf = timed(&fix, time);
         self.misses = 0;
+        self.last_fix_m = self.submap.travelled_m();
         if filter.update(&tf, &self.p.track) == FixUse::Used {
+            self.calibration.observe(fix_pose(&fix));
             return (FrameState::Tracking, fix);
         }
         *filter = Filter::from_fix(&tf, &self.p.track);
         self.submap.restart();
+        self.calibration.interrupt();
+        self.calibration.observe(fix_pose(&fix));
         (FrameState::Relocalized, fix)
     }
 }

@@ -247,6 +247,7 @@ mod tests {
             submap: StemMap { stems: vec![Stem::at(1.0, 0.0), Stem::at(0.0, 2.0)] },
             ms: 1.0,
             truth: Some(truth),
+            odometry_calibration: (1.0, 0.0),
         }
     }
 

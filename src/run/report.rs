@@ -46,6 +46,11 @@ pub struct Summary {
     pub p95_ms: f64,
     /// The run's duration over the processing time (> 1: faster than real time).
     pub realtime_factor: Option<f64>,
+    /// The odometry's scale learnt from the fixes by the last frame: true distance per
+    /// odometry metre (1 until learnt; [`super::calibration`]).
+    pub odometry_scale: Option<f64>,
+    /// The odometry's heading excess learnt by the last frame, degrees per metre.
+    pub odometry_heading_drift_deg_per_m: Option<f64>,
     /// The same figures over the frames the map covers, when known ([`summarize_covered`]).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub covered: Option<Covered>,
@@ -102,6 +107,8 @@ pub fn summarize(frames: &[FrameResult], dead_reckoning: Option<&[Pose2]>) -> Su
         median_ms: pick(0.5),
         p95_ms: pick(0.95),
         realtime_factor: (span > 0.0 && busy > 0.0).then(|| span / busy),
+        odometry_scale: frames.last().map(|f| f.odometry_calibration.0),
+        odometry_heading_drift_deg_per_m: frames.last().map(|f| f.odometry_calibration.1),
         covered: None,
     }
 }

@@ -159,6 +159,22 @@ impl Submap {
         self.stems_since(f64::INFINITY)
     }
 
+    /// Travel the matched stems span, metres: from the oldest kept frame to the current
+    /// one (0 when the latest frame is matched alone).
+    pub fn span_m(&self) -> f64 {
+        match (self.frames.front(), self.frames.back()) {
+            (Some(first), Some((_, _, latest))) if latest.stems.len() < self.p.min_frame_stems => {
+                self.travelled_m - first.1
+            }
+            _ => 0.0,
+        }
+    }
+
+    /// Distance travelled since the submap started, metres.
+    pub fn travelled_m(&self) -> f64 {
+        self.travelled_m
+    }
+
     /// [`Submap::merged_since`] as a stem map for the matcher.
     pub fn stems_since(&self, travel_m: f64) -> StemMap {
         StemMap { stems: self.merged_since(travel_m).into_iter().map(|m| m.stem).collect() }
@@ -198,6 +214,7 @@ mod tests {
             sm.push(&step, &frame_at(k as f64, &[]));
         }
         assert!(sm.frames() <= 4, "{} frames after 6 m with a 3 m submap", sm.frames());
+        assert!((sm.span_m() - 3.0).abs() < 1e-9 && (sm.travelled_m() - 6.0).abs() < 1e-9, "{}", sm.span_m());
         assert!(sm.merged().is_empty());
         sm.push(&step, &frame_at(7.0, &trees[1..]));
         assert_eq!(sm.stems_since(0.0).stems.len(), 1, "the latest frame alone");
@@ -207,5 +224,6 @@ mod tests {
         rich.push(&Odometry { dx: 0.0, ..step }, &frame_at(0.0, &trees[..1]));
         rich.push(&step, &frame_at(1.0, &trees));
         assert_eq!(rich.stems(), frame_at(1.0, &trees), "a frame of 2 stems is matched alone");
+        assert_eq!(rich.span_m(), 0.0, "a frame matched alone spans no travel");
     }
 }
