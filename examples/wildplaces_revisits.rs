@@ -3,10 +3,11 @@
 //! Map: the merged trees of the first half of the run; queries: every later frame whose true
 //! pose lies within 5 m of a first-half pose. Prints, per mode, how many fixes land within
 //! 0.5 m and 5 deg, how many are confident and more than 3 m off, how many say no fix, and the
-//! time per fix. Consensus runs with a prior 8 m and 10 deg off, twice: on the 40 stems nearest
-//! the robot (`consensus.max_stems`, the default) and on every stem, for the ratio.
+//! time per fix. Consensus runs with a prior 8 m and 10 deg off, on the 40 stems nearest the
+//! robot (`consensus.max_stems`, the default); `consensus-every` runs it on every stem too, for
+//! the ratio (slow: seconds per fix).
 //!
-//! `cargo run --release --example wildplaces_revisits [RUN_DIR] [global|consensus|both]`
+//! `cargo run --release --example wildplaces_revisits [RUN_DIR] [global|consensus|consensus-every|both]`
 use std::path::PathBuf;
 
 use canopus::matching::{Localizer, MatchParams, Mode, Prior, Status};
@@ -42,13 +43,15 @@ fn main() -> canopus::Result<()> {
     let modes: Vec<(Mode, &str)> = match which.as_str() {
         "global" => vec![(Mode::Global, "")],
         "trials" | "mirrored" => vec![],
-        "consensus" => vec![(Mode::Consensus, ""), (Mode::Consensus, " (every stem)")],
+        "consensus" => vec![(Mode::Consensus, "")],
+        "consensus-every" => vec![(Mode::Consensus, ""), (Mode::Consensus, " (every stem)")],
         _ => vec![(Mode::Global, ""), (Mode::Consensus, ""), (Mode::Consensus, " (every stem)")],
     };
     for (mode, label) in modes {
         let loc = if label.is_empty() { &loc } else { &all_stems };
         let (mut good, mut wrong, mut nofix, mut other) = (0, 0, 0, 0);
         let mut ms = Vec::new();
+        let mut ratios: Vec<(f64, bool)> = Vec::new();
         for &i in &queries {
             let f = &run.frames[i];
             let truth = f.truth.expect("true pose");
@@ -74,6 +77,9 @@ fn main() -> canopus::Result<()> {
                     fix.n_stems, fix.status.as_str(), fix.reason, fix.matched, fix.false_alarm, fix.runner_up_ratio, fix.ms
                 );
             }
+            if fix.status == Status::Fix {
+                ratios.push((fix.runner_up_ratio, ok));
+            }
             if fix.status != Status::Fix {
                 nofix += 1;
             } else if ok {
@@ -90,6 +96,12 @@ fn main() -> canopus::Result<()> {
             "{mode:?}{label}: {good}/{n} within 0.5 m & 5 deg, {wrong} confident > 3 m off, {other} in between, {nofix} no fix; ms median {:.1}, p95 {:.1}, max {:.1}",
             ms[n / 2], ms[n * 95 / 100], ms[n - 1]
         );
+        ratios.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for q in [0.5, 0.9, 0.95, 0.98] {
+            let right = ratios.iter().filter(|r| r.1 && r.0 >= q).count();
+            let other = ratios.iter().filter(|r| !r.1 && r.0 >= q).count();
+            println!("  fixes with a runner-up ratio >= {q}: {right} right, {other} not");
+        }
     }
     if which == "trials" || which == "both" || which == "mirrored" {
         let covered = run.revisits(half..run.frames.len(), 0..half, 40.0);

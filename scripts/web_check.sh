@@ -57,9 +57,13 @@ elif [ "${CI:-}" = "true" ]; then
 else
   echo "web_check: NOTICE: $TIF not found; skipping the dropped-GeoTIFF step"
 fi
-# A run to drop: the orthophoto track of a short demo (the native dev binary; built by the
-# tests in CI).
-cargo run --quiet -- demo --length 60 --out "$OUT/demo-run" >"$OUT/demo-run.log" 2>&1 ||
+# A run to drop: the orthophoto track of a short demo, by the native dev binary the tests build
+# (`cargo test --no-run` with the test command's features: `cargo run` would unify the
+# dependencies' features without the dev-dependencies and rebuild about 200 crates).
+cargo test --quiet --no-run --test demo_run >"$OUT/demo-build.log" 2>&1 ||
+  { cat "$OUT/demo-build.log" >&2; echo "web_check: FAILED: building canopus" >&2; exit 1; }
+TARGET_DIR=$(cargo metadata --format-version 1 --no-deps | python3 -c 'import json, sys; print(json.load(sys.stdin)["target_directory"])')
+"$TARGET_DIR/debug/canopus" demo --length 60 --out "$OUT/demo-run" >"$OUT/demo-run.log" 2>&1 ||
   { cat "$OUT/demo-run.log" >&2; echo "web_check: FAILED: canopus demo" >&2; exit 1; }
 lap "a 60 m demo run to drop"
 RUN_DIR="$OUT/demo-run/consensus_orthophoto_crowns" PW_DIR="$PW_DIR" node scripts/web_check.mjs "http://127.0.0.1:$PORT/index.html" "$OUT" "${drop[@]}"

@@ -52,10 +52,10 @@ pub struct ConsensusParams {
     /// EM rounds of the final fit that down-weights chance pairs in the gate
     /// ([`super::polish`]); 0 keeps plain least squares (default 10).
     pub polish_rounds: usize,
-    /// The search, its test and the fix use the stems nearest the robot, at most this many
-    /// (default 40; 0 = all): the search's cost grows with the stem count, and a few dozen
-    /// stems around the robot fix its pose as well as 200, with less odometry bend in them
-    /// when they come from a submap.
+    /// The search uses the stems nearest the robot, at most this many (default 40; 0 = all):
+    /// its cost grows with the stem count, and a few dozen stems around the robot find the
+    /// pose as well as 200. The winner and the runner-up are then refined and tested on every
+    /// stem ([`super::verify::reselect`]).
     pub max_stems: usize,
 }
 
@@ -249,10 +249,15 @@ pub fn consensus(index: &TreeIndex, stems: &[[f64; 2]], region: &Region, p: &Con
     let mut buf = SweepBuf::default();
     let mut hypotheses = 0usize;
     let mut best_count = 0usize;
-    for (i, s) in stems.iter().enumerate() {
+    // Anchor stems nearest the robot first: the box reaches fewer trees for them, and the
+    // bound below ends the search after a few anchor stems whatever their order.
+    let mut order: Vec<usize> = (0..stems.len()).collect();
+    order.sort_by(|&a, &b| ranges[a].total_cmp(&ranges[b]).then(a.cmp(&b)));
+    for (used, &i) in order.iter().enumerate() {
+        let s = &stems[i];
         // Bound: a solution not found yet has all its inliers among the stems not yet used
         // as anchors, so it cannot beat `best_count` once that is >= their number.
-        if best_count >= stems.len() - i {
+        if best_count >= stems.len() - used {
             break;
         }
         let rel: Vec<(usize, f64, f64)> = stems

@@ -515,16 +515,21 @@ impl Localizer {
 
     fn consensus_fix(&self, all: &Scan, prior: &Prior, max_false_alarm: Option<f64>) -> Fix {
         let p = &self.params.consensus;
-        let scan = &all.nearest(p.max_stems);
+        let near = &all.nearest(p.max_stems);
         let region = consensus::region(prior, self.params.search_box_m, p);
-        let mut out = consensus::consensus(&self.trees, &scan.pts, &region, p);
-        if let Some(best) = out.selection.best.as_mut() {
-            self.polish(scan, best, p.gate_m, p.polish_rounds);
+        let mut out = consensus::consensus(&self.trees, &near.pts, &region, p);
+        if near.pts.len() < all.pts.len() {
+            // The search ran on the nearest stems; every stem tests its answer. On a dense
+            // map a wrong pose can hold 38 of the 40 nearest stems and far fewer of all.
+            out.selection =
+                verify::reselect(&self.trees, &all.pts, &out.selection, p.gate_m, |q| region.contains(q, p.gate_m));
         }
-        let hyps = consensus::effective_hypotheses(&region, &scan.pts, p.gate_m);
+        if let Some(best) = out.selection.best.as_mut() {
+            self.polish(all, best, p.gate_m, p.polish_rounds);
+        }
+        let hyps = consensus::effective_hypotheses(&region, &all.pts, p.gate_m);
         let limits = (p.gate_m, p.min_inliers, max_false_alarm.unwrap_or(p.max_false_alarm), 0);
-        let fix = self.accept(scan, Mode::Consensus, &out.selection, hyps, limits, None);
-        Fix { n_stems: all.pts.len(), ..fix }
+        self.accept(all, Mode::Consensus, &out.selection, hyps, limits, None)
     }
 
     /// The robust final fit of `h` on its own pairs ([`polish::polish`]).

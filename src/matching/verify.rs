@@ -360,3 +360,27 @@ pub fn select_best(
     let mut it = done.into_iter();
     Selection { best: it.next(), runner_up: it.next(), refined }
 }
+
+/// The winner and the runner-up of `sel` (found on a subset of the stems) refined again on
+/// every stem of `stems`, re-ranked; two that meet are one solution. `accept` filters as in
+/// [`select_best`].
+pub fn reselect(
+    index: &TreeIndex,
+    stems: &[[f64; 2]],
+    sel: &Selection,
+    gate: f64,
+    accept: impl Fn(&Pose2) -> bool,
+) -> Selection {
+    let mut done: Vec<Hypothesis> = Vec::new();
+    for h in sel.best.iter().chain(sel.runner_up.iter()) {
+        let r = refine(index, stems, h.pose, gate);
+        if accept(&r.pose) && !done.iter().any(|d| same_solution(&d.pose, &r.pose)) {
+            done.push(r);
+        }
+    }
+    if done.len() == 2 && done[1].better_than(&done[0]) {
+        done.swap(0, 1);
+    }
+    let mut it = done.into_iter();
+    Selection { best: it.next(), runner_up: it.next(), refined: sel.refined }
+}
