@@ -249,15 +249,10 @@ pub fn consensus(index: &TreeIndex, stems: &[[f64; 2]], region: &Region, p: &Con
     let mut buf = SweepBuf::default();
     let mut hypotheses = 0usize;
     let mut best_count = 0usize;
-    // Anchor stems nearest the robot first: the box reaches fewer trees for them, and the
-    // bound below ends the search after a few anchor stems whatever their order.
-    let mut order: Vec<usize> = (0..stems.len()).collect();
-    order.sort_by(|&a, &b| ranges[a].total_cmp(&ranges[b]).then(a.cmp(&b)));
-    for (used, &i) in order.iter().enumerate() {
-        let s = &stems[i];
+    for (i, s) in stems.iter().enumerate() {
         // Bound: a solution not found yet has all its inliers among the stems not yet used
         // as anchors, so it cannot beat `best_count` once that is >= their number.
-        if best_count >= stems.len() - used {
+        if best_count >= stems.len() - i {
             break;
         }
         let rel: Vec<(usize, f64, f64)> = stems

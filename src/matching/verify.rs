@@ -292,6 +292,28 @@ mod tests {
     }
 
     #[test]
+    fn reselect_ranks_by_every_stem() {
+        // A 6 m grid of trees; the robot at the origin sees them within 20 m. Shifted by one
+        // grid step, the stems near the robot fit as well; the far ones (outside the grid's
+        // last row) do not.
+        let trees: Vec<[f64; 2]> =
+            (-4..=3).flat_map(|i| (-4..=4).map(move |j| [i as f64 * 6.0, j as f64 * 6.0])).collect();
+        let idx = TreeIndex::new(trees.clone());
+        let stems: Vec<[f64; 2]> = trees.iter().copied().filter(|t| t[0].hypot(t[1]) <= 20.0).collect();
+        let truth = Pose2::new(0.0, 0.0, 0.0);
+        let shifted = Pose2::new(6.0, 0.0, 0.0);
+        let h = |pose| Hypothesis { pose, inliers: vec![], rmse_m: 0.0 };
+        let sel = Selection { best: Some(h(shifted)), runner_up: Some(h(truth)), refined: 2 };
+        let again = reselect(&idx, &stems, &sel, 1.0, |_| true);
+        let (best, runner) = (again.best.unwrap(), again.runner_up.unwrap());
+        assert!(best.pose.distance(&truth) < 1e-6, "{:?}", best.pose);
+        assert_eq!(best.inliers.len(), stems.len());
+        assert!(runner.inliers.len() < stems.len() && runner.pose.distance(&shifted) < 1e-6);
+        let boxed = reselect(&idx, &stems, &sel, 1.0, |p| p.e > 3.0);
+        assert!(boxed.best.unwrap().pose.distance(&shifted) < 1e-6 && boxed.runner_up.is_none());
+    }
+
+    #[test]
     fn refine_keeps_one_stem_per_tree() {
         let idx = TreeIndex::new(vec![[0.0, 0.0], [10.0, 0.0], [0.0, 10.0]]);
         let stems = [[0.0, 0.0], [0.2, 0.0], [10.0, 0.0], [0.0, 10.0]];

@@ -52,9 +52,11 @@ pub struct RunParams {
     pub min_prior_sigma_m: f64,
     /// The prior's heading sigma is at least this, degrees (default 3).
     pub min_prior_heading_sigma_deg: f64,
-    /// The local fix (step 2 with a filter) uses the stems nearest the robot, at most this many
-    /// (default 40): consensus's cost grows with the stem count, and a few dozen nearby stems
-    /// fix the pose as well as 200. The global mode uses every stem.
+    /// The local fix (step 3 with a filter) sees the stems nearest the robot, at most this
+    /// many (default 0 = all). The consensus search itself uses the nearest
+    /// `consensus.max_stems` and tests its answer on every stem it is given; measured on
+    /// Wild-Places V-04 (second half over a first-half map), all stems gave a covered RMSE of
+    /// 0.036 m (max 0.093 m) against 0.046 m (max 0.187 m) with 40.
     pub max_local_stems: usize,
     /// The stem submap (step 2).
     pub submap: SubmapParams,
@@ -91,7 +93,7 @@ impl Default for RunParams {
             global_after_misses: 3,
             min_prior_sigma_m: 1.0,
             min_prior_heading_sigma_deg: 3.0,
-            max_local_stems: 40,
+            max_local_stems: 0,
             submap: SubmapParams::default(),
             calibration: CalibrationParams::default(),
             tracking_max_false_alarm: 0.03,
@@ -124,8 +126,11 @@ impl RunParams {
         if !(m.is_finite() && m >= 1.0) {
             return Err(Error::param(None, format!("run.max_fix_inflation must be >= 1, got {m}")));
         }
-        if self.max_local_stems < 4 {
-            return Err(Error::param(None, format!("run.max_local_stems must be >= 4, got {}", self.max_local_stems)));
+        if (1..4).contains(&self.max_local_stems) {
+            return Err(Error::param(
+                None,
+                format!("run.max_local_stems must be 0 (all) or >= 4, got {}", self.max_local_stems),
+            ));
         }
         let floor = self.track.fix_sigma_floor_m;
         if !(floor.is_finite() && floor >= 0.0) {
@@ -335,7 +340,10 @@ impl<'a> RunState<'a> {
             Some(filter.sigma_m().max(self.p.min_prior_sigma_m)),
             Some(filter.heading_sigma_deg().max(self.p.min_prior_heading_sigma_deg)),
         );
-        let near = nearest_stems(stems, self.p.max_local_stems);
+        let near = match self.p.max_local_stems {
+            0 => stems.clone(),
+            k => nearest_stems(stems, k),
+        };
         let fa = Some(self.p.tracking_max_false_alarm);
         let mode = self.loc.params().mode;
         let fix = if filter.sigma_m() <= self.p.max_local_sigma_m {
