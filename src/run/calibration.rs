@@ -26,6 +26,7 @@ use std::collections::VecDeque;
 
 use serde::{Deserialize, Serialize};
 
+use super::submap::finite_or_zero;
 use crate::error::{Error, Result};
 use crate::matching::geom::Pose2;
 use crate::tracking::Odometry;
@@ -194,14 +195,6 @@ impl Calibration {
     /// The filter restarted: the segment under way ends unmeasured.
     pub fn interrupt(&mut self) {
         self.anchor = None;
-    }
-}
-
-fn finite_or_zero(v: f64) -> f64 {
-    if v.is_finite() {
-        v
-    } else {
-        0.0
     }
 }
 

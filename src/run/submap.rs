@@ -181,7 +181,8 @@ impl Submap {
     }
 }
 
-fn finite_or_zero(v: f64) -> f64 {
+/// `v`, or 0 when it is not finite (a missing odometry value moves nothing).
+pub(crate) fn finite_or_zero(v: f64) -> f64 {
     if v.is_finite() {
         v
     } else {
