@@ -63,8 +63,8 @@ fn v04_revisits_localize_without_a_prior_and_never_wrong() {
     let get = |k: &str| tally.get(k).copied().unwrap_or(0);
     assert_eq!(get("wrong"), 0, "confident fixes > 3 m off");
     assert!(get("off") <= 2, "{} fixes 0.5-3 m off", get("off"));
-    // Measured 278/288 in release (goal 99 %: not met yet).
-    assert!(get("right") as f64 >= 0.95 * queries.len() as f64, "{} of {} right", get("right"), queries.len());
+    // The goal: at least 99 % within 0.5 m and 5 deg.
+    assert!(get("right") as f64 >= 0.99 * queries.len() as f64, "{} of {} right", get("right"), queries.len());
 }
 
 #[test]
@@ -100,8 +100,7 @@ fn v04_frames_outside_the_map_and_mirrored_frames_give_no_fix() {
         fixes.len()
     );
     assert!(trials >= 60, "only {trials} trials");
-    // Measured over all 726 such frames in release: 1 fix (0.14 %; goal < 0.1 %: not met yet).
-    assert!(fixes.len() <= 1, "confident wrong fixes:\n{}", fixes.join("\n"));
+    assert!(fixes.is_empty(), "confident wrong fixes:\n{}", fixes.join("\n"));
 }
 
 fn lidar_run_params() -> canopus::run::pipeline::RunParams {

@@ -579,6 +579,14 @@ impl Localizer {
         let Some(mut best) = sel.best.clone() else {
             return Fix::refused(Status::NoFix, mode, n, "no candidate");
         };
+        // The runner-up's place is where chance did best after the winner: its copies join
+        // the null (module docs of `verify`, step 4), unless the runner-up is so far behind
+        // that its copies could not matter.
+        if let (Some(r), Some(c)) = (sel.runner_up.as_ref(), nulls) {
+            if r.inliers.len() as f64 >= RUNNER_UP_NULL_RATIO * best.inliers.len() as f64 {
+                let _ = c.borrow_mut().get(&self.trees, &scan.pts, &r.pose, limits.0);
+            }
+        }
         let (verdict, fa) = self.test(scan, &mut best, hyps, limits, nulls);
         let k = best.inliers.len();
         let ratio = sel.runner_up.as_ref().map_or(0.0, |r| r.inliers.len() as f64 / k.max(1) as f64);
@@ -627,7 +635,7 @@ impl Localizer {
             return (Err(why), fa);
         }
         let fa = if nulls.tail { fa.max(false_alarm(n, k, given, null.p0(n), hyps)) } else { fa };
-        if fa >= max_fa || !null.beaten_by(k) {
+        if fa >= max_fa || !null.beaten_by(k) || !nulls.beaten_everywhere_by(&h.pose, k) {
             return (Err("chance (null)"), fa);
         }
         (Ok(()), fa)
@@ -677,6 +685,12 @@ impl Localizer {
         f
     }
 }
+
+/// Global mode adds the runner-up's place to the empirical null when the runner-up holds at
+/// least this fraction of the winner's inliers. Below it a rotated copy there would need
+/// twice the runner-up's inliers to refuse the winner ([`verify::NULL_MARGIN`] 1.5), a
+/// better hypothesis than any the search found at that place.
+pub const RUNNER_UP_NULL_RATIO: f64 = 1.0 / 3.0;
 
 /// One-shot convenience: builds a [`Localizer`] and localizes one stem map.
 pub fn localize(map: &Constellation, stems: &StemMap, prior: Option<&Prior>, params: &MatchParams) -> Fix {

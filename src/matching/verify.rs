@@ -20,7 +20,11 @@
 //!    is (a copy that refines back to the hypothesis is the hypothesis, and does not count).
 //!    Their inlier counts are what chance and refinement give here: the hypothesis must beat
 //!    every copy by [`NULL_MARGIN`], and with `global.null_tail` the binomial test is run
-//!    again with their mean inlier fraction as `p0`. Assumed: a wrong heading at the right place is as
+//!    again with their mean inlier fraction as `p0`. A search picks its best among many
+//!    places, so the hypothesis must also beat by the margin every copy of every other place
+//!    the scan's search tested, the runner-up's place included
+//!    ([`NullCache::beaten_everywhere_by`]); copies that refine to the hypothesis itself do
+//!    not count. Assumed: a wrong heading at the right place is as
 //!    likely to collect chance inliers as a wrong place (true where the map has no rotational
 //!    symmetry at the scan's scale, as forests do not). Nulls are cached per place
 //!    ([`NullCache`]), and a scan gets at most [`NULL_BUDGET`] places.
@@ -187,17 +191,24 @@ impl NullStats {
 /// refinement comes back to `pose` (the same solution) is the hypothesis itself, not chance,
 /// and does not count.
 pub fn null_inliers(index: &TreeIndex, stems: &[[f64; 2]], pose: &Pose2, gate: f64) -> NullStats {
+    null_copies(index, stems, pose, gate).0
+}
+
+/// [`null_inliers`], and every copy's refined pose and inlier count.
+fn null_copies(index: &TreeIndex, stems: &[[f64; 2]], pose: &Pose2, gate: f64) -> (NullStats, Vec<(Pose2, usize)>) {
     let (mut sum, mut max, mut n) = (0usize, 0usize, 0usize);
+    let mut copies = Vec::with_capacity(NULL_ROTATIONS);
     for j in 0..NULL_ROTATIONS {
         let phi = std::f64::consts::TAU * (j as f64 + 0.5) / NULL_ROTATIONS as f64;
         let copy = refine(index, stems, Pose2::new(pose.e, pose.n, pose.theta + phi), gate);
+        let k = copy.inliers.len();
+        copies.push((copy.pose, k));
         if same_solution(&copy.pose, pose) {
             continue;
         }
-        let k = copy.inliers.len();
         (sum, max, n) = (sum + k, max.max(k), n + 1);
     }
-    NullStats { mean: if n > 0 { sum as f64 / n as f64 } else { 0.0 }, max }
+    (NullStats { mean: if n > 0 { sum as f64 / n as f64 } else { 0.0 }, max }, copies)
 }
 
 /// Null statistics cached per cell of this size (metres) of the hypothesis's position: the
@@ -212,6 +223,8 @@ pub const NULL_BUDGET: usize = 32;
 #[derive(Debug, Default)]
 pub struct NullCache {
     cells: std::collections::HashMap<(i64, i64), NullStats>,
+    /// Every copy refined so far, at every place: (pose, inliers).
+    copies: Vec<(Pose2, usize)>,
     /// Run the binomial test again with the null's inlier rate (`global.null_tail`).
     pub tail: bool,
 }
@@ -219,7 +232,7 @@ pub struct NullCache {
 impl NullCache {
     /// An empty cache; `tail` as [`NullCache::tail`].
     pub fn new(tail: bool) -> NullCache {
-        NullCache { cells: Default::default(), tail }
+        NullCache { cells: Default::default(), copies: Vec::new(), tail }
     }
     /// The null at `pose`'s place: cached, computed within the budget, or `None` past it.
     pub fn get(&mut self, index: &TreeIndex, stems: &[[f64; 2]], pose: &Pose2, gate: f64) -> Option<NullStats> {
@@ -230,9 +243,18 @@ impl NullCache {
         if self.cells.len() >= NULL_BUDGET {
             return None;
         }
-        let s = null_inliers(index, stems, pose, gate);
+        let (s, copies) = null_copies(index, stems, pose, gate);
         self.cells.insert(key, s);
+        self.copies.extend(copies);
         Some(s)
+    }
+    /// Does `k` inliers at `pose` beat by [`NULL_MARGIN`] every copy refined so far, at every
+    /// place, that is not the same solution as `pose`? The search picks its best among many
+    /// places; the copies of all the places it tested sample that maximum better than the
+    /// copies of one place do.
+    pub fn beaten_everywhere_by(&self, pose: &Pose2, k: usize) -> bool {
+        let max = self.copies.iter().filter(|c| !same_solution(&c.0, pose)).map(|c| c.1).max().unwrap_or(0);
+        k as f64 > max as f64 * NULL_MARGIN
     }
 }
 
@@ -267,6 +289,19 @@ pub fn false_alarm(n: usize, k: usize, given: usize, p0: f64, hypotheses: usize)
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_null_of_every_place_ignores_copies_of_the_hypothesis_itself() {
+        let mut c = NullCache::new(false);
+        let here = Pose2::new(10.0, 10.0, 0.3);
+        c.copies = vec![(Pose2::new(10.5, 10.0, 0.31), 40), (Pose2::new(200.0, 50.0, 2.0), 12)];
+        // The 40-inlier copy is the hypothesis (0.5 m, 0.6 deg away): only the 12 counts.
+        assert!(c.beaten_everywhere_by(&here, 19));
+        assert!(!c.beaten_everywhere_by(&here, 18));
+        // Elsewhere the 40-inlier copy is chance and must be beaten by the margin.
+        let there = Pose2::new(-50.0, 0.0, 0.3);
+        assert!(!c.beaten_everywhere_by(&there, 59) && c.beaten_everywhere_by(&there, 61));
+    }
 
     #[test]
     fn binomial_tail_matches_direct_sum() {

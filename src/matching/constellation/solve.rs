@@ -10,10 +10,15 @@
 //! 3. Align each match (best of the 24 vertex orderings); a residual above
 //!    `pattern_fit_m` rejects it, otherwise it is one pose hypothesis.
 //! 4. Probe: move the `probe_stems` stems nearest the quad with the hypothesis and count
-//!    those within the gate of a tree. With `probe_verify` hits or more, refine it
-//!    ([`crate::matching::verify`]) and apply the caller's binomial test (4 pairs given by the
-//!    quad, the number of pattern matches so far as multiplicity); the first that passes
-//!    ends the search, so a typical scan stops after a few quads.
+//!    those within the gate of a tree. With `probe_verify` hits or more, the next
+//!    `deep_probe_stems` nearest are counted too, and at least `deep_probe_fraction` of them
+//!    must hit: on a map dense for the gate a chance pose lands 3 of 6 probes near some tree
+//!    in a few percent of the matches, and a refinement costs a hundred times a probe. A
+//!    hypothesis that passes both is refined ([`crate::matching::verify`]) and the caller's
+//!    binomial test applied (4 pairs given by the quad, the number of pattern matches so far
+//!    as multiplicity); the first that passes ends the search, so a typical scan stops after
+//!    a few quads. A start within 0.3 m and 1 deg of one refined before is not refined again
+//!    (scan quads sharing stems propose the same pose many times).
 //! 5. Vote: hypotheses with a probe hit fall into cells of `vote_cell_m` x `vote_cell_m` x
 //!    `vote_cell_deg`, weighing 1 + their probe hits; a cell reaching `early_stop_votes`
 //!    is refined and tested the same way.
@@ -66,9 +71,17 @@ pub struct GlobalParams {
     /// its vote weighs 1 + the number that hit a tree, counted until `probe_verify` hits can
     /// no longer be reached (default 6). A hypothesis none of whose probes hits does not vote.
     pub probe_stems: usize,
-    /// A hypothesis with at least this many probe hits is refined and tested at once; if it
-    /// passes, look-ups stop (default 3).
+    /// A hypothesis with at least this many probe hits goes on to the deep probe (default 3).
     pub probe_verify: usize,
+    /// The deep probe: this many further stems nearest the quad (default 24) ...
+    pub deep_probe_stems: usize,
+    /// ... of which at least this fraction must land within the gate of a tree for the
+    /// hypothesis to be refined and tested at once; if it passes, look-ups stop (default 0.4;
+    /// 0 refines every hypothesis with `probe_verify` hits).
+    pub deep_probe_fraction: f64,
+    /// ... and at least this many standard deviations more than chance would land there, from
+    /// the map's tree density around the quad (default 3; 0 leaves the fraction alone).
+    pub deep_probe_sigmas: f64,
     /// A vote cell reaching this weight is verified at once; if it passes, look-ups stop
     /// (default 8).
     pub early_stop_votes: usize,
@@ -111,6 +124,9 @@ impl Default for GlobalParams {
             vote_cell_deg: 10.0,
             probe_stems: 6,
             probe_verify: 3,
+            deep_probe_stems: 24,
+            deep_probe_fraction: 0.4,
+            deep_probe_sigmas: 3.0,
             early_stop_votes: 8,
             rescue_gate_m: 2.0,
             rescue_verify: 200,
@@ -245,6 +261,8 @@ struct Search<'a> {
     refined: Vec<(usize, Pose2)>,
     /// The aligned hypotheses whose probes fell short, in look-up order, for step 6.
     waiting: Vec<Rigid>,
+    /// The start poses refined so far (a start near one of them is not refined again).
+    starts: Vec<Pose2>,
     hypotheses: usize,
     looked: usize,
     verified: usize,
@@ -267,6 +285,7 @@ impl<'a> Search<'a> {
             mine: Vec::new(),
             refined: Vec::new(),
             waiting: Vec::new(),
+            starts: Vec::new(),
             hypotheses: 0,
             looked: 0,
             verified: 0,
@@ -292,7 +311,9 @@ impl<'a> Search<'a> {
             return;
         }
         let prep = Prepared::new(sp);
-        let probes = probe_stems(stems, s, p.probe_stems);
+        let probes = probe_stems(stems, s, p.probe_stems + p.deep_probe_stems);
+        let (probes, deep) = probes.split_at(p.probe_stems.min(probes.len()));
+        let reach = probe_reach(&sp, deep);
         self.mine.clear();
         for k in 0..self.hits.len() {
             let mp = idx.quads[self.hits[k]].map(|i| idx.trees[i as usize]);
@@ -301,8 +322,8 @@ impl<'a> Search<'a> {
                 continue;
             }
             self.hypotheses += 1;
-            let hit = probe_hits(trees, &t, &probes, p.gate_m, p.probe_verify.max(1));
-            if hit >= p.probe_verify.max(1) {
+            let hit = probe_hits(trees, &t, probes, p.gate_m, p.probe_verify.max(1));
+            if hit >= p.probe_verify.max(1) && self.deep_probe(trees, &t, &sp, deep, reach) {
                 if self.verify(trees, stems, t.pose(), good) {
                     return;
                 }
@@ -314,6 +335,23 @@ impl<'a> Search<'a> {
             }
         }
         self.count_votes(trees, stems, good);
+    }
+
+    /// The deep probe of step 4: do enough of the `deep` stems land within the gate of a tree
+    /// under `t`? Enough is `deep_probe_fraction` of them, and `deep_probe_sigmas` standard
+    /// deviations above the hits chance gives where they land: the map's tree density within
+    /// `reach` of the quad's centroid ([`chance_hit`]).
+    fn deep_probe(&self, trees: &TreeIndex, t: &Rigid, quad: &[[f64; 2]; 4], deep: &[[f64; 2]], reach: f64) -> bool {
+        let p = self.p;
+        let n = deep.len() as f64;
+        let mut need = (p.deep_probe_fraction * n).ceil();
+        if p.deep_probe_sigmas > 0.0 && !deep.is_empty() {
+            let c = t.apply(centroid(quad));
+            let q = chance_hit(trees, c, reach, p.gate_m);
+            need = need.max((n * q + p.deep_probe_sigmas * (n * q * (1.0 - q)).sqrt()).ceil());
+        }
+        let need = need as usize;
+        need == 0 || probe_hits(trees, t, deep, p.gate_m, need) >= need
     }
 
     /// Has the refinement work reached `max_refine_work`?
@@ -329,9 +367,10 @@ impl<'a> Search<'a> {
         pose: Pose2,
         good: &dyn Fn(&mut Hypothesis, usize) -> bool,
     ) -> bool {
-        if self.spent() && !self.rescuing {
+        if self.spent() && !self.rescuing || self.starts.iter().any(|s| same_start(s, &pose)) {
             return false;
         }
+        self.starts.push(pose);
         let mut h = refine(trees, stems, pose, self.p.gate_m);
         self.verified += 1;
         self.work += stems.len();
@@ -406,6 +445,31 @@ impl<'a> Search<'a> {
             scan_quads: self.looked,
         }
     }
+}
+
+/// Two refinement starts closer than this converge alike: metres and degrees.
+const SAME_START_M: f64 = 0.3;
+const SAME_START_DEG: f64 = 1.0;
+
+fn same_start(a: &Pose2, b: &Pose2) -> bool {
+    a.distance(b) < SAME_START_M && a.heading_diff(b).to_degrees() < SAME_START_DEG
+}
+
+fn centroid(q: &[[f64; 2]; 4]) -> [f64; 2] {
+    q.iter().fold([0.0, 0.0], |a, s| [a[0] + s[0] / 4.0, a[1] + s[1] / 4.0])
+}
+
+/// How far from the quad's centroid the deep probe reaches: its farthest stem, plus a metre.
+fn probe_reach(quad: &[[f64; 2]; 4], deep: &[[f64; 2]]) -> f64 {
+    let c = centroid(quad);
+    deep.iter().map(|s| (s[0] - c[0]).hypot(s[1] - c[1])).fold(0.0, f64::max) + 1.0
+}
+
+/// The chance that a stem dropped at random within `reach` of `c` lands within `gate` of a
+/// tree: 1 - exp(-density x gate area), with the density of the map's trees in that disc.
+fn chance_hit(trees: &TreeIndex, c: [f64; 2], reach: f64, gate: f64) -> f64 {
+    let rho = trees.count_within(c, reach) as f64 / (std::f64::consts::PI * reach * reach);
+    1.0 - (-rho * std::f64::consts::PI * gate * gate).exp()
 }
 
 /// The `k` stems outside quad `q` nearest to its centroid.
@@ -508,6 +572,42 @@ mod tests {
     fn forest(n: usize, side: f64, seed: u64) -> Vec<[f64; 2]> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         (0..n).map(|_| [rng.gen::<f64>() * side, rng.gen::<f64>() * side]).collect()
+    }
+
+    /// A map of 1 tree per m2 (a gate of 0.4 m catches a chance stem 40 % of the time), a
+    /// quad and 24 deep-probe stems taken from its trees: the true pose passes the deep probe;
+    /// shifted poses pass the fraction alone often, the density test almost never.
+    #[test]
+    fn the_deep_probe_refuses_chance_on_a_dense_map() {
+        let trees = forest(3600, 60.0, 3);
+        let index = TreeIndex::new(trees.clone());
+        let mut near: Vec<[f64; 2]> =
+            trees.iter().copied().filter(|t| (t[0] - 30.0).hypot(t[1] - 30.0) < 4.0).collect();
+        near.sort_by(|a, b| (a[0] - 30.0).hypot(a[1] - 30.0).total_cmp(&(b[0] - 30.0).hypot(b[1] - 30.0)));
+        assert!(near.len() >= 28);
+        let quad = [near[0], near[1], near[2], near[3]];
+        let deep = &near[4..28];
+        let reach = probe_reach(&quad, deep);
+        let p = GlobalParams { gate_m: 0.4, ..GlobalParams::default() };
+        let frac = GlobalParams { deep_probe_sigmas: 0.0, ..p.clone() };
+        let (with_density, fraction_only) = (Search::new(&p), Search::new(&frac));
+        let id = Rigid { c: 1.0, s: 0.0, e: 0.0, n: 0.0 };
+        assert!(with_density.deep_probe(&index, &id, &quad, deep, reach));
+        let q = chance_hit(&index, [30.0, 30.0], reach, 0.4);
+        assert!((0.3..0.5).contains(&q), "chance per stem {q}");
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let (mut a, mut b) = (0, 0);
+        for _ in 0..200 {
+            let th: f64 = rng.gen_range(0.0..TAU);
+            let (dx, dy) = (rng.gen_range(-8.0..8.0), rng.gen_range(-8.0..8.0));
+            let (c, s) = (th.cos(), th.sin());
+            // Rotate about the quad's centre and shift: a pose of the same place, wrong.
+            let t = Rigid { c, s, e: 30.0 - c * 30.0 + s * 30.0 + dx, n: 30.0 - s * 30.0 - c * 30.0 + dy };
+            a += usize::from(with_density.deep_probe(&index, &t, &quad, deep, reach));
+            b += usize::from(fraction_only.deep_probe(&index, &t, &quad, deep, reach));
+        }
+        assert!(a <= 2, "{a} of 200 chance poses passed the density test");
+        assert!(b >= 40, "only {b} of 200 chance poses passed the fraction alone");
     }
 
     #[test]
