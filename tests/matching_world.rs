@@ -1,9 +1,10 @@
 //! Rates of the matchers on synthetic worlds built here (Poisson forests, noisy overhead
 //! maps, scans with missed and false stems), asserted over many random poses.
 
+use canopus::eval::fixes::FixTally;
 use canopus::eval::metrics;
 use canopus::matching::geom::Pose2;
-use canopus::matching::synth::{self, ScanParams, World};
+use canopus::matching::synth::{self, Layout, ScanParams, World};
 use canopus::matching::{Fix, Localizer, MatchParams, Mode, Prior, Status};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -299,5 +300,34 @@ fn global_on_1km2_world() {
         let correct = t.fixes - t.wrong_fix;
         assert!(correct as f64 >= min_correct * t.n as f64, "r {radius}: correct {correct} of {}", t.n);
         assert!((t.wrong_fix as f64) < 0.01 * t.n as f64, "r {radius}: {} confident wrong", t.wrong_fix);
+    }
+}
+
+/// The wrong-fix table's synthetic rows, a few cells of it (the release example
+/// `wrong_fix_table` runs 1000 trials in each of 24): 300 m maps in clumps and in planted rows,
+/// 20 m scans, 30 % missed. No confident wrong fix in any cell; in clumps most scans still
+/// get a fix, while rows repeat and only refusals are honest there.
+#[test]
+fn global_on_clumped_and_row_maps_is_never_confidently_wrong() {
+    let cells = [
+        (Layout::Clumped, 500.0, 0.25),
+        (Layout::Clumped, 1500.0, 0.25),
+        (Layout::Rows, 200.0, 0.0),
+        (Layout::Rows, 1000.0, 0.25),
+    ];
+    for (k, (layout, density, false_fraction)) in cells.into_iter().enumerate() {
+        let mut rng = ChaCha8Rng::seed_from_u64(40 + k as u64);
+        let w = synth::world_laid_out(layout, [300.0, 300.0], density, 0.3, &mut rng);
+        let loc = Localizer::new(&w.map, &MatchParams::default());
+        let sp = ScanParams { radius_m: 20.0, false_fraction, ..ScanParams::default() };
+        let mut t = FixTally::default();
+        for s in scans(&w, 30, &sp, 8, &mut rng) {
+            t.add(&loc.localize(&s.stems, None), &s.pose);
+        }
+        eprintln!("{} {density}/ha, {false_fraction} false: {t:?}", layout.as_str());
+        assert_eq!(t.wrong, 0, "{} at {density}/ha: confident wrong fixes", layout.as_str());
+        if layout == Layout::Clumped {
+            assert!(t.right >= 8, "{} at {density}/ha: only {} of 30 right", layout.as_str(), t.right);
+        }
     }
 }

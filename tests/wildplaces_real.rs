@@ -154,6 +154,25 @@ fn v04_second_half_over_a_first_half_map_tracks_where_covered_and_coasts_elsewhe
     eprintln!("{} re-entries into the map, each re-acquired within 10 frames", entries.len());
 }
 
+/// The wrong-fix table's real row, every 4th frame: the map is the merged trees of the whole
+/// run and each frame is localized on its own, with no prior (the release example
+/// `wrong_fix_table` runs every frame).
+#[test]
+fn v04_frames_over_the_whole_run_map_without_a_prior_are_right_or_refused() {
+    use canopus::eval::fixes::FixTally;
+    let Some(dir) = common::data_dir().map(|d| d.join("WildPlaces/V04")) else { return };
+    let run = treeloc::read_run(&dir).unwrap();
+    let map = merge::merge_frames(&run.frames, &merge::MergeParams::default()).unwrap();
+    let loc = Localizer::new(&map, &MatchParams::default());
+    let mut t = FixTally::default();
+    for f in run.frames.iter().step_by(4) {
+        t.add(&loc.localize(&f.stems, None), &f.truth.unwrap());
+    }
+    eprintln!("whole-run map, every 4th frame: {t:?}");
+    assert_eq!(t.wrong, 0, "confident fixes > 3 m off");
+    assert!(t.right as f64 >= 0.99 * t.trials() as f64, "{} of {} right", t.right, t.trials());
+}
+
 /// The whole run from frame 0, without a prior, against the map of the whole run.
 #[test]
 fn v04_whole_run_over_its_own_map_tracks_every_frame() {

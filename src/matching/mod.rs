@@ -560,7 +560,8 @@ impl Localizer {
         let good = |h: &mut Hypothesis, hyps: usize| {
             self.test(scan, h, hyps.saturating_mul(REFINE_FREEDOM), limits, Some(&nulls)).0.is_ok()
         };
-        let out = constellation::solve::solve(self.global_index(), &self.trees, &scan.pts, p, &good);
+        let give_up = || nulls.borrow().exhausted();
+        let out = constellation::solve::solve(self.global_index(), &self.trees, &scan.pts, p, &good, &give_up);
         let hyps = out.hypotheses.saturating_mul(REFINE_FREEDOM);
         self.accept(scan, Mode::Global, &out.selection, hyps, limits, Some(&nulls))
     }

@@ -37,14 +37,23 @@ use super::kd::TreeIndex;
 pub const GATE_SCHEDULE: [(f64, f64); 2] = [(2.5, 1.5), (1.5, 0.75)];
 /// Headings tried by [`widen`] about the inliers' centroid, degrees.
 pub const WIDEN_DEG: [f64; 6] = [-4.5, -3.0, -1.5, 1.5, 3.0, 4.5];
+/// A hypothesis holding this fraction of the stems or more is not widened: its far stems
+/// are paired already.
+pub const WIDE_ENOUGH: f64 = 0.5;
 /// Distinguishable poses a refinement from one hypothesis can settle on, a factor on the
 /// multiplicity of the global test. Measured on the 1 km2 bench world (350 trees/ha, 0.3 m
 /// map noise, 15 m scans, 67 000 refined wrong hypotheses): the binomial tail of a refined
 /// wrong pose fell below x about 7-10 times as often as x, for x from 1e-2 to 1e-5; 30 covers
 /// that with a margin.
 pub const REFINE_FREEDOM: usize = 30;
-/// Rotated copies of the scan in the empirical null ([`null_inliers`]).
-pub const NULL_ROTATIONS: usize = 12;
+/// Rotated copies of the scan in the empirical null ([`null_inliers`]): every 45 deg, so
+/// the quarter and half turns under which planted rows repeat are among them.
+pub const NULL_ROTATIONS: usize = 7;
+/// Shifted copies of the scan in the empirical null, at the hypothesis's heading
+/// ([`neighbour_shifts`]).
+pub const NULL_SHIFTS: usize = 4;
+/// The shifted copies move at most this far, metres.
+pub const NULL_SHIFT_REACH_M: f64 = 15.0;
 /// A hypothesis must have more inliers than the best null copy times this.
 pub const NULL_MARGIN: f64 = 1.5;
 /// Refinement passes at most.
@@ -115,7 +124,7 @@ pub fn refine(index: &TreeIndex, stems: &[[f64; 2]], start: Pose2, gate: f64) ->
 /// the refinement then pairs them with neighbouring trees and stays in that basin. Turning
 /// about the inliers keeps the near pairs and sweeps the far ones.
 pub fn widen(index: &TreeIndex, stems: &[[f64; 2]], h: &Hypothesis, gate: f64) -> Hypothesis {
-    if h.inliers.is_empty() {
+    if h.inliers.is_empty() || h.inliers.len() as f64 >= WIDE_ENOUGH * stems.len() as f64 {
         return h.clone();
     }
     let inv = 1.0 / h.inliers.len() as f64;
@@ -197,10 +206,15 @@ pub fn null_inliers(index: &TreeIndex, stems: &[[f64; 2]], pose: &Pose2, gate: f
 /// [`null_inliers`], and every copy's refined pose and inlier count.
 fn null_copies(index: &TreeIndex, stems: &[[f64; 2]], pose: &Pose2, gate: f64) -> (NullStats, Vec<(Pose2, usize)>) {
     let (mut sum, mut max, mut n) = (0usize, 0usize, 0usize);
-    let mut copies = Vec::with_capacity(NULL_ROTATIONS);
-    for j in 0..NULL_ROTATIONS {
-        let phi = std::f64::consts::TAU * (j as f64 + 0.5) / NULL_ROTATIONS as f64;
-        let copy = refine(index, stems, Pose2::new(pose.e, pose.n, pose.theta + phi), gate);
+    let mut copies = Vec::with_capacity(NULL_ROTATIONS + NULL_SHIFTS);
+    let turns = (1..=NULL_ROTATIONS).map(|j| j as f64 / (NULL_ROTATIONS + 1) as f64);
+    let mut starts: Vec<Pose2> =
+        turns.map(|t| Pose2::new(pose.e, pose.n, pose.theta + std::f64::consts::TAU * t)).collect();
+    for v in neighbour_shifts(index, [pose.e, pose.n]) {
+        starts.push(Pose2::new(pose.e + v[0], pose.n + v[1], pose.theta));
+    }
+    for start in starts {
+        let copy = refine(index, stems, start, gate);
         let k = copy.inliers.len();
         copies.push((copy.pose, k));
         if same_solution(&copy.pose, pose) {
@@ -209,6 +223,26 @@ fn null_copies(index: &TreeIndex, stems: &[[f64; 2]], pose: &Pose2, gate: f64) -
         (sum, max, n) = (sum + k, max.max(k), n + 1);
     }
     (NullStats { mean: if n > 0 { sum as f64 / n as f64 } else { 0.0 }, max }, copies)
+}
+
+/// The shifts of the null's shifted copies: from the map tree nearest `at` to its
+/// [`NULL_SHIFTS`] nearest neighbours at least [`SAME_SOLUTION_M`] away (within
+/// [`NULL_SHIFT_REACH_M`]). Where the map repeats (planted rows) these are the steps of its
+/// lattice, and the copy fits as well as the hypothesis; elsewhere they are chance shifts of
+/// a few tree spacings.
+fn neighbour_shifts(index: &TreeIndex, at: [f64; 2]) -> Vec<[f64; 2]> {
+    let Some((t, _)) = index.nearest(at) else { return Vec::new() };
+    let c = index.point(t);
+    let mut near: Vec<(usize, f64)> =
+        index.within(c, NULL_SHIFT_REACH_M).into_iter().filter(|x| x.1 >= SAME_SOLUTION_M).collect();
+    near.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+    near.iter()
+        .take(NULL_SHIFTS)
+        .map(|x| {
+            let p = index.point(x.0);
+            [p[0] - c[0], p[1] - c[1]]
+        })
+        .collect()
 }
 
 /// Null statistics cached per cell of this size (metres) of the hypothesis's position: the
@@ -247,6 +281,11 @@ impl NullCache {
         self.cells.insert(key, s);
         self.copies.extend(copies);
         Some(s)
+    }
+    /// Has every place of the budget been used? A scan that fits the density model at that
+    /// many places cannot single one out, and the search gives up.
+    pub fn exhausted(&self) -> bool {
+        self.cells.len() >= NULL_BUDGET
     }
     /// Does `k` inliers at `pose` beat by [`NULL_MARGIN`] every copy refined so far, at every
     /// place, that is not the same solution as `pose`? The search picks its best among many

@@ -167,13 +167,15 @@ fn key_box(s: &[f64; KEY_LEN], tol: f64, q: f64) -> Option<(Key, Key)> {
 }
 
 /// Runs steps 1-6 of the module docs. `good(hypothesis, pattern matches so far)` is the
-/// caller's acceptance test; the first refined hypothesis it accepts stops the look-ups.
+/// caller's acceptance test; the first refined hypothesis it accepts stops the look-ups, and
+/// so does `give_up()` turning true (the caller's test has seen enough to refuse any answer).
 pub fn solve(
     idx: &GlobalIndex,
     trees: &TreeIndex,
     stems: &[[f64; 2]],
     p: &GlobalParams,
     good: &dyn Fn(&mut Hypothesis, usize) -> bool,
+    give_up: &dyn Fn() -> bool,
 ) -> Outcome {
     let p = &scaled_to(p, idx);
     let mut sq = quads_brute(stems, idx.side_m + p.side_tolerance_m);
@@ -182,14 +184,16 @@ pub fn solve(
     let mut st = Search::new(p);
     for pass in passes(p) {
         for s in &sq {
-            if st.done || st.hypotheses >= p.max_hypotheses || st.spent() {
+            if st.done || st.hypotheses >= p.max_hypotheses || st.spent() || give_up() {
                 break;
             }
             st.looked += 1;
             st.scan_quad(idx, trees, stems, s, pass, good);
         }
     }
-    st.rescue(trees, stems, good);
+    if !give_up() {
+        st.rescue(trees, stems, good, give_up);
+    }
     st.finish(trees, stems)
 }
 
@@ -412,14 +416,20 @@ impl<'a> Search<'a> {
     }
 
     /// Step 6 of the module docs.
-    fn rescue(&mut self, trees: &TreeIndex, stems: &[[f64; 2]], good: &dyn Fn(&mut Hypothesis, usize) -> bool) {
+    fn rescue(
+        &mut self,
+        trees: &TreeIndex,
+        stems: &[[f64; 2]],
+        good: &dyn Fn(&mut Hypothesis, usize) -> bool,
+        give_up: &dyn Fn() -> bool,
+    ) {
         if self.done {
             return;
         }
         let waiting = std::mem::take(&mut self.waiting);
         self.rescuing = true;
         for k in best_ranked(trees, stems, &waiting, self.p.rescue_gate_m, self.p.rescue_verify) {
-            if self.verify(trees, stems, waiting[k].pose(), good) {
+            if self.verify(trees, stems, waiting[k].pose(), good) || give_up() {
                 return;
             }
         }
