@@ -9,8 +9,9 @@
 //! Each row: trials, right (within 0.5 m and 5 deg), off (0.5-3 m), confident wrong (> 3 m),
 //! no fix, and the time per fix. Prints a Markdown table.
 //!
-//! `cargo run --release --example wrong_fix_table [TRIALS_PER_CELL] [V04_STEP] [RUN_DIR]`
-//! (defaults 1000, 1, ../shared/data/WildPlaces/V04; a step of 0 skips (a)).
+//! `cargo run --release --example wrong_fix_table [TRIALS_PER_CELL] [V04_STEP] [RUN_DIR] [ONLY]`
+//! (defaults 1000, 1, ../shared/data/WildPlaces/V04; a step of 0 skips (a); `ONLY`, e.g.
+//! `clumped-200`, runs the synthetic cells of that layout and density alone).
 use std::path::PathBuf;
 
 use canopus::eval::fixes::FixTally;
@@ -28,6 +29,7 @@ fn main() -> canopus::Result<()> {
     let trials: usize = args.next().map_or(1000, |a| a.parse().expect("TRIALS_PER_CELL: a number"));
     let step: usize = args.next().map_or(1, |a| a.parse().expect("V04_STEP: a number"));
     let dir = PathBuf::from(args.next().unwrap_or_else(|| "../shared/data/WildPlaces/V04".into()));
+    let only = args.next();
     println!("| map | trees/ha | false stems | trials | right | off | wrong | no fix | ms median | ms p95 |");
     println!("|---|---|---|---|---|---|---|---|---|---|");
     if step > 0 {
@@ -43,6 +45,9 @@ fn main() -> canopus::Result<()> {
     }
     for layout in [Layout::Clumped, Layout::Rows] {
         for (k, density) in [200.0, 500.0, 1000.0, 1500.0].into_iter().enumerate() {
+            if only.as_ref().is_some_and(|o| *o != format!("{}-{density:.0}", layout.as_str())) {
+                continue;
+            }
             let mut rng = ChaCha8Rng::seed_from_u64(100 + k as u64 + 10 * layout as u64);
             let w = synth::world_laid_out(layout, [SIZE_M, SIZE_M], density, 0.3, &mut rng);
             let loc = Localizer::new(&w.map, &MatchParams::default());

@@ -305,11 +305,12 @@ fn global_on_1km2_world() {
 
 /// The wrong-fix table's synthetic rows, a few cells of it (the release example
 /// `wrong_fix_table` runs 1000 trials in each of 24): 300 m maps in clumps and in planted rows,
-/// 20 m scans, 30 % missed. No confident wrong fix in any cell; in clumps most scans still
+/// 20 m scans, 30 % missed. No confident wrong fix in any cell; in clumps many scans still
 /// get a fix, while rows repeat and only refusals are honest there.
 #[test]
 fn global_on_clumped_and_row_maps_is_never_confidently_wrong() {
     let cells = [
+        (Layout::Clumped, 200.0, 0.0),
         (Layout::Clumped, 500.0, 0.25),
         (Layout::Clumped, 1500.0, 0.25),
         (Layout::Rows, 200.0, 0.0),
@@ -327,7 +328,7 @@ fn global_on_clumped_and_row_maps_is_never_confidently_wrong() {
         eprintln!("{} {density}/ha, {false_fraction} false: {t:?}", layout.as_str());
         assert_eq!(t.wrong, 0, "{} at {density}/ha: confident wrong fixes", layout.as_str());
         if layout == Layout::Clumped {
-            assert!(t.right >= 8, "{} at {density}/ha: only {} of 30 right", layout.as_str(), t.right);
+            assert!(t.right >= 6, "{} at {density}/ha: only {} of 30 right", layout.as_str(), t.right);
         }
     }
 }

@@ -585,7 +585,7 @@ impl Localizer {
         // that its copies could not matter.
         if let (Some(r), Some(c)) = (sel.runner_up.as_ref(), nulls) {
             if r.inliers.len() as f64 >= RUNNER_UP_NULL_RATIO * best.inliers.len() as f64 {
-                let _ = c.borrow_mut().get(&self.trees, &scan.pts, &r.pose, limits.0);
+                let _ = c.borrow_mut().get(&self.trees, &scan.pts, r, limits.0);
             }
         }
         let (verdict, fa) = self.test(scan, &mut best, hyps, limits, nulls);
@@ -626,7 +626,7 @@ impl Localizer {
             return (self.cheap_verdict(h.inliers.len(), min_inl, max_fa, fa), fa);
         }
         let mut nulls = nulls.expect("with_null").borrow_mut();
-        let Some(null) = nulls.get(&self.trees, &scan.pts, &h.pose, gate) else {
+        let Some(null) = nulls.get(&self.trees, &scan.pts, h, gate) else {
             return (Err("search budget"), fa);
         };
         *h = widen(&self.trees, &scan.pts, h, gate);

@@ -15,9 +15,11 @@
 //!    density of step 2 assumes trees spread evenly around the hypothesis; a real map is
 //!    uneven (a corridor of trees along the mapping run, dense where it was seen often, empty
 //!    beside it), and a scan laid over a dense patch and refined collects many inliers by
-//!    chance. So the scan is also laid at the hypothesis's position at [`NULL_ROTATIONS`]
-//!    headings at least 15 deg away from its own, each copy refined exactly as a hypothesis
-//!    is (a copy that refines back to the hypothesis is the hypothesis, and does not count).
+//!    chance. So the scan is also laid at the hypothesis's place turned by [`NULL_ROTATIONS`]
+//!    headings every 45 deg about its inliers' centroid (a hypothesis resting on one clump of
+//!    trees is tested against chance at that clump), and shifted by the map's neighbour steps
+//!    ([`NULL_SHIFTS`]), each copy refined exactly as a hypothesis is (a copy that refines
+//!    back to the hypothesis is the hypothesis, and does not count).
 //!    Their inlier counts are what chance and refinement give here: the hypothesis must beat
 //!    every copy by [`NULL_MARGIN`], and with `global.null_tail` the binomial test is run
 //!    again with their mean inlier fraction as `p0`. A search picks its best among many
@@ -127,17 +129,10 @@ pub fn widen(index: &TreeIndex, stems: &[[f64; 2]], h: &Hypothesis, gate: f64) -
     if h.inliers.is_empty() || h.inliers.len() as f64 >= WIDE_ENOUGH * stems.len() as f64 {
         return h.clone();
     }
-    let inv = 1.0 / h.inliers.len() as f64;
-    let c = h.inliers.iter().fold([0.0, 0.0], |a, p| {
-        let w = h.pose.apply(stems[p[0]]);
-        [a[0] + w[0] * inv, a[1] + w[1] * inv]
-    });
+    let c = inlier_centroid(stems, h);
     let mut best = h.clone();
     for d in WIDEN_DEG {
-        let (s, co) = d.to_radians().sin_cos();
-        let (dx, dy) = (h.pose.e - c[0], h.pose.n - c[1]);
-        let start = Pose2::new(c[0] + co * dx - s * dy, c[1] + s * dx + co * dy, h.pose.theta + d.to_radians());
-        let cand = refine(index, stems, start, gate);
+        let cand = refine(index, stems, turned_about(&h.pose, c, d.to_radians()), gate);
         if cand.better_than(&best) {
             best = cand;
         }
@@ -195,21 +190,22 @@ impl NullStats {
     }
 }
 
-/// Refines the scan laid at `pose`'s position at [`NULL_ROTATIONS`] other headings
-/// (15, 45, ... 345 deg from `pose`) and counts their inliers within `gate`. A copy whose
-/// refinement comes back to `pose` (the same solution) is the hypothesis itself, not chance,
-/// and does not count.
-pub fn null_inliers(index: &TreeIndex, stems: &[[f64; 2]], pose: &Pose2, gate: f64) -> NullStats {
-    null_copies(index, stems, pose, gate).0
+/// Refines copies of the scan under `h` turned about its inliers' centroid by 45, 90, ...
+/// 315 deg and shifted by the map's neighbour steps ([`neighbour_shifts`]), and counts their
+/// inliers within `gate`. A copy whose refinement comes back to `h` (the same solution) is
+/// the hypothesis itself, not chance, and does not count.
+pub fn null_inliers(index: &TreeIndex, stems: &[[f64; 2]], h: &Hypothesis, gate: f64) -> NullStats {
+    null_copies(index, stems, h, gate).0
 }
 
 /// [`null_inliers`], and every copy's refined pose and inlier count.
-fn null_copies(index: &TreeIndex, stems: &[[f64; 2]], pose: &Pose2, gate: f64) -> (NullStats, Vec<(Pose2, usize)>) {
+fn null_copies(index: &TreeIndex, stems: &[[f64; 2]], h: &Hypothesis, gate: f64) -> (NullStats, Vec<(Pose2, usize)>) {
+    let pose = &h.pose;
     let (mut sum, mut max, mut n) = (0usize, 0usize, 0usize);
     let mut copies = Vec::with_capacity(NULL_ROTATIONS + NULL_SHIFTS);
-    let turns = (1..=NULL_ROTATIONS).map(|j| j as f64 / (NULL_ROTATIONS + 1) as f64);
-    let mut starts: Vec<Pose2> =
-        turns.map(|t| Pose2::new(pose.e, pose.n, pose.theta + std::f64::consts::TAU * t)).collect();
+    let c = inlier_centroid(stems, h);
+    let turns = (1..=NULL_ROTATIONS).map(|j| std::f64::consts::TAU * j as f64 / (NULL_ROTATIONS + 1) as f64);
+    let mut starts: Vec<Pose2> = turns.map(|phi| turned_about(pose, c, phi)).collect();
     for v in neighbour_shifts(index, [pose.e, pose.n]) {
         starts.push(Pose2::new(pose.e + v[0], pose.n + v[1], pose.theta));
     }
@@ -223,6 +219,25 @@ fn null_copies(index: &TreeIndex, stems: &[[f64; 2]], pose: &Pose2, gate: f64) -
         (sum, max, n) = (sum + k, max.max(k), n + 1);
     }
     (NullStats { mean: if n > 0 { sum as f64 / n as f64 } else { 0.0 }, max }, copies)
+}
+
+/// The world centroid of `h`'s inliers (its position when it has none).
+fn inlier_centroid(stems: &[[f64; 2]], h: &Hypothesis) -> [f64; 2] {
+    if h.inliers.is_empty() {
+        return [h.pose.e, h.pose.n];
+    }
+    let inv = 1.0 / h.inliers.len() as f64;
+    h.inliers.iter().fold([0.0, 0.0], |a, p| {
+        let w = h.pose.apply(stems[p[0]]);
+        [a[0] + w[0] * inv, a[1] + w[1] * inv]
+    })
+}
+
+/// `pose` turned by `phi` radians about the world point `c`.
+fn turned_about(pose: &Pose2, c: [f64; 2], phi: f64) -> Pose2 {
+    let (s, co) = phi.sin_cos();
+    let (dx, dy) = (pose.e - c[0], pose.n - c[1]);
+    Pose2::new(c[0] + co * dx - s * dy, c[1] + s * dx + co * dy, pose.theta + phi)
 }
 
 /// The shifts of the null's shifted copies: from the map tree nearest `at` to its
@@ -269,7 +284,8 @@ impl NullCache {
         NullCache { cells: Default::default(), copies: Vec::new(), tail }
     }
     /// The null at `pose`'s place: cached, computed within the budget, or `None` past it.
-    pub fn get(&mut self, index: &TreeIndex, stems: &[[f64; 2]], pose: &Pose2, gate: f64) -> Option<NullStats> {
+    pub fn get(&mut self, index: &TreeIndex, stems: &[[f64; 2]], h: &Hypothesis, gate: f64) -> Option<NullStats> {
+        let pose = &h.pose;
         let key = ((pose.e / NULL_CELL_M).floor() as i64, (pose.n / NULL_CELL_M).floor() as i64);
         if let Some(s) = self.cells.get(&key) {
             return Some(*s);
@@ -277,7 +293,7 @@ impl NullCache {
         if self.cells.len() >= NULL_BUDGET {
             return None;
         }
-        let (s, copies) = null_copies(index, stems, pose, gate);
+        let (s, copies) = null_copies(index, stems, h, gate);
         self.cells.insert(key, s);
         self.copies.extend(copies);
         Some(s)
@@ -328,6 +344,20 @@ pub fn false_alarm(n: usize, k: usize, given: usize, p0: f64, hypotheses: usize)
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_copy_turned_about_the_inliers_keeps_their_centroid_in_place() {
+        let stems = [[3.0, 1.0], [5.0, -2.0], [20.0, 4.0]];
+        let h = Hypothesis { pose: Pose2::new(100.0, 50.0, 0.4), inliers: vec![[0, 7], [1, 9]], rmse_m: 0.1 };
+        let c = inlier_centroid(&stems, &h);
+        let mid = h.pose.apply([4.0, -0.5]);
+        assert!((c[0] - mid[0]).abs() < 1e-12 && (c[1] - mid[1]).abs() < 1e-12);
+        let t = turned_about(&h.pose, c, 1.2);
+        // The scan point at the centroid lands on the same world point; the heading turns.
+        let back = t.apply([4.0, -0.5]);
+        assert!((back[0] - c[0]).abs() < 1e-9 && (back[1] - c[1]).abs() < 1e-9);
+        assert!((t.theta - h.pose.theta - 1.2).abs() < 1e-12);
+    }
 
     #[test]
     fn the_null_of_every_place_ignores_copies_of_the_hypothesis_itself() {
