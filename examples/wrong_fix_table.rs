@@ -11,7 +11,7 @@
 //!
 //! `cargo run --release --example wrong_fix_table [TRIALS_PER_CELL] [V04_STEP] [RUN_DIR] [ONLY]`
 //! (defaults 1000, 1, ../shared/data/WildPlaces/V04; a step of 0 skips (a); `ONLY`, e.g.
-//! `clumped-200`, runs the synthetic cells of that layout and density alone).
+//! `clumped-200` or `rows`, runs the synthetic cells whose `layout-density` starts with it).
 use std::path::PathBuf;
 
 use canopus::eval::fixes::FixTally;
@@ -45,7 +45,7 @@ fn main() -> canopus::Result<()> {
     }
     for layout in [Layout::Clumped, Layout::Rows] {
         for (k, density) in [200.0, 500.0, 1000.0, 1500.0].into_iter().enumerate() {
-            if only.as_ref().is_some_and(|o| *o != format!("{}-{density:.0}", layout.as_str())) {
+            if only.as_ref().is_some_and(|o| !format!("{}-{density:.0}", layout.as_str()).starts_with(o.as_str())) {
                 continue;
             }
             let mut rng = ChaCha8Rng::seed_from_u64(100 + k as u64 + 10 * layout as u64);
