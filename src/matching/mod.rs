@@ -140,6 +140,18 @@ impl MatchParams {
         if self.global.index.max_side_m / self.global.index.quantum_m > 255.0 {
             return Err(Error::param(None, "matching.global.index: max_side_m / quantum_m must be <= 255"));
         }
+        let g = &self.global;
+        if !(0.0..=1.0).contains(&g.deep_probe_fraction)
+            || !(g.deep_probe_sigmas.is_finite() && g.deep_probe_sigmas >= 0.0)
+        {
+            return Err(Error::param(
+                None,
+                format!(
+                    "matching.global: deep_probe_fraction must be in 0-1 and deep_probe_sigmas >= 0, got {} and {}",
+                    g.deep_probe_fraction, g.deep_probe_sigmas
+                ),
+            ));
+        }
         let c = &self.consensus;
         if c.max_stems != 0 && c.max_stems < c.min_inliers.max(self.min_stems) {
             return Err(Error::param(
@@ -841,6 +853,10 @@ mod tests {
         assert!("1,x".parse::<Prior>().unwrap_err().contains("northing"));
         let bad = MatchParams { search_box_m: -1.0, ..MatchParams::default() };
         assert!(bad.validate().unwrap_err().to_string().contains("search_box_m"));
+        let mut deep = MatchParams::default();
+        deep.global.deep_probe_fraction = 1.5;
+        assert!(deep.validate().unwrap_err().to_string().contains("deep_probe_fraction"));
+        assert!(MatchParams::default().validate().is_ok());
         let e = crate::params::from_json::<MatchParams>("{\"serch_box_m\": 3}").unwrap_err();
         assert!(e.contains("serch_box_m"));
     }
