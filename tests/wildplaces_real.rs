@@ -16,13 +16,12 @@ use canopus::run::{merge, treeloc, Run};
 use canopus::{Constellation, StemMap};
 
 fn outcome(fix: &Fix, truth: &Pose2) -> &'static str {
-    match fix.status {
-        Status::Fix if fix.pose().distance(truth) <= 0.5 && fix.pose().heading_diff(truth).to_degrees() <= 5.0 => {
-            "right"
-        }
-        Status::Fix if fix.pose().distance(truth) > 3.0 => "wrong",
-        Status::Fix => "off",
-        _ => "no_fix",
+    use canopus::eval::fixes::{outcome, Outcome};
+    match outcome(fix, truth) {
+        Outcome::Right => "right",
+        Outcome::Wrong => "wrong",
+        Outcome::Off => "off",
+        Outcome::NoFix => "no_fix",
     }
 }
 

@@ -484,7 +484,7 @@ fn chance_hit(trees: &TreeIndex, c: [f64; 2], reach: f64, gate: f64) -> f64 {
 
 /// The `k` stems outside quad `q` nearest to its centroid.
 fn probe_stems(stems: &[[f64; 2]], q: &[u32; 4], k: usize) -> Vec<[f64; 2]> {
-    let c = q.iter().fold([0.0, 0.0], |a, &i| [a[0] + stems[i as usize][0] / 4.0, a[1] + stems[i as usize][1] / 4.0]);
+    let c = centroid(&q.map(|i| stems[i as usize]));
     let mut v: Vec<(f64, [f64; 2])> = stems
         .iter()
         .enumerate()
