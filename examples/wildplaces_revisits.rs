@@ -5,7 +5,8 @@
 //! 0.5 m and 5 deg, how many are confident and more than 3 m off, how many say no fix, and the
 //! time per fix. Consensus runs with a prior 8 m and 10 deg off, on the 40 stems nearest the
 //! robot (`consensus.max_stems`, the default); `consensus-every` runs it on every stem too, for
-//! the ratio (slow: seconds per fix).
+//! the ratio (slow: seconds per fix). Each mode's times are also given by the frame's stem
+//! count (the consensus speed at 200 stems).
 //!
 //! `cargo run --release --example wildplaces_revisits [RUN_DIR] [global|consensus|consensus-every|both]`
 use std::path::PathBuf;
@@ -51,6 +52,7 @@ fn main() -> canopus::Result<()> {
         let loc = if label.is_empty() { &loc } else { &all_stems };
         let (mut good, mut wrong, mut nofix, mut other) = (0, 0, 0, 0);
         let mut ms = Vec::new();
+        let mut by_stems: Vec<(usize, f64)> = Vec::new();
         let mut ratios: Vec<(f64, bool)> = Vec::new();
         for &i in &queries {
             let f = &run.frames[i];
@@ -61,6 +63,7 @@ fn main() -> canopus::Result<()> {
             });
             let fix = loc.localize_with(&f.stems, prior.as_ref(), mode);
             ms.push(fix.ms);
+            by_stems.push((f.stems.stems.len(), fix.ms));
             let d = fix.pose().distance(&truth);
             let h = fix.pose().heading_diff(&truth).to_degrees();
             let ok = fix.status == Status::Fix && d <= 0.5 && h <= 5.0;
@@ -96,6 +99,7 @@ fn main() -> canopus::Result<()> {
             "{mode:?}{label}: {good}/{n} within 0.5 m & 5 deg, {wrong} confident > 3 m off, {other} in between, {nofix} no fix; ms median {:.1}, p95 {:.1}, max {:.1}",
             ms[n / 2], ms[n * 95 / 100], ms[n - 1]
         );
+        print_by_stem_count(&by_stems);
         ratios.sort_by(|a, b| a.0.total_cmp(&b.0));
         for q in [0.5, 0.9, 0.95, 0.98] {
             let right = ratios.iter().filter(|r| r.1 && r.0 >= q).count();
@@ -151,4 +155,18 @@ fn main() -> canopus::Result<()> {
         );
     }
     Ok(())
+}
+
+/// The time per fix by the frame's stem count: frames, median and p95 ms per band.
+fn print_by_stem_count(by_stems: &[(usize, f64)]) {
+    for (lo, hi) in [(0, 120), (120, 180), (180, 250), (250, usize::MAX)] {
+        let mut ms: Vec<f64> = by_stems.iter().filter(|x| x.0 >= lo && x.0 < hi).map(|x| x.1).collect();
+        if ms.is_empty() {
+            continue;
+        }
+        ms.sort_by(f64::total_cmp);
+        let n = ms.len();
+        let band = if hi == usize::MAX { format!(">= {lo}") } else { format!("{lo}-{}", hi - 1) };
+        println!("  {band} stems: {n} frames, ms median {:.1}, p95 {:.1}", ms[n / 2], ms[n * 95 / 100]);
+    }
 }

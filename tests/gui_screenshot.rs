@@ -83,9 +83,10 @@ fn every_view_screenshots_under_xvfb() {
     let Some((display, _xvfb)) = display() else { return };
     let dir = tempfile::tempdir().unwrap();
     let keep = std::env::var_os("CANOPUS_SCREENSHOT_DIR").map(PathBuf::from);
-    // The thesis matcher: its fix shows matched pairs and the covariance ellipse.
+    // The thesis matcher, answering as the thesis does (an estimate whatever its chance): its
+    // fix shows matched pairs and the covariance ellipse.
     let thesis = dir.path().join("thesis.json");
-    std::fs::write(&thesis, r#"{"matching": {"mode": "thesis"}}"#).unwrap();
+    std::fs::write(&thesis, r#"{"matching": {"mode": "thesis", "thesis": {"max_false_alarm": 1.0}}}"#).unwrap();
     for view in ["overhead", "lidar", "matching", "simulation"] {
         let out = dir.path().join(format!("{view}.png"));
         let files = match view {

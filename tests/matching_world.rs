@@ -176,31 +176,43 @@ fn global_gives_honest_no_fix_on_3_and_4_stem_scans() {
 /// the thesis's ch. 6, a robot drives paths (`THESIS_PATHS` straight paths of
 /// `THESIS_PATH_POSES` poses 0.5 m apart) and is localized at every pose with at least 8 stems,
 /// from a prior within 8 m and 20 deg (a dead-reckoned guess); both modes search the thesis's
-/// 35 m box and +-40 deg. Thesis mode always answers and lands around the thesis's 2 m;
-/// consensus answers only what passes its false-alarm test, and those fixes must be within
-/// 1.0 m RMSE. Forced to answer every pose (`max_false_alarm = 1`), consensus is printed for
-/// comparison. Table 9 (per path and over all) is printed for each.
+/// 35 m box and +-40 deg. Forced to answer (`max_false_alarm = 1`, the thesis's rule), thesis
+/// mode lands around the thesis's 2 m; with its density test it answers less and is wrong
+/// (> 2 m off, the tally's rule) in at most 1 % of its fixes. Consensus answers only what
+/// passes its false-alarm test, and those fixes must be within 1.0 m RMSE; forced to answer
+/// every pose, it is printed for comparison. Table 9 (per path and over all) is printed for
+/// each.
 #[test]
 fn thesis_vs_consensus_at_2_1m_map_error() {
     for (k, density) in THESIS_DENSITIES.into_iter().enumerate() {
-        let [th, co, forced] = thesis_vs_consensus(density, 21 + k as u64);
-        for (name, t) in [("thesis", &th), ("consensus", &co), ("consensus forced", &forced)] {
+        let all = thesis_vs_consensus(density, 21 + k as u64);
+        let names = ["thesis forced", "thesis", "consensus", "consensus forced"];
+        for (name, t) in names.iter().zip(&all) {
             eprintln!("Table 9, {name}, 2.1 m map error, {density} trees/ha:\n{}", table9(t));
             merged(t).print(&format!("{name} {density}/ha"));
         }
-        let [th, co, forced] = [th, co, forced].map(|paths| merged(&paths));
-        assert_eq!(th.fixes, th.n, "thesis mode always gives an estimate");
+        let [th_forced, th, co, forced] = all.map(|paths| merged(&paths));
+        assert_eq!(th_forced.fixes, th_forced.n, "forced, thesis mode always gives an estimate");
         assert_eq!(forced.fixes, forced.n, "with max_false_alarm = 1 consensus always answers");
-        assert!(th.rmse() > 1.0 && th.rmse() < 4.0, "{density}/ha: thesis rmse {} is not around 2 m", th.rmse());
+        let rmse = th_forced.rmse();
+        assert!(rmse > 1.0 && rmse < 4.0, "{density}/ha: thesis rmse {rmse} is not around 2 m");
+        assert!(
+            th.wrong_fix as f64 <= 0.01 * th.fixes as f64,
+            "{density}/ha: thesis {} wrong of {}",
+            th.wrong_fix,
+            th.fixes
+        );
+        assert!(th.fixes < th.n && th.fixes > 0, "{density}/ha: the thesis test passed {} of {}", th.fixes, th.n);
         assert!(co.rmse() <= 1.0, "{density}/ha: consensus rmse {}", co.rmse());
         assert!(co.wrong_fix as f64 <= 0.01 * co.fixes as f64, "{density}/ha: {} wrong fixes", co.wrong_fix);
         assert!(co.fixes as f64 >= 0.4 * co.n as f64, "{density}/ha: consensus fixed {} of {}", co.fixes, co.n);
     }
 }
 
-/// Per-path tallies of (thesis, consensus, consensus forced to answer) on a world at
-/// `density` with the thesis's map error; see [`thesis_vs_consensus_at_2_1m_map_error`].
-fn thesis_vs_consensus(density: f64, seed: u64) -> [Vec<Tally>; 3] {
+/// Per-path tallies of (thesis forced to answer, thesis, consensus, consensus forced to
+/// answer) on a world at `density` with the thesis's map error; see
+/// [`thesis_vs_consensus_at_2_1m_map_error`].
+fn thesis_vs_consensus(density: f64, seed: u64) -> [Vec<Tally>; 4] {
     let sigma_axis = 2.1 / std::f64::consts::SQRT_2;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let w = synth::world([300.0, 300.0], density, sigma_axis, &mut rng);
@@ -209,20 +221,22 @@ fn thesis_vs_consensus(density: f64, seed: u64) -> [Vec<Tally>; 3] {
     p.consensus.max_heading_dev_deg = p.thesis.heading_range_deg;
     let loc = Localizer::new(&w.map, &p);
     p.consensus.max_false_alarm = 1.0;
+    p.thesis.max_false_alarm = 1.0;
     let forced_loc = Localizer::new(&w.map, &p);
     let sp = ScanParams { radius_m: THESIS_RADIUS_M, miss_fraction: 0.2, false_fraction: 0.1, ..ScanParams::default() };
-    let mut out: [Vec<Tally>; 3] = Default::default();
+    let mut out: [Vec<Tally>; 4] = Default::default();
     for _ in 0..THESIS_PATHS {
-        let mut t = [Tally::new(), Tally::new(), Tally::new()];
+        let mut t = [Tally::new(), Tally::new(), Tally::new(), Tally::new()];
         for pose in straight_path(&w, &mut rng) {
             let s = synth::scan(&w, pose, &sp, &mut rng);
             if s.stems.stems.len() < 8 {
                 continue;
             }
             let prior = prior_near(&s, 8.0, &mut rng);
-            t[0].add(&loc.localize_with(&s.stems, Some(&prior), Mode::Thesis), &s, 2.1);
-            t[1].add(&loc.localize_with(&s.stems, Some(&prior), Mode::Consensus), &s, 2.1);
-            t[2].add(&forced_loc.localize_with(&s.stems, Some(&prior), Mode::Consensus), &s, 2.1);
+            t[0].add(&forced_loc.localize_with(&s.stems, Some(&prior), Mode::Thesis), &s, 2.1);
+            t[1].add(&loc.localize_with(&s.stems, Some(&prior), Mode::Thesis), &s, 2.1);
+            t[2].add(&loc.localize_with(&s.stems, Some(&prior), Mode::Consensus), &s, 2.1);
+            t[3].add(&forced_loc.localize_with(&s.stems, Some(&prior), Mode::Consensus), &s, 2.1);
         }
         for (o, t) in out.iter_mut().zip(t) {
             o.push(t);
@@ -230,7 +244,6 @@ fn thesis_vs_consensus(density: f64, seed: u64) -> [Vec<Tally>; 3] {
     }
     out
 }
-
 /// `THESIS_PATH_POSES` poses 0.5 m apart on a straight line in a random direction, heading
 /// along it, starting at a random pose far enough inside the world.
 fn straight_path(w: &World, rng: &mut ChaCha8Rng) -> Vec<Pose2> {

@@ -68,9 +68,15 @@ fn simulate_records_rrd_and_the_viewer_reads_it_back() {
     let dir = tempfile::tempdir().unwrap();
     small_world(dir.path());
     let rrd = dir.path().join("sim.rrd");
+    // The thesis's own rule (an estimate at every pose): 7-stem scans at its 2 m match
+    // distance never pass the density test on this map, and the fix entities need fixes.
+    let params = dir.path().join("thesis.json");
+    std::fs::write(&params, r#"{"matching": {"thesis": {"max_false_alarm": 1.0}}}"#).unwrap();
     let sim = ["simulate", "--detector", "lidar", "--localizer", "thesis", "--world"];
     let (world, out) = (dir.path().join("world"), dir.path().join("out"));
-    run_ok(common::canopus().args(sim).arg(&world).arg("-o").arg(&out).arg("--rrd").arg(&rrd));
+    let mut cmd = common::canopus();
+    cmd.args(sim).arg(&world).arg("-o").arg(&out).arg("--rrd").arg(&rrd).arg("--params").arg(&params);
+    run_ok(&mut cmd);
     let size = std::fs::metadata(&rrd).expect("the .rrd was written").len();
     assert!(size > 10_000, "recording too small: {size} bytes");
     let poses_csv = std::fs::read_to_string(dir.path().join("out/poses.csv")).unwrap();

@@ -7,12 +7,14 @@
 //!    prior whose search box reaches no map tree -> `no_fix`.
 //! 3. Match in one of three modes:
 //!    - [`Mode::Thesis`]: grid of ICP starts over the box, best by mean error E, then the
-//!      outlier loop of Table 6 ([`search`], [`robust`]). Always an estimate (MR-6).
+//!      outlier loop of Table 6 ([`search`], [`robust`]). The thesis always answers;
+//!      here the estimate passes the density test of step 4 (`thesis.max_false_alarm` 1
+//!      gives the thesis's rule).
 //!    - [`Mode::Consensus`] (default with a prior): the pose in the box that puts the most
 //!      stems within the gate of a tree, exhaustively, then least squares ([`consensus`]).
 //!    - [`Mode::Global`] (default without a prior): quads of the scan looked up in the
 //!      pattern index, votes, verification ([`constellation`]).
-//! 4. Accept a consensus or global solution only if its inliers are unlikely to be chance on
+//! 4. Accept a solution (of any mode) only if its inliers are unlikely to be chance on
 //!    this map at this place: a binomial false-alarm test on a density model, then (global
 //!    mode) the same test on an empirical null of rotated copies of the scan refined at the
 //!    same place, and a margin over the best copy ([`verify`]); otherwise `no_fix`, with the
@@ -122,6 +124,7 @@ impl MatchParams {
             ("search_box_m", self.search_box_m),
             ("thesis.step_m", self.thesis.step_m),
             ("thesis.heading_step_deg", self.thesis.heading_step_deg),
+            ("thesis.match_distance_m", self.thesis.match_distance_m),
             ("consensus.gate_m", self.consensus.gate_m),
             ("consensus.sigma_box_k", self.consensus.sigma_box_k),
             ("consensus.min_half_box_m", self.consensus.min_half_box_m),
@@ -377,11 +380,18 @@ pub struct Localizer {
 }
 
 /// A gate wider than this fraction of the map's median tree spacing cannot tell a tree from
-/// its neighbour: the global gate is capped there (the consensus gate is the user's, set for
-/// the map's error). Where the cap binds the map is dense for the gate: chance hits are
-/// common, so the global mode also runs the null tail and bounds its refinement work
-/// ([`Localizer::global_params`]).
+/// its neighbour: the global gate is capped there. Where the cap binds the map is dense for
+/// the gate: chance hits are common, so the global mode also runs the null tail and bounds
+/// its refinement work ([`Localizer::global_params`]). The consensus gate is the user's, set
+/// for the map's error, up to [`CONSENSUS_GATE_SPACINGS`].
 pub const GATE_PER_SPACING: f64 = 0.4;
+/// A consensus gate of at least this many tree spacings is capped as the global gate is: on
+/// a map of that density about half of all stems hold a tree at any pose (a uniform map's
+/// median neighbour distance is where chance reaches 1/2), so counting cannot rank poses and
+/// the search sweeps several times the arcs (Wild-Places V-04 with the 1 m default: 31 ms
+/// and 286/288 uncapped, 14 ms and 288/288 capped). A gate below it is kept: on a map with a
+/// 2 m error a 3 m gate is what finds the pose.
+pub const CONSENSUS_GATE_SPACINGS: f64 = 1.0;
 /// The refinement work bound on a map dense for the gate (`global.max_refine_work`): about
 /// 0.1 s for a 150-200-stem frame that matches nowhere (Wild-Places V-04).
 pub const DENSE_REFINE_WORK: usize = 60_000;
@@ -429,6 +439,17 @@ impl Localizer {
     /// `gate` capped at [`GATE_PER_SPACING`] of the map's tree spacing.
     pub fn gate_for(&self, gate: f64) -> f64 {
         gate.min(GATE_PER_SPACING * self.trees.spacing())
+    }
+
+    /// The consensus gate for this map: the user's (set for the map's error), unless it is
+    /// at least the tree spacing ([`CONSENSUS_GATE_SPACINGS`]); then the global cap.
+    pub fn consensus_gate(&self) -> f64 {
+        let g = self.params.consensus.gate_m;
+        if g >= CONSENSUS_GATE_SPACINGS * self.trees.spacing() {
+            self.gate_for(g)
+        } else {
+            g
+        }
     }
 
     /// Number of map trees used.
@@ -490,12 +511,12 @@ impl Localizer {
             return Fix::refused(Status::NoFix, mode, n, "no map tree near the prior");
         }
         match mode {
-            Mode::Thesis => self.thesis_fix(scan, prior),
+            Mode::Thesis => self.thesis_fix(scan, prior, max_false_alarm),
             _ => self.consensus_fix(scan, prior, max_false_alarm),
         }
     }
 
-    fn thesis_fix(&self, scan: &Scan, prior: &Prior) -> Fix {
+    fn thesis_fix(&self, scan: &Scan, prior: &Prior, max_false_alarm: Option<f64>) -> Fix {
         let p = &self.params;
         let starts = search::grid_starts([prior.easting, prior.northing], prior.heading_deg, p.search_box_m, &p.thesis);
         let (best, all) = search::best_start(&self.trees, &scan.pts, &starts, &p.icp);
@@ -518,15 +539,51 @@ impl Localizer {
             .filter(|x| x.pose.distance(&best.pose) > verify::SAME_SOLUTION_M)
             .map(|x| x.mean_error)
             .fold(f64::INFINITY, f64::min);
+        let ratio = if runner.is_finite() && runner > 0.0 { (best.mean_error / runner).min(1.0) } else { 0.0 };
+        let (verdict, fa) = self.thesis_verdict(scan, prior, &r.pose, pairs.len(), max_false_alarm);
+        if let Err(why) = verdict {
+            let mut f = Fix::refused(Status::NoFix, Mode::Thesis, scan.pts.len(), why);
+            (f.matched, f.false_alarm, f.runner_up_ratio) = (pairs.len(), fa, ratio);
+            return f;
+        }
         let mut fix = self.make_fix(Status::Fix, Mode::Thesis, scan, &r.pose, &pairs, &kept_pairs, rmse);
-        fix.runner_up_ratio =
-            if runner.is_finite() && runner > 0.0 { (best.mean_error / runner).min(1.0) } else { 0.0 };
-        fix.quality = pairs.len() as f64 / scan.pts.len() as f64;
+        fix.runner_up_ratio = ratio;
+        fix.false_alarm = fa;
+        fix.quality = (1.0 - fa) * pairs.len() as f64 / scan.pts.len() as f64;
         fix
     }
 
+    /// The thesis estimate's test: `k` stems matched within the match distance, against the
+    /// density model over the poses of the box and heading range (as consensus), with
+    /// `max_false_alarm` in place of `thesis.max_false_alarm` when given.
+    fn thesis_verdict(
+        &self,
+        scan: &Scan,
+        prior: &Prior,
+        pose: &Pose2,
+        k: usize,
+        max_false_alarm: Option<f64>,
+    ) -> (std::result::Result<(), &'static str>, f64) {
+        let t = &self.params.thesis;
+        let max_fa = max_false_alarm.unwrap_or(t.max_false_alarm);
+        if max_fa >= 1.0 {
+            return (Ok(()), 1.0);
+        }
+        let gate = t.match_distance_m;
+        let heading = prior.heading_deg.map(|h| (h.to_radians(), t.heading_range_deg.to_radians()));
+        let region = consensus::Region {
+            centre: [prior.easting, prior.northing],
+            half_m: self.params.search_box_m / 2.0,
+            heading,
+        };
+        let hyps = consensus::effective_hypotheses(&region, &scan.pts, gate);
+        let p0 = chance_probability(&self.trees, pose, scan.reach(), gate);
+        let fa = false_alarm(scan.pts.len(), k, 0, p0, hyps);
+        (self.cheap_verdict(k, t.min_inliers, max_fa, fa), fa)
+    }
+
     fn consensus_fix(&self, all: &Scan, prior: &Prior, max_false_alarm: Option<f64>) -> Fix {
-        let p = &self.params.consensus;
+        let p = &ConsensusParams { gate_m: self.consensus_gate(), ..self.params.consensus.clone() };
         let near = &all.nearest(p.max_stems);
         let region = consensus::region(prior, self.params.search_box_m, p);
         let mut out = consensus::consensus(&self.trees, &near.pts, &region, p);
@@ -799,15 +856,24 @@ mod tests {
     }
 
     #[test]
-    fn random_stems_give_no_fix_in_consensus_and_global() {
+    fn random_stems_give_no_fix_in_every_mode() {
         let map = forest();
         let stems = StemMap {
             stems: (0..12).map(|k| Stem::at((k as f64 * 7.3) % 20.0 - 10.0, (k as f64 * 3.1) % 17.0 - 8.0)).collect(),
         };
         let loc = Localizer::new(&map, &MatchParams::default());
-        let c = loc.localize(&stems, Some(&Prior::new(400_030.0, 3_000_030.0, None)));
+        let prior = Prior::new(400_030.0, 3_000_030.0, None);
+        let c = loc.localize(&stems, Some(&prior));
         assert_eq!(c.status, Status::NoFix, "{c:?}");
         assert_eq!(loc.localize(&stems, None).status, Status::NoFix);
+        let t = loc.localize_with(&stems, Some(&prior), Mode::Thesis);
+        assert_eq!(t.status, Status::NoFix, "{t:?}");
+        assert!(t.reason.starts_with("chance") || t.reason == "too few inliers", "{}", t.reason);
+        // The thesis's own rule answers anyway.
+        let mut forced = MatchParams::default();
+        forced.thesis.max_false_alarm = 1.0;
+        let f = Localizer::new(&map, &forced).localize_with(&stems, Some(&prior), Mode::Thesis);
+        assert_eq!(f.status, Status::Fix);
     }
 
     #[test]

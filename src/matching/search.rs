@@ -41,6 +41,14 @@ pub struct ThesisParams {
     pub outlier_max_iterations: usize,
     /// Stems with a final residual within this count as matched, metres (default 2).
     pub match_distance_m: f64,
+    /// Fewest matched stems for a fix (default 4).
+    pub min_inliers: usize,
+    /// Accept when the false-alarm probability of the matched stems (the density model of
+    /// [`super::verify`], over the poses of the box and heading range at the match distance)
+    /// is below this (default 0.001; 0.01 let 1 of 530 fixes 28 m off through on the 2.1 m
+    /// map-error world of `tests/matching_world.rs`). 1 accepts every estimate, as the
+    /// thesis does.
+    pub max_false_alarm: f64,
 }
 
 impl Default for ThesisParams {
@@ -52,6 +60,8 @@ impl Default for ThesisParams {
             outlier_stop_error_m: 2.0,
             outlier_max_iterations: 100,
             match_distance_m: 2.0,
+            min_inliers: 4,
+            max_false_alarm: 0.001,
         }
     }
 }

@@ -30,6 +30,14 @@
 //!    likely to collect chance inliers as a wrong place (true where the map has no rotational
 //!    symmetry at the scan's scale, as forests do not). Nulls are cached per place
 //!    ([`NullCache`]), and a scan gets at most [`NULL_BUDGET`] places.
+//!
+//! Which mode runs what: global mode, which searches the whole map, runs steps 1-4.
+//! Consensus and thesis mode search only the prior's box and heading window and run steps
+//! 1-3, with the number of distinct poses of that region as the multiplicity (consensus with
+//! its gate, thesis with its match distance): a rotated copy of step 4 is a pose they could
+//! not have chosen, and the box is small enough that its density is the density where the
+//! stems land. The run pipeline's local fixes are consensus (or thesis) fixes, tested again
+//! by the filter's innovation gate; its relocalization is a global fix.
 
 use super::geom::{rigid_fit, Pose2};
 use super::kd::TreeIndex;
