@@ -388,9 +388,9 @@ pub const GATE_PER_SPACING: f64 = 0.4;
 /// A consensus gate of at least this many tree spacings is capped as the global gate is: on
 /// a map of that density about half of all stems hold a tree at any pose (a uniform map's
 /// median neighbour distance is where chance reaches 1/2), so counting cannot rank poses and
-/// the search sweeps several times the arcs (Wild-Places V-04 with the 1 m default: 31 ms
-/// and 286/288 uncapped, 14 ms and 288/288 capped). A gate below it is kept: on a map with a
-/// 2 m error a 3 m gate is what finds the pose.
+/// the search sweeps several times the arcs (Wild-Places V-04 with the 1 m default:
+/// uncapped 286/288 right and 1.5x the time; capped 288/288). A gate below it is kept: on a
+/// map with a 2 m error a 3 m gate is what finds the pose.
 pub const CONSENSUS_GATE_SPACINGS: f64 = 1.0;
 /// The refinement work bound on a map dense for the gate (`global.max_refine_work`): about
 /// 0.1 s for a 150-200-stem frame that matches nowhere (Wild-Places V-04).
@@ -566,9 +566,6 @@ impl Localizer {
     ) -> (std::result::Result<(), &'static str>, f64) {
         let t = &self.params.thesis;
         let max_fa = max_false_alarm.unwrap_or(t.max_false_alarm);
-        if max_fa >= 1.0 {
-            return (Ok(()), 1.0);
-        }
         let gate = t.match_distance_m;
         let heading = prior.heading_deg.map(|h| (h.to_radians(), t.heading_range_deg.to_radians()));
         let region = consensus::Region {
@@ -579,6 +576,10 @@ impl Localizer {
         let hyps = consensus::effective_hypotheses(&region, &scan.pts, gate);
         let p0 = chance_probability(&self.trees, pose, scan.reach(), gate);
         let fa = false_alarm(scan.pts.len(), k, 0, p0, hyps);
+        if max_fa >= 1.0 {
+            // The thesis's rule: an estimate whatever its chance.
+            return (Ok(()), fa);
+        }
         (self.cheap_verdict(k, t.min_inliers, max_fa, fa), fa)
     }
 

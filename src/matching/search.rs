@@ -45,8 +45,8 @@ pub struct ThesisParams {
     pub min_inliers: usize,
     /// Accept when the false-alarm probability of the matched stems (the density model of
     /// [`super::verify`], over the poses of the box and heading range at the match distance)
-    /// is below this (default 0.001; 0.01 let 1 of 530 fixes 28 m off through on the 2.1 m
-    /// map-error world of `tests/matching_world.rs`). 1 accepts every estimate, as the
+    /// is below this (default 0.001; at 0.01, 1 of the 530 fixes on the 2.1 m map-error
+    /// world of `tests/matching_world.rs` is 28 m off). 1 accepts every estimate, as the
     /// thesis does.
     pub max_false_alarm: f64,
 }
