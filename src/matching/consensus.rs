@@ -178,7 +178,7 @@ fn pseudo_angle(u: [f64; 2]) -> f32 {
 
 /// The unit vector at pseudo-angle `p` (the inverse of [`pseudo_angle`], up to scale).
 fn from_pseudo(p: f32) -> [f64; 2] {
-    let q = (p as f64).clamp(0.0, 4.0);
+    let q = (p as f64).rem_euclid(PSEUDO_TURN as f64);
     let f = q.fract();
     let v = match q as u32 {
         0 => [1.0 - f, f],
@@ -581,6 +581,9 @@ mod tests {
             let [c, sn] = from_pseudo(p);
             assert!((sn.atan2(c) - wrap_angle(th)).abs() < 1e-5 || k == 1800, "{k}");
         }
+        // A full turn is no turn.
+        let [c, sn] = from_pseudo(PSEUDO_TURN);
+        assert!((c - 1.0).abs() < 1e-12 && sn.abs() < 1e-12);
     }
 
     /// The plain sweep: every interval between consecutive arc ends, in angle order, counted
