@@ -68,8 +68,8 @@ fn localize_mls(mls: &std::path::Path, map: &Constellation, name: &str, gate_m: 
         let fix = loc.localize_with(&robot, Some(&prior), mode);
         let err = (fix.easting - e0).hypot(fix.northing - n0);
         eprintln!(
-            "spanner {name} {mode:?}: {:?} error {err:.2} m heading {:.1} matched {}",
-            fix.status, fix.heading_deg, fix.matched
+            "spanner {name} {mode:?}: {:?} ({}) error {err:.2} m heading {:.1} matched {} of {}, false alarm {:.1e}",
+            fix.status, fix.reason, fix.heading_deg, fix.matched, fix.n_stems, fix.false_alarm
         );
         assert_eq!(fix.status, Status::Fix, "{name} {mode:?}");
         assert!(err < 1.5, "{name} {mode:?}: error {err:.2} m");

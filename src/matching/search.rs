@@ -45,9 +45,10 @@ pub struct ThesisParams {
     pub min_inliers: usize,
     /// Accept when the false-alarm probability of the matched stems (the density model of
     /// [`super::verify`], over the poses of the box and heading range at the match distance)
-    /// is below this (default 0.001; at 0.01, 1 of the 530 fixes on the 2.1 m map-error
-    /// world of `tests/matching_world.rs` is 28 m off). 1 accepts every estimate, as the
-    /// thesis does.
+    /// is below this (default 0.01, as consensus; on the 2.1 m map-error world of
+    /// `tests/matching_world.rs` 1 of its 973 fixes is 28 m off, none at 0.001, which also
+    /// refuses the right fix of the spanner plot's ALS CHM at 1.5e-3). 1 accepts every
+    /// estimate, as the thesis does.
     pub max_false_alarm: f64,
 }
 
@@ -61,7 +62,7 @@ impl Default for ThesisParams {
             outlier_max_iterations: 100,
             match_distance_m: 2.0,
             min_inliers: 4,
-            max_false_alarm: 0.001,
+            max_false_alarm: 0.01,
         }
     }
 }
