@@ -8,7 +8,12 @@
 //! the ratio (slow: seconds per fix). Each mode's times are also given by the frame's stem
 //! count (the consensus speed at 200 stems).
 //!
-//! `cargo run --release --example wildplaces_revisits [RUN_DIR] [global|consensus|consensus-every|both]`
+//! `radii` compares global mode with and without the stem radii on the revisit frames cut to
+//! the 10-24 stems nearest the robot, after the share of true and of chance pairs whose
+//! radii agree.
+//!
+//! `cargo run --release --example wildplaces_revisits [RUN_DIR] [global|consensus|consensus-every|both|trials|mirrored|radii]`
+//! (`MATCH_PARAMS='{"consensus":{"max_stems":30}}'` sets matching parameters.)
 use std::path::PathBuf;
 
 use canopus::matching::{Localizer, MatchParams, Mode, Prior, Status};
@@ -29,21 +34,26 @@ fn main() -> canopus::Result<()> {
         map.trees.len(),
         queries.len()
     );
-    let loc = Localizer::new(&map, &MatchParams::default());
-    let gate = loc.gate_for(MatchParams::default().global.gate_m);
+    // MATCH_PARAMS: matching parameters as JSON (the `matching` section of a preset).
+    let params: MatchParams = match std::env::var("MATCH_PARAMS") {
+        Ok(j) => serde_json::from_str(&j).map_err(|e| canopus::Error::Invalid(format!("MATCH_PARAMS: {e}")))?,
+        Err(_) => MatchParams::default(),
+    };
+    let loc = Localizer::new(&map, &params);
+    let gate = loc.gate_for(params.global.gate_m);
     println!("tree spacing {:.2} m, global gate {gate:.2} m", loc.spacing_m());
     let kd = canopus::matching::kd::TreeIndex::new(map.trees.iter().map(|t| [t.easting, t.northing]).collect());
     let t0 = std::time::Instant::now();
     let _ = loc.global_index();
     println!("index: {} quads in {:.2} s", loc.global_index().keys.len(), t0.elapsed().as_secs_f64());
     let all_stems = {
-        let mut p = MatchParams::default();
+        let mut p = params.clone();
         p.consensus.max_stems = 0;
         Localizer::new(&map, &p)
     };
     let modes: Vec<(Mode, &str)> = match which.as_str() {
         "global" => vec![(Mode::Global, "")],
-        "trials" | "mirrored" => vec![],
+        "trials" | "mirrored" | "radii" => vec![],
         "consensus" => vec![(Mode::Consensus, "")],
         "consensus-every" => vec![(Mode::Consensus, ""), (Mode::Consensus, " (every stem)")],
         _ => vec![(Mode::Global, ""), (Mode::Consensus, ""), (Mode::Consensus, " (every stem)")],
@@ -107,6 +117,9 @@ fn main() -> canopus::Result<()> {
             println!("  fixes with a runner-up ratio >= {q}: {right} right, {other} not");
         }
     }
+    if which == "radii" {
+        radii_on_sparse_scans(&run, &map, &queries, &params)?;
+    }
     if which == "trials" || which == "both" || which == "mirrored" {
         let covered = run.revisits(half..run.frames.len(), 0..half, 40.0);
         let outside: Vec<usize> = if which == "mirrored" {
@@ -169,4 +182,65 @@ fn print_by_stem_count(by_stems: &[(usize, f64)]) {
         let band = if hi == usize::MAX { format!(">= {lo}") } else { format!("{lo}-{}", hi - 1) };
         println!("  {band} stems: {n} frames, ms median {:.1}, p95 {:.1}", ms[n / 2], ms[n * 95 / 100]);
     }
+}
+
+/// The share of pairs whose radii agree (true pairs at the true pose; chance pairs: the tree
+/// nearest a point 7 m east and 3 m north of each stem's true place), then global mode with
+/// and without the radii on the revisit frames cut to their nearest stems.
+fn radii_on_sparse_scans(
+    run: &canopus::run::Run,
+    map: &canopus::Constellation,
+    queries: &[usize],
+    params: &MatchParams,
+) -> canopus::Result<()> {
+    let kd = canopus::matching::kd::TreeIndex::new(map.trees.iter().map(|t| [t.easting, t.northing]).collect());
+    let ln_r = |j: usize| map.trees[j].stem_radius_m.unwrap_or(f64::NAN).ln();
+    let (mut pairs, mut chance) = (Vec::new(), Vec::new());
+    for &i in queries {
+        let t = run.frames[i].truth.expect("true pose");
+        for s in &run.frames[i].stems.stems {
+            let w = t.apply([s.x, s.y]);
+            if let Some((j, _)) = kd.nearest_sq(w).filter(|x| x.1 < 0.16) {
+                pairs.push(s.radius_m.ln() - ln_r(j));
+            }
+            if let Some((j, _)) = kd.nearest_sq([w[0] + 7.0, w[1] + 3.0]) {
+                chance.push(s.radius_m.ln() - ln_r(j));
+            }
+        }
+    }
+    let tol = params.stem_radius.max_ratio.ln();
+    let agree = |v: &[f64]| v.iter().filter(|x| x.abs() <= tol).count() as f64 / v.len().max(1) as f64;
+    println!(
+        "radii within a factor {}: {:.3} of {} true pairs, {:.3} of {} chance pairs",
+        params.stem_radius.max_ratio,
+        agree(&pairs),
+        pairs.len(),
+        agree(&chance),
+        chance.len()
+    );
+    let mut off = params.clone();
+    off.stem_radius.enabled = false;
+    let (with, without) = (Localizer::new(map, params), Localizer::new(map, &off));
+    for k in [10usize, 12, 16, 24] {
+        for (name, loc) in [("with radii", &with), ("without", &without)] {
+            let (mut right, mut wrong, mut nofix) = (0, 0, 0);
+            for &i in queries {
+                let f = &run.frames[i];
+                let mut stems = f.stems.clone();
+                stems.stems.sort_by(|a, b| a.x.hypot(a.y).total_cmp(&b.x.hypot(b.y)));
+                stems.stems.truncate(k);
+                let fix = loc.localize(&stems, None);
+                let d = fix.pose().distance(&f.truth.expect("true pose"));
+                if fix.status != Status::Fix {
+                    nofix += 1;
+                } else if d <= 0.5 {
+                    right += 1;
+                } else if d > 3.0 {
+                    wrong += 1;
+                }
+            }
+            println!("{k} nearest stems, {name}: {right} right, {wrong} confident > 3 m off, {nofix} no fix of {}", queries.len());
+        }
+    }
+    Ok(())
 }

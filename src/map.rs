@@ -19,12 +19,16 @@ pub struct MapTree {
     pub area_m2: f64,
     /// Tree height in metres when the source is a canopy height model.
     pub height_m: Option<f64>,
+    /// Stem radius at breast height, metres, when the map knows it (a tree inventory's DBH,
+    /// the stems of a mapping run); matching uses it as evidence ([`crate::matching::radius`]).
+    #[serde(default)]
+    pub stem_radius_m: Option<f64>,
 }
 
 impl MapTree {
     /// A tree known only by its position.
     pub fn at(easting: f64, northing: f64) -> MapTree {
-        MapTree { easting, northing, diameter_m: 0.0, eccentricity: 0.0, area_m2: 0.0, height_m: None }
+        MapTree { easting, northing, diameter_m: 0.0, eccentricity: 0.0, area_m2: 0.0, height_m: None, stem_radius_m: None }
     }
 }
 

@@ -102,6 +102,40 @@ fn v04_frames_outside_the_map_and_mirrored_frames_give_no_fix() {
     assert!(fixes.is_empty(), "confident wrong fixes:\n{}", fixes.join("\n"));
 }
 
+/// Stem radii as evidence on sparse scans: the 16 stems nearest the robot of every 3rd
+/// revisit frame, global mode with and without the radii (the map's are the mean radii of
+/// the first half's detections, the stems' those of the frame: two traversals). The radii
+/// must give more right fixes and no wrong one (release, every revisit: 94 right with radii,
+/// 69 without, 0 wrong in either).
+#[test]
+fn v04_stem_radii_fix_more_sparse_scans_and_none_wrongly() {
+    let Some(dir) = common::data_dir().map(|d| d.join("WildPlaces/V04")) else { return };
+    let run = treeloc::read_run(&dir).unwrap();
+    let half = run.frames.len() / 2;
+    let map = first_half_map(&run);
+    assert!(map.trees.iter().all(|t| t.stem_radius_m.is_some_and(|r| r > 0.0)), "merged trees carry radii");
+    let mut off = MatchParams::default();
+    off.stem_radius.enabled = false;
+    let locs = [Localizer::new(&map, &MatchParams::default()), Localizer::new(&map, &off)];
+    let queries: Vec<usize> = run.revisits(half..run.frames.len(), 0..half, 5.0).into_iter().step_by(3).collect();
+    let mut tallies = [std::collections::BTreeMap::new(), std::collections::BTreeMap::new()];
+    for &i in &queries {
+        let f = &run.frames[i];
+        let mut stems = f.stems.clone();
+        stems.stems.sort_by(|a, b| a.x.hypot(a.y).total_cmp(&b.x.hypot(b.y)));
+        stems.stems.truncate(16);
+        for (loc, tally) in locs.iter().zip(&mut tallies) {
+            *tally.entry(outcome(&loc.localize(&stems, None), &f.truth.unwrap())).or_insert(0usize) += 1;
+        }
+    }
+    eprintln!("{} sparse scans: with radii {:?}, without {:?}", queries.len(), tallies[0], tallies[1]);
+    let get = |t: &std::collections::BTreeMap<&str, usize>, k: &str| t.get(k).copied().unwrap_or(0);
+    for t in &tallies {
+        assert_eq!(get(t, "wrong"), 0, "confident fixes > 3 m off: {t:?}");
+    }
+    assert!(get(&tallies[0], "right") > get(&tallies[1], "right"), "radii gave no more fixes: {tallies:?}");
+}
+
 fn lidar_run_params() -> canopus::run::pipeline::RunParams {
     let mut rp = canopus::run::pipeline::RunParams::default();
     rp.track.fix_sigma_floor_m = merge::LIDAR_MAP_SIGMA_M;

@@ -37,7 +37,7 @@ fn feature(t: &MapTree, crs: &Crs) -> Result<Value> {
         "properties": {
             "easting": t.easting, "northing": t.northing, "epsg": crs.epsg(),
             "diameter_m": t.diameter_m, "eccentricity": t.eccentricity, "area_m2": t.area_m2,
-            "height_m": t.height_m,
+            "height_m": t.height_m, "stem_radius_m": t.stem_radius_m,
         }
     }))
 }
@@ -99,6 +99,10 @@ fn read_feature(f: &Value, crs: &mut Option<Crs>) -> std::result::Result<MapTree
         eccentricity: num("eccentricity").unwrap_or(0.0),
         area_m2: num("area_m2").unwrap_or(0.0),
         height_m: num("height_m"),
+        stem_radius_m: num("stem_radius_m")
+            .or_else(|| num("dbh_m").map(|d| d / 2.0))
+            .or_else(|| num("dbh_cm").map(|d| d / 200.0))
+            .filter(|r| r.is_finite() && *r > 0.0),
     })
 }
 
@@ -113,7 +117,7 @@ mod tests {
         let crs = Crs::from_epsg(32617).unwrap();
         let map = Constellation {
             crs: Some(crs),
-            trees: vec![MapTree { diameter_m: 3.0, ..MapTree::at(404215.0, 3285140.0) }],
+            trees: vec![MapTree { diameter_m: 3.0, stem_radius_m: Some(0.2), ..MapTree::at(404215.0, 3285140.0) }],
         };
         write_constellation(&p, &map).unwrap();
         assert_eq!(read_constellation(&p).unwrap(), map);

@@ -95,12 +95,12 @@ fn create_core_tables(db: &Connection, crs: &Crs) -> rusqlite::Result<()> {
 fn insert_trees(db: &Connection, map: &Constellation, crs: &Crs) -> rusqlite::Result<()> {
     db.execute_batch(&format!(
         "CREATE TABLE {TABLE} (fid INTEGER PRIMARY KEY AUTOINCREMENT, geom POINT, easting DOUBLE, northing DOUBLE,
-           diameter_m DOUBLE, eccentricity DOUBLE, area_m2 DOUBLE, height_m DOUBLE);"
+           diameter_m DOUBLE, eccentricity DOUBLE, area_m2 DOUBLE, height_m DOUBLE, stem_radius_m DOUBLE);"
     ))?;
     let srs = crs.epsg() as i32;
     let (mut lo, mut hi) = ((f64::MAX, f64::MAX), (f64::MIN, f64::MIN));
     {
-        let mut ins = db.prepare(&format!("INSERT INTO {TABLE} (geom, easting, northing, diameter_m, eccentricity, area_m2, height_m) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)"))?;
+        let mut ins = db.prepare(&format!("INSERT INTO {TABLE} (geom, easting, northing, diameter_m, eccentricity, area_m2, height_m, stem_radius_m) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)"))?;
         for t in &map.trees {
             ins.execute(params![
                 point_blob(srs, t.easting, t.northing),
@@ -109,7 +109,8 @@ fn insert_trees(db: &Connection, map: &Constellation, crs: &Crs) -> rusqlite::Re
                 t.diameter_m,
                 t.eccentricity,
                 t.area_m2,
-                t.height_m
+                t.height_m,
+                t.stem_radius_m
             ])?;
             (lo, hi) = ((lo.0.min(t.easting), lo.1.min(t.northing)), (hi.0.max(t.easting), hi.1.max(t.northing)));
         }
@@ -196,6 +197,13 @@ fn read_columns(db: &Connection, table: &str, trees: &mut [MapTree]) {
     for (t, row) in trees.iter_mut().zip(rows.flatten()) {
         (t.diameter_m, t.eccentricity, t.area_m2, t.height_m) = row;
     }
+    // Files written before the column existed have none.
+    let sql = format!("SELECT stem_radius_m FROM \"{table}\" ORDER BY fid");
+    let Ok(mut stmt) = db.prepare(&sql) else { return };
+    let Ok(rows) = stmt.query_map([], |r| r.get::<_, Option<f64>>(0)) else { return };
+    for (t, r) in trees.iter_mut().zip(rows.flatten()) {
+        t.stem_radius_m = r.filter(|r| r.is_finite() && *r > 0.0);
+    }
 }
 
 fn datum(epsg: u32) -> (&'static str, &'static str, &'static str, u32) {
@@ -264,7 +272,7 @@ mod tests {
         let map = Constellation {
             crs: Some(Crs::from_epsg(32617).unwrap()),
             trees: vec![
-                MapTree { diameter_m: 4.0, eccentricity: 0.5, area_m2: 12.5, ..MapTree::at(404215.5, 3285140.25) },
+                MapTree { diameter_m: 4.0, eccentricity: 0.5, area_m2: 12.5, stem_radius_m: Some(0.2), ..MapTree::at(404215.5, 3285140.25) },
                 MapTree::at(404220.0, 3285130.0),
             ],
         };

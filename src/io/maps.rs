@@ -11,8 +11,9 @@ use crate::error::{Error, Result};
 use crate::io::csv_table::CsvTable;
 use crate::map::{Constellation, MapTree, Stem, StemMap};
 
-/// Header of the constellation CSV (an `epsg` column carries the CRS).
-pub const MAP_CSV_HEADER: &str = "easting,northing,diameter_m,eccentricity,area_m2,height_m,epsg";
+/// Header of the constellation CSV (an `epsg` column carries the CRS). Readers also take a
+/// stem size as `dbh_m` or `dbh_cm` (diameter at breast height) in place of `stem_radius_m`.
+pub const MAP_CSV_HEADER: &str = "easting,northing,diameter_m,eccentricity,area_m2,height_m,stem_radius_m,epsg";
 /// Header of the stem CSV.
 pub const STEM_CSV_HEADER: &str = "x,y,radius_m,rmse_m,n_points,z_m";
 
@@ -85,9 +86,14 @@ fn constellation_from_table(path: &Path, t: &CsvTable) -> Result<Constellation> 
     let ca = t.find(&["area_m2", "area"]);
     let ch = t.find(&["height_m", "height"]);
     let cepsg = t.find(&["epsg"]);
+    let radius = stem_radius_column(t);
     let mut trees = Vec::with_capacity(t.len());
     for r in 0..t.len() {
         let h = t.number_or(r, ch, f64::NAN)?;
+        let sr = match radius {
+            Some((c, scale)) => t.number_or(r, Some(c), f64::NAN)? * scale,
+            None => f64::NAN,
+        };
         trees.push(MapTree {
             easting: t.number(r, ce)?,
             northing: t.number(r, cn)?,
@@ -95,6 +101,7 @@ fn constellation_from_table(path: &Path, t: &CsvTable) -> Result<Constellation> 
             eccentricity: t.number_or(r, cx, 0.0)?,
             area_m2: t.number_or(r, ca, 0.0)?,
             height_m: h.is_finite().then_some(h),
+            stem_radius_m: (sr.is_finite() && sr > 0.0).then_some(sr),
         });
     }
     let crs = match cepsg {
@@ -105,6 +112,12 @@ fn constellation_from_table(path: &Path, t: &CsvTable) -> Result<Constellation> 
         _ => None,
     };
     Ok(Constellation { crs, trees })
+}
+
+/// The stem-size column and its factor to a radius in metres: `stem_radius_m`, `dbh_m` or
+/// `dbh_cm`.
+fn stem_radius_column(t: &CsvTable) -> Option<(usize, f64)> {
+    [("stem_radius_m", 1.0), ("dbh_m", 0.5), ("dbh_cm", 0.005)].into_iter().find_map(|(n, f)| Some((t.find(&[n])?, f)))
 }
 
 /// Writes a CSV constellation with [`MAP_CSV_HEADER`].
@@ -119,8 +132,9 @@ pub fn constellation_csv(map: &Constellation) -> String {
     s.push('\n');
     for t in &map.trees {
         let h = t.height_m.map(|h| format!("{h:.3}")).unwrap_or_default();
+        let r = t.stem_radius_m.map(|r| format!("{r:.4}")).unwrap_or_default();
         s.push_str(&format!(
-            "{:.3},{:.3},{:.3},{:.4},{:.3},{h},{epsg}\n",
+            "{:.3},{:.3},{:.3},{:.4},{:.3},{h},{r},{epsg}\n",
             t.easting, t.northing, t.diameter_m, t.eccentricity, t.area_m2
         ));
     }
@@ -238,14 +252,18 @@ mod tests {
         let p = dir.path().join("m.csv");
         let map = Constellation {
             crs: Some(crate::geo::Crs::from_epsg(32617).unwrap()),
-            trees: vec![MapTree {
-                easting: 404215.25,
-                northing: 3285140.5,
-                diameter_m: 3.2,
-                eccentricity: 0.4,
-                area_m2: 8.0,
-                height_m: None,
-            }],
+            trees: vec![
+                MapTree {
+                    easting: 404215.25,
+                    northing: 3285140.5,
+                    diameter_m: 3.2,
+                    eccentricity: 0.4,
+                    area_m2: 8.0,
+                    height_m: None,
+                    stem_radius_m: Some(0.125),
+                },
+                MapTree::at(404220.5, 3285150.0),
+            ],
         };
         write_constellation(&p, &map).unwrap();
         assert_eq!(read_constellation(&p).unwrap(), map);
@@ -261,5 +279,14 @@ mod tests {
         assert!(e.contains("m.gpkg"), "{e}");
         let s = read_stems_bytes(Path::new("s.csv"), b"x,y\n1,2\n").unwrap();
         assert_eq!(s.stems, vec![Stem::at(1.0, 2.0)]);
+    }
+
+    #[test]
+    fn an_inventory_dbh_is_a_stem_radius() {
+        let m = read_constellation_bytes(Path::new("inv.csv"), b"easting,northing,dbh_cm\n1,2,30\n3,4,\n5,6,0\n").unwrap();
+        let r: Vec<Option<f64>> = m.trees.iter().map(|t| t.stem_radius_m).collect();
+        assert_eq!(r, vec![Some(0.15), None, None]);
+        let m = read_constellation_bytes(Path::new("inv.csv"), b"easting,northing,dbh_m\n1,2,0.5\n").unwrap();
+        assert_eq!(m.trees[0].stem_radius_m, Some(0.25));
     }
 }

@@ -39,6 +39,7 @@ pub mod geom;
 pub mod icp;
 pub mod kd;
 pub mod polish;
+pub mod radius;
 pub mod robust;
 pub mod search;
 pub mod synth;
@@ -58,8 +59,9 @@ pub use constellation::{GlobalIndex, GlobalParams, IndexParams};
 use geom::{pose_covariance, Pose2, DEG};
 pub use icp::IcpParams;
 use kd::TreeIndex;
+use radius::{MapRadii, RadiusParams};
 pub use search::ThesisParams;
-use verify::{chance_probability, false_alarm, pair_points, widen, Hypothesis, NullCache, Selection, REFINE_FREEDOM};
+use verify::{chance_probability, false_alarm_with, pair_points, widen, Hypothesis, NullCache, Selection, REFINE_FREEDOM};
 
 /// (gate, min inliers, max false alarm, pairs given by construction) of an acceptance test.
 type Limits = (f64, usize, f64, usize);
@@ -100,6 +102,8 @@ pub struct MatchParams {
     pub consensus: ConsensusParams,
     /// Global-mode settings.
     pub global: GlobalParams,
+    /// Stem radii as evidence, in every mode ([`radius`]).
+    pub stem_radius: RadiusParams,
 }
 
 impl Default for MatchParams {
@@ -113,6 +117,7 @@ impl Default for MatchParams {
             thesis: ThesisParams::default(),
             consensus: ConsensusParams::default(),
             global: GlobalParams::default(),
+            stem_radius: RadiusParams::default(),
         }
     }
 }
@@ -329,9 +334,12 @@ impl Fix {
 }
 
 /// Input stems after dropping non-finite ones: points and their original indices.
+#[derive(Clone)]
 struct Scan {
     pts: Vec<[f64; 2]>,
     ids: Vec<usize>,
+    /// `ln` of each stem's radius, when it has one.
+    ln_radius: Vec<Option<f64>>,
 }
 
 /// The map's trees with finite coordinates, as (easting, northing), and their indices in `map`.
@@ -349,7 +357,8 @@ pub(crate) fn finite_stems(stems: &StemMap) -> (Vec<[f64; 2]>, Vec<usize>) {
 impl Scan {
     fn new(stems: &StemMap) -> Scan {
         let (pts, ids) = finite_stems(stems);
-        Scan { pts, ids }
+        let ln_radius = ids.iter().map(|&i| radius::ln_radius(Some(stems.stems[i].radius_m))).collect();
+        Scan { pts, ids, ln_radius }
     }
     fn reach(&self) -> f64 {
         self.pts.iter().map(|p| p[0].hypot(p[1])).fold(0.0, f64::max)
@@ -358,14 +367,18 @@ impl Scan {
     /// input order, with their input indices.
     fn nearest(&self, k: usize) -> Scan {
         if k == 0 || self.pts.len() <= k {
-            return Scan { pts: self.pts.clone(), ids: self.ids.clone() };
+            return self.clone();
         }
         let mut order: Vec<usize> = (0..self.pts.len()).collect();
         let range = |i: &usize| self.pts[*i][0].hypot(self.pts[*i][1]);
         order.select_nth_unstable_by(k - 1, |a, b| range(a).total_cmp(&range(b)));
         order.truncate(k);
         order.sort_unstable();
-        Scan { pts: order.iter().map(|&i| self.pts[i]).collect(), ids: order.iter().map(|&i| self.ids[i]).collect() }
+        Scan {
+            pts: order.iter().map(|&i| self.pts[i]).collect(),
+            ids: order.iter().map(|&i| self.ids[i]).collect(),
+            ln_radius: order.iter().map(|&i| self.ln_radius[i]).collect(),
+        }
     }
 }
 
@@ -377,6 +390,8 @@ pub struct Localizer {
     epsg: u32,
     params: MatchParams,
     global: OnceLock<GlobalIndex>,
+    /// The trees' stem radii, when the map carries enough of them.
+    radii: Option<MapRadii>,
 }
 
 /// A gate wider than this fraction of the map's median tree spacing cannot tell a tree from
@@ -407,12 +422,14 @@ impl Localizer {
     pub fn new(map: &Constellation, params: &MatchParams) -> Localizer {
         let (pts, tree_ids) = finite_trees(map);
         let trees = TreeIndex::new(pts);
+        let radii = MapRadii::new(tree_ids.iter().map(|&i| map.trees[i].stem_radius_m), &params.stem_radius);
         Localizer {
             trees,
             tree_ids,
             epsg: map.crs.map(|c| c.epsg()).unwrap_or(0),
             params: params.clone(),
             global: OnceLock::new(),
+            radii,
         }
     }
 
@@ -421,9 +438,10 @@ impl Localizer {
         let pts = index.trees.clone();
         let global = OnceLock::new();
         let epsg = index.epsg;
+        let radii = MapRadii::new(index.radii.iter().map(|&r| Some(f64::from(r))), &params.stem_radius);
         let _ = global.set(index);
         let trees = TreeIndex::new(pts.clone());
-        Localizer { tree_ids: (0..pts.len()).collect(), trees, epsg, params: params.clone(), global }
+        Localizer { tree_ids: (0..pts.len()).collect(), trees, epsg, params: params.clone(), global, radii }
     }
 
     /// The parameters in use.
@@ -540,7 +558,7 @@ impl Localizer {
             .map(|x| x.mean_error)
             .fold(f64::INFINITY, f64::min);
         let ratio = if runner.is_finite() && runner > 0.0 { (best.mean_error / runner).min(1.0) } else { 0.0 };
-        let (verdict, fa) = self.thesis_verdict(scan, prior, &r.pose, pairs.len(), max_false_alarm);
+        let (verdict, fa) = self.thesis_verdict(scan, prior, &r.pose, &pairs, max_false_alarm);
         if let Err(why) = verdict {
             let mut f = Fix::refused(Status::NoFix, Mode::Thesis, scan.pts.len(), why);
             (f.matched, f.false_alarm, f.runner_up_ratio) = (pairs.len(), fa, ratio);
@@ -553,7 +571,7 @@ impl Localizer {
         fix
     }
 
-    /// The thesis estimate's test: `k` stems matched within the match distance, against the
+    /// The thesis estimate's test: its `pairs` within the match distance, against the
     /// density model over the poses of the box and heading range (as consensus), with
     /// `max_false_alarm` in place of `thesis.max_false_alarm` when given.
     fn thesis_verdict(
@@ -561,7 +579,7 @@ impl Localizer {
         scan: &Scan,
         prior: &Prior,
         pose: &Pose2,
-        k: usize,
+        pairs: &[[usize; 2]],
         max_false_alarm: Option<f64>,
     ) -> (std::result::Result<(), &'static str>, f64) {
         let t = &self.params.thesis;
@@ -575,12 +593,18 @@ impl Localizer {
         };
         let hyps = consensus::effective_hypotheses(&region, &scan.pts, gate);
         let p0 = chance_probability(&self.trees, pose, scan.reach(), gate);
-        let fa = false_alarm(scan.pts.len(), k, 0, p0, hyps);
+        let fa = false_alarm_with(scan.pts.len(), pairs.len(), 0, p0, hyps, self.radius_evidence(scan, pairs));
         if max_fa >= 1.0 {
             // The thesis's rule: an estimate whatever its chance.
             return (Ok(()), fa);
         }
-        (self.cheap_verdict(k, t.min_inliers, max_fa, fa), fa)
+        (self.cheap_verdict(pairs.len(), t.min_inliers, max_fa, fa), fa)
+    }
+
+    /// The log p-value under chance of the girths of `pairs` ([`radius`]), when the map and
+    /// enough of the paired stems carry radii.
+    fn radius_evidence(&self, scan: &Scan, pairs: &[[usize; 2]]) -> Option<f64> {
+        self.radii.as_ref()?.evidence(&scan.ln_radius, pairs).map(|e| e.2)
     }
 
     fn consensus_fix(&self, all: &Scan, prior: &Prior, max_false_alarm: Option<f64>) -> Fix {
@@ -593,6 +617,13 @@ impl Localizer {
             // map a wrong pose can hold 38 of the 40 nearest stems and far fewer of all.
             out.selection =
                 verify::reselect(&self.trees, &all.pts, &out.selection, p.gate_m, |q| region.contains(q, p.gate_m));
+            // The far stems were not searched: a heading a little off moves them by a gate.
+            if let Some(b) = out.selection.best.as_mut() {
+                let w = widen(&self.trees, &all.pts, b, p.gate_m);
+                if region.contains(&w.pose, p.gate_m) {
+                    *b = w;
+                }
+            }
         }
         if let Some(best) = out.selection.best.as_mut() {
             self.polish(all, best, p.gate_m, p.polish_rounds);
@@ -691,7 +722,7 @@ impl Localizer {
         let (gate, min_inl, max_fa, given) = limits;
         let n = scan.pts.len();
         let p0 = chance_probability(&self.trees, &h.pose, scan.reach(), gate);
-        let fa = false_alarm(n, h.inliers.len(), given, p0, hyps);
+        let fa = false_alarm_with(n, h.inliers.len(), given, p0, hyps, self.radius_evidence(scan, &h.inliers));
         if max_fa >= 1.0 || fa >= max_fa || !with_null {
             return (self.cheap_verdict(h.inliers.len(), min_inl, max_fa, fa), fa);
         }
@@ -701,11 +732,12 @@ impl Localizer {
         };
         *h = widen(&self.trees, &scan.pts, h, gate);
         let k = h.inliers.len();
-        let fa = false_alarm(n, k, given, p0, hyps);
+        let ln_radius = self.radius_evidence(scan, &h.inliers);
+        let fa = false_alarm_with(n, k, given, p0, hyps, ln_radius);
         if let Err(why) = self.cheap_verdict(k, min_inl, max_fa, fa) {
             return (Err(why), fa);
         }
-        let fa = if nulls.tail { fa.max(false_alarm(n, k, given, null.p0(n), hyps)) } else { fa };
+        let fa = if nulls.tail { fa.max(false_alarm_with(n, k, given, null.p0(n), hyps, ln_radius)) } else { fa };
         if fa >= max_fa || !null.beaten_by(k) || !nulls.beaten_everywhere_by(&h.pose, k) {
             return (Err("chance (null)"), fa);
         }

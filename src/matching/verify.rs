@@ -8,7 +8,9 @@
 //!    around the hypothesis.
 //! 3. [`false_alarm`]: the binomial tail `P(X >= k - given)` for `X ~ B(n - given, p0)`
 //!    (`given` pairs are inliers by construction of the hypothesis), times the number of
-//!    hypotheses tried (a Bonferroni bound) — the star trackers' acceptance test. Global mode
+//!    hypotheses tried (a Bonferroni bound) — the star trackers' acceptance test. When the
+//!    stems and the trees carry radii, the tail is first joined with the chance that the
+//!    pairs' girths agree as well as they do ([`super::radius`]). Global mode
 //!    multiplies the hypotheses by [`REFINE_FREEDOM`]: a refined pose has been moved to
 //!    collect inliers, so its tail is optimistic by about that factor.
 //! 4. [`null_inliers`]: the empirical null of *this* map at *this* place. The disc-average
@@ -344,9 +346,16 @@ pub fn ln_binomial_tail(n: usize, k: usize, p: f64) -> f64 {
 
 /// `min(1, hypotheses * P(X >= k - given))`, `X ~ B(n - given, p0)`; see the module docs.
 pub fn false_alarm(n: usize, k: usize, given: usize, p0: f64, hypotheses: usize) -> f64 {
+    false_alarm_with(n, k, given, p0, hypotheses, None)
+}
+
+/// [`false_alarm`] with the per-pose tail joined to the log p-value of independent evidence
+/// (the stem radii, [`super::radius`]) by Fisher's method.
+pub fn false_alarm_with(n: usize, k: usize, given: usize, p0: f64, hypotheses: usize, ln_other: Option<f64>) -> f64 {
     let g = given.min(k);
-    let ln = ln_binomial_tail(n.saturating_sub(g), k - g, p0) + (hypotheses.max(1) as f64).ln();
-    ln.exp().min(1.0)
+    let tail = ln_binomial_tail(n.saturating_sub(g), k - g, p0);
+    let tail = ln_other.map_or(tail, |o| super::radius::ln_fisher2(tail, o));
+    (tail + (hypotheses.max(1) as f64).ln()).exp().min(1.0)
 }
 
 #[cfg(test)]

@@ -239,6 +239,7 @@ pub fn to_constellation(crowns: &[Crown], georef: &GeoRef) -> Constellation {
             eccentricity: c.eccentricity,
             area_m2: c.area_m2,
             height_m: c.height_m,
+            stem_radius_m: None,
         })
         .collect();
     Constellation { crs: Some(georef.map_crs), trees }

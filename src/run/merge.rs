@@ -130,7 +130,7 @@ pub fn merge_points(points: impl IntoIterator<Item = ([f64; 2], f64)>, p: &Merge
 }
 
 /// The stems of `frames`, each moved by the frame's true pose (frames without one are
-/// skipped), merged into a map (no CRS; `diameter_m` carries twice the mean stem radius).
+/// skipped), merged into a map (no CRS; `stem_radius_m` is the mean stem radius).
 pub fn merge_frames(frames: &[Frame], p: &MergeParams) -> Result<Constellation> {
     let points = frames
         .iter()
@@ -138,7 +138,7 @@ pub fn merge_frames(frames: &[Frame], p: &MergeParams) -> Result<Constellation> 
         .flat_map(|(f, t): (&Frame, Pose2)| f.stems.stems.iter().map(move |s| (t.apply([s.x, s.y]), s.radius_m)));
     let trees = merge_points(points, p)?
         .into_iter()
-        .map(|m| MapTree { diameter_m: 2.0 * m.radius_m, ..MapTree::at(m.pos[0], m.pos[1]) })
+        .map(|m| MapTree { stem_radius_m: (m.radius_m > 0.0).then_some(m.radius_m), ..MapTree::at(m.pos[0], m.pos[1]) })
         .collect();
     Ok(Constellation { crs: None, trees })
 }

@@ -24,8 +24,8 @@ use crate::matching::kd::TreeIndex;
 
 /// First bytes of an index file.
 pub const MAGIC: &[u8; 8] = b"CNPSIDX\n";
-/// File format version.
-pub const VERSION: u32 = 2;
+/// File format version (3 adds the stem radii; version 2 files, without them, still load).
+pub const VERSION: u32 = 3;
 /// Trees sampled to estimate the quads per tree of a side.
 pub const SIDE_SAMPLES: usize = 400;
 /// Each shrinking step multiplies the side by this.
@@ -34,8 +34,10 @@ const SIDE_STEP: f64 = 0.92;
 const LEAF: usize = 8;
 /// Bytes of the fixed header: magic, version, epsg, 4 f64, 2 u64.
 const HEADER_BYTES: usize = 8 + 4 + 4 + 4 * 8 + 2 * 8;
-/// Bytes per tree and per quad in the file.
-const TREE_BYTES: usize = 16;
+/// Bytes per tree (two f64 and an f32 radius) and per quad in the file.
+const TREE_BYTES: usize = 20;
+/// Bytes per tree in a version 2 file (no radius).
+const TREE_BYTES_V2: usize = 16;
 const QUAD_BYTES: usize = KEY_LEN + 16;
 /// FNV-1a 64 parameters.
 const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
@@ -107,6 +109,8 @@ pub struct GlobalIndex {
     pub epsg: u32,
     /// Tree positions `[easting, northing]` (the map, indexed like the constellation).
     pub trees: Vec<[f64; 2]>,
+    /// Stem radius of each tree, metres (0 when unknown), parallel to `trees`.
+    pub radii: Vec<f32>,
     /// Quad keys in implicit k-d order.
     pub keys: Vec<Key>,
     /// Quad vertex tree ids, parallel to `keys`.
@@ -139,16 +143,15 @@ pub fn in_box(k: &Key, lo: &Key, hi: &Key) -> bool {
 impl GlobalIndex {
     /// Builds the index over the finite trees of a map; `None` when it has none.
     pub fn from_map(map: &crate::map::Constellation, params: &IndexParams) -> Option<GlobalIndex> {
-        let pts: Vec<[f64; 2]> = map
-            .trees
-            .iter()
-            .filter(|t| t.easting.is_finite() && t.northing.is_finite())
-            .map(|t| [t.easting, t.northing])
-            .collect();
-        (!pts.is_empty()).then(|| GlobalIndex::build(&pts, map.crs.map(|c| c.epsg()).unwrap_or(0), params))
+        let finite: Vec<&crate::map::MapTree> =
+            map.trees.iter().filter(|t| t.easting.is_finite() && t.northing.is_finite()).collect();
+        let pts: Vec<[f64; 2]> = finite.iter().map(|t| [t.easting, t.northing]).collect();
+        let mut idx = (!pts.is_empty()).then(|| GlobalIndex::build(&pts, map.crs.map(|c| c.epsg()).unwrap_or(0), params))?;
+        idx.radii = finite.iter().map(|t| t.stem_radius_m.unwrap_or(0.0) as f32).collect();
+        Some(idx)
     }
 
-    /// Builds the index over `trees` (see the module docs).
+    /// Builds the index over `trees` (see the module docs), without radii.
     pub fn build(trees: &[[f64; 2]], epsg: u32, params: &IndexParams) -> GlobalIndex {
         let kd = TreeIndex::new(trees.to_vec());
         let mut l = choose_side(trees, &kd, params);
@@ -168,7 +171,8 @@ impl GlobalIndex {
             }
         }
         kd_order(&mut keys, &mut qs, 0);
-        GlobalIndex { params: params.clone(), side_m: l, epsg, trees: trees.to_vec(), keys, quads: qs }
+        let radii = vec![0.0; trees.len()];
+        GlobalIndex { params: params.clone(), side_m: l, epsg, trees: trees.to_vec(), radii, keys, quads: qs }
     }
 
     /// Indices of the quads whose key lies in `[lo, hi]` (inclusive, per entry).
@@ -216,6 +220,9 @@ impl GlobalIndex {
             v.extend_from_slice(&t[0].to_le_bytes());
             v.extend_from_slice(&t[1].to_le_bytes());
         }
+        for i in 0..self.trees.len() {
+            v.extend_from_slice(&self.radii.get(i).copied().unwrap_or(0.0).to_le_bytes());
+        }
         for (k, q) in self.keys.iter().zip(&self.quads) {
             v.extend_from_slice(k);
             for id in q {
@@ -245,9 +252,11 @@ impl GlobalIndex {
         }
         let mut r = Reader { b, at: 8 };
         let version = r.u32();
-        if version != VERSION {
-            return Err(format!("unsupported index version {version} (this build reads {VERSION})"));
-        }
+        let tree_bytes = match version {
+            VERSION => TREE_BYTES,
+            2 => TREE_BYTES_V2,
+            _ => return Err(format!("unsupported index version {version} (this build reads 2 and {VERSION})")),
+        };
         let body = b.len() - 8;
         let stored = u64::from_le_bytes(b[body..].try_into().map_err(|_| "short file")?);
         if fnv1a(&b[..body]) != stored {
@@ -256,7 +265,7 @@ impl GlobalIndex {
         let epsg = r.u32();
         let (max_side_m, quantum_m, max_quads_per_tree, side_m) = (r.f64(), r.f64(), r.f64(), r.f64());
         let (nt, nq) = (r.u64() as usize, r.u64() as usize);
-        let want = nt.checked_mul(TREE_BYTES).zip(nq.checked_mul(QUAD_BYTES));
+        let want = nt.checked_mul(tree_bytes).zip(nq.checked_mul(QUAD_BYTES));
         if want.map(|(a, c)| HEADER_BYTES + a + c) != Some(body) {
             return Err(format!("size mismatch: header says {nt} trees and {nq} quads"));
         }
@@ -266,6 +275,10 @@ impl GlobalIndex {
         let trees: Vec<[f64; 2]> = (0..nt).map(|_| [r.f64(), r.f64()]).collect();
         if trees.iter().flatten().any(|x| !x.is_finite()) {
             return Err("non-finite tree coordinate".into());
+        }
+        let radii: Vec<f32> = if version == 2 { vec![0.0; nt] } else { (0..nt).map(|_| r.f32()).collect() };
+        if radii.iter().any(|x| !(x.is_finite() && *x >= 0.0)) {
+            return Err("bad stem radius (not finite or negative)".into());
         }
         let mut keys = Vec::with_capacity(nq);
         let mut quads = Vec::with_capacity(nq);
@@ -279,7 +292,7 @@ impl GlobalIndex {
             quads.push(q);
         }
         let params = IndexParams { max_side_m, quantum_m, max_quads_per_tree };
-        Ok(GlobalIndex { params, side_m, epsg, trees, keys, quads })
+        Ok(GlobalIndex { params, side_m, epsg, trees, radii, keys, quads })
     }
 }
 
@@ -307,6 +320,9 @@ impl Reader<'_> {
     }
     fn f64(&mut self) -> f64 {
         f64::from_le_bytes(self.take(8).try_into().expect("8 bytes"))
+    }
+    fn f32(&mut self) -> f32 {
+        f32::from_le_bytes(self.take(4).try_into().expect("4 bytes"))
     }
 }
 
@@ -337,6 +353,23 @@ mod tests {
             let want: Vec<usize> = (0..idx.keys.len()).filter(|&i| in_box(&idx.keys[i], &lo, &hi)).collect();
             assert_eq!(got, want);
         }
+    }
+
+    #[test]
+    fn radii_round_trip_and_a_version_2_file_loads_without_them() {
+        let mut idx = GlobalIndex::build(&grid(), 32633, &IndexParams::default());
+        idx.radii = (0..idx.trees.len()).map(|i| 0.05 + 0.001 * i as f32).collect();
+        let b = idx.to_bytes();
+        assert_eq!(GlobalIndex::from_bytes(&b).unwrap(), idx);
+        // Version 2: the same without the radii block and with its own checksum.
+        let radii_at = HEADER_BYTES + idx.trees.len() * TREE_BYTES_V2;
+        let mut v2 = [&b[..radii_at], &b[radii_at + 4 * idx.trees.len()..b.len() - 8]].concat();
+        v2[8..12].copy_from_slice(&2u32.to_le_bytes());
+        let h = fnv1a(&v2);
+        v2.extend_from_slice(&h.to_le_bytes());
+        let old = GlobalIndex::from_bytes(&v2).unwrap();
+        assert_eq!((old.trees, old.keys), (idx.trees, idx.keys));
+        assert!(old.radii.iter().all(|r| *r == 0.0));
     }
 
     #[test]
