@@ -40,6 +40,8 @@ fn main() {
     let loc = Localizer::new(&w.map, &MatchParams::default());
     let gate = loc.global_params().gate_m;
     let kd = TreeIndex::new(w.map.trees.iter().map(|t| [t.easting, t.northing]).collect());
+    // The world's south-west corner in map coordinates.
+    let lo = kd.points().iter().fold([f64::INFINITY; 2], |a, p| [a[0].min(p[0]), a[1].min(p[1])]);
     let mut rng = ChaCha8Rng::seed_from_u64(2);
     let sp = ScanParams { radius_m: radius, ..ScanParams::default() };
     let (mut right, mut examined) = (0, 0);
@@ -64,11 +66,11 @@ fn main() {
         let pts: Vec<[f64; 2]> = s.stems.stems.iter().map(|t| [t.x, t.y]).collect();
         let at_truth = refine(&kd, &pts, s.pose, gate);
         let k_true = at_truth.inliers.len();
-        let region = Region { centre: [SIZE_M / 2.0, SIZE_M / 2.0], half_m: SIZE_M / 2.0, heading: None };
+        let region = Region { centre: [lo[0] + SIZE_M / 2.0, lo[1] + SIZE_M / 2.0], half_m: SIZE_M / 2.0, heading: None };
         let hyps = consensus::effective_hypotheses(&region, &pts, gate);
         let p0 = chance_probability(&kd, &at_truth.pose, radius, gate);
         let fa_true = false_alarm(pts.len(), k_true, 0, p0, hyps);
-        let k_wrong = best_wrong(&kd, &pts, &s.pose, gate);
+        let k_wrong = best_wrong(&kd, &pts, &s.pose, gate, lo);
         let true_stems = s.tree.iter().filter(|t| t.is_some()).count();
         let fix = if f.status == Status::Fix { format!("wrong, {:.0} m", f.pose().distance(&s.pose)) } else { f.reason.clone() };
         println!("| {} | {true_stems} | {k_true} | {fa_true:.1e} | {k_wrong} | {fix} |", pts.len());
@@ -87,14 +89,15 @@ fn main() {
 }
 
 /// The most inliers of any pose more than 3 m from `truth`: exhaustive consensus (every stem)
-/// in 35 m boxes over the map, each box's best or, when that is the truth, its runner-up.
-fn best_wrong(kd: &TreeIndex, pts: &[[f64; 2]], truth: &Pose2, gate: f64) -> usize {
+/// in 35 m boxes over the map from its corner `lo`, each box's best or, when that is the
+/// truth, its runner-up.
+fn best_wrong(kd: &TreeIndex, pts: &[[f64; 2]], truth: &Pose2, gate: f64, lo: [f64; 2]) -> usize {
     let p = ConsensusParams { gate_m: gate, max_false_alarm: 1.0, max_stems: 0, ..ConsensusParams::default() };
     let boxes = (SIZE_M / BOX_M).ceil() as usize;
     let mut best = 0;
     for bx in 0..boxes {
         for by in 0..boxes {
-            let centre = [(bx as f64 + 0.5) * BOX_M, (by as f64 + 0.5) * BOX_M];
+            let centre = [lo[0] + (bx as f64 + 0.5) * BOX_M, lo[1] + (by as f64 + 0.5) * BOX_M];
             let region = Region { centre, half_m: BOX_M / 2.0, heading: None };
             let out = consensus::consensus(kd, pts, &region, &p);
             for h in out.selection.best.iter().chain(out.selection.runner_up.iter()) {
