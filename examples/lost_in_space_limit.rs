@@ -66,13 +66,18 @@ fn main() {
         let pts: Vec<[f64; 2]> = s.stems.stems.iter().map(|t| [t.x, t.y]).collect();
         let at_truth = refine(&kd, &pts, s.pose, gate);
         let k_true = at_truth.inliers.len();
-        let region = Region { centre: [lo[0] + SIZE_M / 2.0, lo[1] + SIZE_M / 2.0], half_m: SIZE_M / 2.0, heading: None };
+        let region =
+            Region { centre: [lo[0] + SIZE_M / 2.0, lo[1] + SIZE_M / 2.0], half_m: SIZE_M / 2.0, heading: None };
         let hyps = consensus::effective_hypotheses(&region, &pts, gate);
         let p0 = chance_probability(&kd, &at_truth.pose, radius, gate);
         let fa_true = false_alarm(pts.len(), k_true, 0, p0, hyps);
         let k_wrong = best_wrong(&kd, &pts, &s.pose, gate, lo);
         let true_stems = s.tree.iter().filter(|t| t.is_some()).count();
-        let fix = if f.status == Status::Fix { format!("wrong, {:.0} m", f.pose().distance(&s.pose)) } else { f.reason.clone() };
+        let fix = if f.status == Status::Fix {
+            format!("wrong, {:.0} m", f.pose().distance(&s.pose))
+        } else {
+            f.reason.clone()
+        };
         println!("| {} | {true_stems} | {k_true} | {fa_true:.1e} | {k_wrong} | {fix} |", pts.len());
         let b = k_wrong >= k_true;
         let u = fa_true >= MatchParams::default().global.max_false_alarm;

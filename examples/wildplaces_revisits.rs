@@ -239,7 +239,10 @@ fn radii_on_sparse_scans(
                     wrong += 1;
                 }
             }
-            println!("{k} nearest stems, {name}: {right} right, {wrong} confident > 3 m off, {nofix} no fix of {}", queries.len());
+            println!(
+                "{k} nearest stems, {name}: {right} right, {wrong} confident > 3 m off, {nofix} no fix of {}",
+                queries.len()
+            );
         }
     }
     Ok(())

@@ -28,7 +28,15 @@ pub struct MapTree {
 impl MapTree {
     /// A tree known only by its position.
     pub fn at(easting: f64, northing: f64) -> MapTree {
-        MapTree { easting, northing, diameter_m: 0.0, eccentricity: 0.0, area_m2: 0.0, height_m: None, stem_radius_m: None }
+        MapTree {
+            easting,
+            northing,
+            diameter_m: 0.0,
+            eccentricity: 0.0,
+            area_m2: 0.0,
+            height_m: None,
+            stem_radius_m: None,
+        }
     }
 }
 

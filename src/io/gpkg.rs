@@ -272,7 +272,13 @@ mod tests {
         let map = Constellation {
             crs: Some(Crs::from_epsg(32617).unwrap()),
             trees: vec![
-                MapTree { diameter_m: 4.0, eccentricity: 0.5, area_m2: 12.5, stem_radius_m: Some(0.2), ..MapTree::at(404215.5, 3285140.25) },
+                MapTree {
+                    diameter_m: 4.0,
+                    eccentricity: 0.5,
+                    area_m2: 12.5,
+                    stem_radius_m: Some(0.2),
+                    ..MapTree::at(404215.5, 3285140.25)
+                },
                 MapTree::at(404220.0, 3285130.0),
             ],
         };

@@ -283,7 +283,8 @@ mod tests {
 
     #[test]
     fn an_inventory_dbh_is_a_stem_radius() {
-        let m = read_constellation_bytes(Path::new("inv.csv"), b"easting,northing,dbh_cm\n1,2,30\n3,4,\n5,6,0\n").unwrap();
+        let m =
+            read_constellation_bytes(Path::new("inv.csv"), b"easting,northing,dbh_cm\n1,2,30\n3,4,\n5,6,0\n").unwrap();
         let r: Vec<Option<f64>> = m.trees.iter().map(|t| t.stem_radius_m).collect();
         assert_eq!(r, vec![Some(0.15), None, None]);
         let m = read_constellation_bytes(Path::new("inv.csv"), b"easting,northing,dbh_m\n1,2,0.5\n").unwrap();

@@ -61,7 +61,9 @@ pub use icp::IcpParams;
 use kd::TreeIndex;
 use radius::{MapRadii, RadiusParams};
 pub use search::ThesisParams;
-use verify::{chance_probability, false_alarm_with, pair_points, widen, Hypothesis, NullCache, Selection, REFINE_FREEDOM};
+use verify::{
+    chance_probability, false_alarm_with, pair_points, widen, Hypothesis, NullCache, Selection, REFINE_FREEDOM,
+};
 
 /// (gate, min inliers, max false alarm, pairs given by construction) of an acceptance test.
 type Limits = (f64, usize, f64, usize);
@@ -149,8 +151,9 @@ impl MatchParams {
             return Err(Error::param(None, "matching.global.index: max_side_m / quantum_m must be <= 255"));
         }
         let g = &self.global;
-        if !(0.0..=1.0).contains(&g.deep_probe_fraction)
-            || !(g.deep_probe_sigmas.is_finite() && g.deep_probe_sigmas >= 0.0)
+        if !((0.0..=1.0).contains(&g.deep_probe_fraction)
+            && g.deep_probe_sigmas.is_finite()
+            && g.deep_probe_sigmas >= 0.0)
         {
             return Err(Error::param(
                 None,
@@ -169,6 +172,10 @@ impl MatchParams {
         }
         if !(0.0..=1.0).contains(&self.icp.trim_fraction) {
             return Err(Error::param(None, "matching.icp.trim_fraction must be in 0..1"));
+        }
+        let r = self.stem_radius.max_ratio;
+        if !(r.is_finite() && r > 1.0) {
+            return Err(Error::param(None, format!("matching.stem_radius.max_ratio must be > 1, got {r}")));
         }
         Ok(())
     }
@@ -955,6 +962,9 @@ mod tests {
         let mut deep = MatchParams::default();
         deep.global.deep_probe_fraction = 1.5;
         assert!(deep.validate().unwrap_err().to_string().contains("deep_probe_fraction"));
+        let mut r = MatchParams::default();
+        r.stem_radius.max_ratio = 0.5;
+        assert!(r.validate().unwrap_err().to_string().contains("stem_radius.max_ratio"));
         assert!(MatchParams::default().validate().is_ok());
         let e = crate::params::from_json::<MatchParams>("{\"serch_box_m\": 3}").unwrap_err();
         assert!(e.contains("serch_box_m"));

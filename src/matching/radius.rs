@@ -73,7 +73,7 @@ impl MapRadii {
     pub fn new(radii: impl IntoIterator<Item = Option<f64>>, p: &RadiusParams) -> Option<MapRadii> {
         let by_tree: Vec<Option<f64>> = radii.into_iter().map(ln_radius).collect();
         let mut sorted: Vec<f64> = by_tree.iter().flatten().copied().collect();
-        if !p.enabled || sorted.len() < MIN_MAP_RADII || !(p.max_ratio > 1.0) {
+        if !p.enabled || sorted.len() < MIN_MAP_RADII || p.max_ratio.is_nan() || p.max_ratio <= 1.0 {
             return None;
         }
         sorted.sort_by(f64::total_cmp);
@@ -146,7 +146,8 @@ mod tests {
         let pairs: Vec<[usize; 2]> = (0..6).map(|i| [i, i]).collect();
         assert!(m.evidence(&ln, &pairs).is_none());
         assert!(MapRadii::new((0..10).map(|_| Some(0.1)), &RadiusParams::default()).is_none());
-        assert!(MapRadii::new((0..100).map(|_| Some(0.1)), &RadiusParams { enabled: false, ..Default::default() }).is_none());
+        assert!(MapRadii::new((0..100).map(|_| Some(0.1)), &RadiusParams { enabled: false, ..Default::default() })
+            .is_none());
     }
 
     #[test]

@@ -103,7 +103,9 @@ pub fn merge_points(points: impl IntoIterator<Item = ([f64; 2], f64)>, p: &Merge
                 (a.sum[0], a.sum[1], a.n) = (a.sum[0] + q[0], a.sum[1] + q[1], a.n + 1);
                 let new = cell(a.mean());
                 if new != old {
-                    grid.get_mut(&old).map(|v| v.retain(|&j| j != k));
+                    if let Some(v) = grid.get_mut(&old) {
+                        v.retain(|&j| j != k);
+                    }
                     grid.entry(new).or_default().push(k);
                 }
                 k

@@ -122,7 +122,7 @@ fn sidecars(dir: &Path, path_name: Option<&str>) -> Result<Vec<(ScanSidecar, Pat
 pub fn read_scan_run(dir: &Path, path_name: Option<&str>, p: &SimRunParams) -> Result<Run> {
     let scans = sidecars(dir, path_name)?;
     if scans.is_empty() {
-        return Err(Error::format(&dir.join(SCANS_DIR), "no scans (scans/<path>_<pose>.json and .laz)"));
+        return Err(Error::format(dir.join(SCANS_DIR), "no scans (scans/<path>_<pose>.json and .laz)"));
     }
     let detector = LidarStems::new(&p.stems)?;
     let truth: Vec<Pose2> =

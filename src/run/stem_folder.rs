@@ -32,7 +32,7 @@ pub fn read_stem_folder(dir: &Path) -> Result<(Run, Vec<Odometry>)> {
     let files = stem_files(&dir.join(STEMS_DIR))?;
     if files.len() != odom.len() {
         return Err(Error::format(
-            &dir.join(ODOMETRY_CSV),
+            dir.join(ODOMETRY_CSV),
             format!("{} odometry rows for {} stem files in {STEMS_DIR}/", odom.len(), files.len()),
         ));
     }

@@ -34,7 +34,7 @@ impl Pose3 {
     pub fn from_quaternion(time: f64, t: [f64; 3], q: [f64; 4]) -> Option<Pose3> {
         let [x, y, z, w] = q;
         let norm = (x * x + y * y + z * z + w * w).sqrt();
-        if !(norm.is_finite() && norm > 1e-9) || !t.iter().all(|v| v.is_finite()) {
+        if !(norm.is_finite() && norm > 1e-9 && t.iter().all(|v| v.is_finite())) {
             return None;
         }
         let (x, y, z, w) = (x / norm, y / norm, z / norm, w / norm);

@@ -146,7 +146,8 @@ impl GlobalIndex {
         let finite: Vec<&crate::map::MapTree> =
             map.trees.iter().filter(|t| t.easting.is_finite() && t.northing.is_finite()).collect();
         let pts: Vec<[f64; 2]> = finite.iter().map(|t| [t.easting, t.northing]).collect();
-        let mut idx = (!pts.is_empty()).then(|| GlobalIndex::build(&pts, map.crs.map(|c| c.epsg()).unwrap_or(0), params))?;
+        let mut idx =
+            (!pts.is_empty()).then(|| GlobalIndex::build(&pts, map.crs.map(|c| c.epsg()).unwrap_or(0), params))?;
         idx.radii = finite.iter().map(|t| t.stem_radius_m.unwrap_or(0.0) as f32).collect();
         Some(idx)
     }
