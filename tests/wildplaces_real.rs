@@ -104,7 +104,7 @@ fn v04_frames_outside_the_map_and_mirrored_frames_give_no_fix() {
 
 /// Stem radii as evidence on sparse scans: the 16 stems nearest the robot of every 3rd
 /// revisit frame, global mode with and without the radii (the map's are the mean radii of
-/// the first half's detections, the stems' those of the frame: two traversals). The radii
+/// the first half's detections, the stems' those of a later pass's frame). The radii
 /// must give more right fixes and no wrong one (release, every revisit: 94 right with radii,
 /// 69 without, 0 wrong in either).
 #[test]

@@ -37,8 +37,9 @@ pub struct RadiusParams {
     /// Use the radii when both sides carry them (default true).
     pub enabled: bool,
     /// A stem and a tree agree when the larger radius is at most this times the smaller
-    /// (default 1.5, unitless). On Wild-Places V-04 (radii of one traversal against those of
-    /// another), 66 % of true pairs agree at 1.5 and 34 % of chance pairs.
+    /// (default 1.5, unitless). On Wild-Places V-04 (the mean radii of the first half's
+    /// detections against a later pass's), 66 % of true pairs agree at 1.5 and 34 % of chance
+    /// pairs.
     pub max_ratio: f64,
     /// Fewest pairs carrying radii for the evidence to count (default 5).
     pub min_pairs: usize,
