@@ -1,4 +1,4 @@
-//! Every GeoTIFF in ../shared/data opens with the georeference its SOURCES.md states.
+//! Every GeoTIFF of the test data opens with the georeference the data's notes state.
 
 mod common;
 

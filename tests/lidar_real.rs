@@ -10,7 +10,7 @@ use canopus::lidar::ground::{cohen_kappa, ground_stages, label_points, GroundMet
 use canopus::lidar::svm::SvmModel;
 use canopus::lidar::{run, StemParams, StemStages};
 
-/// Kappa of the CSF peer on Topography.laz (../shared/peers/README.md).
+/// Kappa of the CSF peer (the Python baseline) on Topography.laz, as its scorer reports it.
 const CSF_PEER_KAPPA: f64 = 0.347;
 
 fn stems_of(rel: &str) -> Option<StemStages> {

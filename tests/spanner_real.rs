@@ -1,7 +1,7 @@
 //! The real cross-sensor case: stems of the spanner mobile LiDAR scan (UTM 12N), put into a
 //! robot frame, localized against the crowns of the drone orthophoto of the same plot, and
 //! against the crowns of a canopy height model made from the airborne LiDAR (ALS_Clip).
-//! The sources disagree by about 0.6 m (SOURCES.md), which bounds the attainable error.
+//! The data's notes put the sources about 0.6 m apart, which bounds the attainable error.
 
 mod common;
 

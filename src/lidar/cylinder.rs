@@ -45,7 +45,7 @@ type V5 = SVector<f64, 5>;
 #[serde(rename_all = "lowercase")]
 pub enum StemFit {
     /// A circle in the breast-height slice (default: the thesis method, and as accurate on
-    /// the real plots measured; see README).
+    /// the real plots; BENCHMARKS.md).
     #[default]
     Circle,
     /// A cylinder over a stack of slices: lean and the axis at breast height.

@@ -40,8 +40,7 @@ const MIN_PAIR_DISTANCE_M: f64 = 0.5;
 /// An anchor whose best heading cannot reach this fraction of the best count so far is not
 /// swept: its candidate would need 1.4 times its inliers in refinement to win, and would rank
 /// below the refined candidates. A runner-up below it is not found (its ratio reads 0).
-/// Wild-Places V-04, 180-249-stem frames: 19.1 ms median at 0.5, 13.5 ms at 0.7, both 288/288;
-/// the demo's tracks are the same at both.
+/// BENCHMARKS.md gives its effect on the search time.
 pub const CANDIDATE_FLOOR: f64 = 0.7;
 
 /// Consensus-mode parameters.

@@ -13,8 +13,7 @@ const KERNEL_SIGMAS: f64 = 3.0;
 pub struct BlurParams {
     /// Gaussian sigma in metres. Default 0.2 m. The thesis blurs by one pixel of its ~0.3 m
     /// image (0.3 m), which at 0.1 m imagery also smooths away the narrow gaps between
-    /// touching crowns (OSBS_029: F1 0.699 at 0.3 m, 0.778 at 0.2 m). Below a tenth of a pixel
-    /// no blur is applied.
+    /// touching crowns (BENCHMARKS.md, OSBS_029). Below a tenth of a pixel no blur is applied.
     pub sigma_m: f64,
 }
 

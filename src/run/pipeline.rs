@@ -54,9 +54,8 @@ pub struct RunParams {
     pub min_prior_heading_sigma_deg: f64,
     /// The local fix (step 3 with a filter) sees the stems nearest the robot, at most this
     /// many (default 0 = all). The consensus search itself uses the nearest
-    /// `consensus.max_stems` and tests its answer on every stem it is given; measured on
-    /// Wild-Places V-04 (second half over a first-half map), all stems gave a covered RMSE of
-    /// 0.036 m (max 0.093 m) against 0.046 m (max 0.187 m) with 40.
+    /// `consensus.max_stems` and tests its answer on every stem it is given, so more stems
+    /// here make a better-tested, more accurate fix (BENCHMARKS.md, "Localizing a run").
     pub max_local_stems: usize,
     /// The stem submap (step 2).
     pub submap: SubmapParams,

@@ -5,7 +5,8 @@
 //! 2. With the feature `rerun` off (or on wasm32) the same [`Recorder`] API exists but every
 //!    constructor returns an error saying so, so callers need no `cfg`.
 //!
-//! Only `rerun.rs` knows the Rerun SDK (DESIGN.md, convention 10).
+//! Only `rerun.rs` knows the Rerun SDK: the library stays free of it, and the rest of the crate
+//! streams through this module.
 
 #[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
 mod rerun;
