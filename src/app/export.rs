@@ -41,9 +41,13 @@ pub fn read_preset(path: &Path) -> Result<GuiPreset> {
     preset_from_text(path, &text)
 }
 
-/// Parses preset text as [`read_preset`] does; `path` names it in errors (a file opened in a browser).
+/// Parses preset text as [`read_preset`] does; `path` names it in errors (a file opened in a
+/// browser). The stem and matching parameters are checked as the commands check them.
 pub fn preset_from_text(path: &Path, text: &str) -> Result<GuiPreset> {
     if let Ok(p) = crate::params::from_json::<GuiPreset>(text) {
+        let named = |e: Error| Error::param(Some(path), e.to_string());
+        crate::lidar::validate(&p.stems).map_err(named)?;
+        p.matching.validate().map_err(named)?;
         return Ok(p);
     }
     let crowns = crate::params::from_json::<CrownParams>(text)
@@ -67,4 +71,19 @@ pub fn write_index(path: &Path, map: &Constellation, p: &MatchParams) -> Result<
         .ok_or_else(|| Error::param(None, format!("{}: the map has no trees to index", path.display())))?;
     idx.save(path)?;
     Ok(idx.quads.len())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_preset_with_a_zero_gate_is_refused_naming_the_file_and_field() {
+        let good = crate::params::to_json(&GuiPreset::default());
+        assert!(preset_from_text(Path::new("p.json"), &good).is_ok());
+        let bad = good.replacen("\"gate_m\": 1.0", "\"gate_m\": 0.0", 1);
+        assert_ne!(bad, good, "the preset holds a consensus gate");
+        let e = preset_from_text(Path::new("p.json"), &bad).unwrap_err().to_string();
+        assert!(e.contains("p.json") && e.contains("gate_m"), "{e}");
+    }
 }

@@ -65,8 +65,18 @@ use verify::{
     chance_probability, false_alarm_with, pair_points, widen, Hypothesis, NullCache, Selection, REFINE_FREEDOM,
 };
 
-/// (gate, min inliers, max false alarm, pairs given by construction) of an acceptance test.
-type Limits = (f64, usize, f64, usize);
+/// What a hypothesis must pass to be a fix.
+#[derive(Debug, Clone, Copy)]
+struct Limits {
+    /// A stem within this of a tree is an inlier, metres.
+    gate_m: f64,
+    /// Fewest inliers.
+    min_inliers: usize,
+    /// The false-alarm probability must be below this (1 accepts all).
+    max_false_alarm: f64,
+    /// Pairs that are inliers by construction of the hypothesis.
+    given: usize,
+}
 
 /// Thesis-mode stems contribute a covariance only with at least this many pairs.
 const MIN_COV_PAIRS: usize = 3;
@@ -636,7 +646,12 @@ impl Localizer {
             self.polish(all, best, p.gate_m, p.polish_rounds);
         }
         let hyps = consensus::effective_hypotheses(&region, &all.pts, p.gate_m);
-        let limits = (p.gate_m, p.min_inliers, max_false_alarm.unwrap_or(p.max_false_alarm), 0);
+        let limits = Limits {
+            gate_m: p.gate_m,
+            min_inliers: p.min_inliers,
+            max_false_alarm: max_false_alarm.unwrap_or(p.max_false_alarm),
+            given: 0,
+        };
         self.accept(all, Mode::Consensus, &out.selection, hyps, limits, None)
     }
 
@@ -661,7 +676,8 @@ impl Localizer {
 
     fn global_fix(&self, scan: &Scan) -> Fix {
         let p = &self.global_params();
-        let limits = (p.gate_m, p.min_inliers, p.max_false_alarm, 4);
+        let limits =
+            Limits { gate_m: p.gate_m, min_inliers: p.min_inliers, max_false_alarm: p.max_false_alarm, given: 4 };
         // Each pattern match is refined before it is tested: the multiplicity counts the
         // poses the refinement can choose among too.
         let nulls = RefCell::new(NullCache::new(p.null_tail));
@@ -693,7 +709,7 @@ impl Localizer {
         // that its copies could not matter.
         if let (Some(r), Some(c)) = (sel.runner_up.as_ref(), nulls) {
             if r.inliers.len() as f64 >= RUNNER_UP_NULL_RATIO * best.inliers.len() as f64 {
-                let _ = c.borrow_mut().get(&self.trees, &scan.pts, r, limits.0);
+                let _ = c.borrow_mut().get(&self.trees, &scan.pts, r, limits.gate_m);
             }
         }
         let (verdict, fa) = self.test(scan, &mut best, hyps, limits, nulls);
@@ -726,7 +742,7 @@ impl Localizer {
         nulls: Option<&RefCell<NullCache>>,
     ) -> (std::result::Result<(), &'static str>, f64) {
         let with_null = nulls.is_some();
-        let (gate, min_inl, max_fa, given) = limits;
+        let Limits { gate_m: gate, min_inliers: min_inl, max_false_alarm: max_fa, given } = limits;
         let n = scan.pts.len();
         let p0 = chance_probability(&self.trees, &h.pose, scan.reach(), gate);
         let fa = false_alarm_with(n, h.inliers.len(), given, p0, hyps, self.radius_evidence(scan, &h.inliers));
