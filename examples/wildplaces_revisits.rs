@@ -3,7 +3,7 @@
 //! Map: the merged trees of the first half of the run; queries: every later frame whose true
 //! pose lies within 5 m of a first-half pose. Prints, per mode, how many fixes land within
 //! 0.5 m and 5 deg, how many are confident and more than 3 m off, how many say no fix, and the
-//! time per fix. Consensus runs with a prior 8 m and 10 deg off, on the 40 stems nearest the
+//! time per fix. Consensus runs with a prior 8 m and 10 deg off, on the 30 stems nearest the
 //! robot (`consensus.max_stems`, the default); `consensus-every` runs it on every stem too, for
 //! the ratio (slow: seconds per fix). Each mode's times are also given by the frame's stem
 //! count (the consensus speed at 200 stems).

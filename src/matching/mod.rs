@@ -631,7 +631,7 @@ impl Localizer {
         let mut out = consensus::consensus(&self.trees, &near.pts, &region, p);
         if near.pts.len() < all.pts.len() {
             // The search ran on the nearest stems; every stem tests its answer. On a dense
-            // map a wrong pose can hold 38 of the 40 nearest stems and far fewer of all.
+            // map a wrong pose can hold nearly all of the nearest stems and far fewer of all.
             out.selection =
                 verify::reselect(&self.trees, &all.pts, &out.selection, p.gate_m, |q| region.contains(q, p.gate_m));
             // The far stems were not searched: a heading a little off moves them by a gate.
