@@ -223,24 +223,20 @@ fn radii_on_sparse_scans(
     let (with, without) = (Localizer::new(map, params), Localizer::new(map, &off));
     for k in [10usize, 12, 16, 24] {
         for (name, loc) in [("with radii", &with), ("without", &without)] {
-            let (mut right, mut wrong, mut nofix) = (0, 0, 0);
+            let mut t = canopus::eval::fixes::FixTally::default();
             for &i in queries {
                 let f = &run.frames[i];
                 let mut stems = f.stems.clone();
                 stems.stems.sort_by(|a, b| a.x.hypot(a.y).total_cmp(&b.x.hypot(b.y)));
                 stems.stems.truncate(k);
-                let fix = loc.localize(&stems, None);
-                let d = fix.pose().distance(&f.truth.expect("true pose"));
-                if fix.status != Status::Fix {
-                    nofix += 1;
-                } else if d <= 0.5 {
-                    right += 1;
-                } else if d > 3.0 {
-                    wrong += 1;
-                }
+                t.add(&loc.localize(&stems, None), &f.truth.expect("true pose"));
             }
             println!(
-                "{k} nearest stems, {name}: {right} right, {wrong} confident > 3 m off, {nofix} no fix of {}",
+                "{k} nearest stems, {name}: {} right, {} off, {} confident > 3 m off, {} no fix of {}",
+                t.right,
+                t.off,
+                t.wrong,
+                t.no_fix,
                 queries.len()
             );
         }
