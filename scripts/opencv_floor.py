@@ -3,7 +3,7 @@ OpenCV's C++ (SIMD, one thread), on the bench's 5000 x 5000 image. Not the canop
 (no GWDT, dynamic test, merge or classifier): only stages every version of it must run.
 
     python -m venv /tmp/cv && /tmp/cv/bin/pip install opencv-python-headless numpy tifffile imagecodecs
-    canopus bench crowns --keep /tmp/crownbench   # writes /tmp/crownbench/tiled_5000.tif
+    canopus-bench crowns --keep /tmp/crownbench   # writes /tmp/crownbench/tiled_5000.tif
     /tmp/cv/bin/python scripts/opencv_floor.py /tmp/crownbench/tiled_5000.tif
 
 Sum the "(cv2" lines for the OpenCV-only figure quoted in README.md."""

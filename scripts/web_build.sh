@@ -2,7 +2,7 @@
 # Builds the web app (README "Web build"): the `canopus` binary for wasm32 with the `gui`
 # feature only (no CLI, no Rerun), its JS glue from wasm-bindgen, and web/index.html, into OUT.
 #   1. install what is missing: the wasm32 target, wasm-bindgen-cli equal to the pinned crate;
-#   2. cargo build --bin canopus --target wasm32-unknown-unknown --no-default-features --features gui;
+#   2. cargo build --bin canopus --target wasm32-unknown-unknown --no-default-features --features gui,cli;
 #   3. wasm-bindgen --target web -> OUT/canopus.js + OUT/canopus_bg.wasm; copy web/index.html.
 # Usage: scripts/web_build.sh [OUT]   (default target/web; CANOPUS_WEB_PROFILE=dev|release, default dev: its dependencies are optimised (opt-level 3) and it shares the lib build)
 # Serve OUT with any static server, e.g. python3 -m http.server --bind 127.0.0.1 8080 --directory OUT
@@ -26,7 +26,7 @@ if [ "$(wasm-bindgen --version 2>/dev/null)" != "wasm-bindgen $BINDGEN" ]; then
 fi
 lap "wasm-bindgen-cli $BINDGEN"
 
-cargo build --bin canopus --target "$TARGET" --no-default-features --features gui --profile "$PROFILE"
+cargo build --bin canopus --target "$TARGET" --no-default-features --features gui,cli --profile "$PROFILE"
 dir=$([ "$PROFILE" = dev ] && echo debug || echo "$PROFILE")
 wasm="${CARGO_TARGET_DIR:-target}/$TARGET/$dir/canopus.wasm"
 lap "cargo build ($PROFILE)"

@@ -15,6 +15,39 @@
 //!
 //! Every stage is a pure function with a `...Params` struct in metres and returns a
 //! `...Stages` struct of all intermediates, which the CLI, GUI and Rerun sinks show.
+//!
+//! ## The front door
+//!
+//! A map from an orthophoto, and a robot's stems localized against it without a prior:
+//!
+//! ```no_run
+//! use canopus::{crowns, read_stems, Localizer, Overhead};
+//! let map = crowns(Overhead::File("OSBS_029.tif".as_ref()), &Default::default(), &Default::default())?;
+//! let stems = read_stems("stems.csv".as_ref())?;
+//! let fix = Localizer::new(&map.constellation, &Default::default()).localize(&stems, None);
+//! println!("{} at E {:.2} N {:.2}", fix.status.as_str(), fix.easting, fix.northing);
+//! # Ok::<(), canopus::Error>(())
+//! ```
+//!
+//! The same matching on a synthetic map (350 trees/ha, 0.3 m map error) and one scan of it,
+//! 20 m of range, 30 % of the trees missed and 30 % false stems:
+//!
+//! ```
+//! use canopus::matching::synth::{self, ScanParams};
+//! use canopus::{Localizer, MatchParams, Status};
+//! use rand::SeedableRng;
+//!
+//! let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+//! let world = synth::world([300.0, 300.0], 350.0, 0.3, &mut rng);
+//! let truth = synth::random_pose(&world, 30.0, &mut rng);
+//! let scan = synth::scan(&world, truth, &ScanParams { radius_m: 20.0, ..Default::default() }, &mut rng);
+//! let fix = Localizer::new(&world.map, &MatchParams::default()).localize(&scan.stems, None);
+//! assert_eq!(fix.status, Status::Fix);
+//! assert!(fix.pose().distance(&truth) < 0.5);
+//! ```
+//!
+//! `examples/quickstart.rs` runs the whole chain in memory (world -> crowns -> stems -> fix);
+//! `examples/map_and_fix.rs` is the program above.
 
 pub mod error;
 pub mod eval;
@@ -34,6 +67,13 @@ pub mod viz;
 pub mod web;
 
 pub use error::{Error, Result};
+pub use io::cloud::{read_cloud, Cloud};
+pub use io::geotiff::{read_raster, Raster};
+pub use io::maps::{read_constellation, read_stems, write_constellation, write_stems};
+pub use lidar::{run as stems, StemParams, StemStages};
 pub use map::{Constellation, MapTree, Stem, StemMap};
+pub use matching::{Fix, Localizer, MatchParams, Mode, Prior, Status};
+pub use overhead::tiles::CrownMap;
+pub use overhead::{crowns, CrownOptions, CrownParams, Overhead};
 #[cfg(feature = "gui")]
 pub mod app;

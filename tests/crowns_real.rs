@@ -119,7 +119,7 @@ fn parallel_tiles_give_the_single_threaded_result() {
     let (one, four) = (in_pool(1), in_pool(4));
     assert!(one.tiles >= 16 && !one.constellation.trees.is_empty());
     assert_eq!(one.constellation.trees, four.constellation.trees);
-    let labels = |o: &canopus::overhead::tiles::TiledOutput| o.crowns.iter().map(|c| c.label).collect::<Vec<_>>();
+    let labels = |o: &canopus::overhead::tiles::CrownMap| o.crowns.iter().map(|c| c.label).collect::<Vec<_>>();
     assert_eq!(labels(&one), labels(&four));
 }
 

@@ -81,17 +81,17 @@ pub fn run(a: CrownsArgs) -> Result<()> {
         println!(
             "stats: ms={:.1} cpu_s={:.3} threads={} trees={} peak_rss_mb={:.1}",
             out.ms,
-            super::bench_synth::cpu_seconds().unwrap_or(f64::NAN),
+            super::usage::process_cpu_secs().unwrap_or(f64::NAN),
             pool.current_num_threads(),
             out.constellation.trees.len(),
-            super::bench_stems::peak_rss_mb().unwrap_or(0.0)
+            super::usage::peak_rss_mb().unwrap_or(0.0)
         );
         println!("stage_ms: {}", out.times.key_values());
     }
     Ok(())
 }
 
-fn print_summary(a: &CrownsArgs, out: &tiles::TiledOutput) {
+fn print_summary(a: &CrownsArgs, out: &tiles::CrownMap) {
     let count = |v: Verdict| out.crowns.iter().filter(|c| c.verdict == v).count();
     println!("image      {}", a.image.display());
     println!("size       {} x {} px, {:.3} m/px, {} tile(s)", out.width, out.height, out.pixel_m, out.tiles);

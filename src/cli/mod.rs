@@ -4,13 +4,6 @@ use clap::{Parser, Subcommand};
 
 use canopus::Result;
 
-mod bench;
-#[cfg(feature = "gui")]
-mod bench_gui;
-mod bench_matching;
-mod bench_rerun;
-mod bench_stems;
-mod bench_synth;
 mod chm;
 mod crowns;
 mod demo;
@@ -29,6 +22,8 @@ mod stems;
 mod synth;
 mod track;
 mod train_ground;
+#[allow(dead_code)] // the thread clock is for canopus-bench, which includes this file
+mod usage;
 
 /// canopus: find a ground robot in a forest by matching LiDAR stems to overhead crowns.
 #[derive(Debug, Parser)]
@@ -41,8 +36,6 @@ pub struct Cli {
 /// All subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Benchmarks that print speed and memory figures.
-    Bench(bench::BenchArgs),
     /// Canopy height model GeoTIFF of an airborne or drone point cloud.
     Chm(chm::ChmArgs),
     /// Detect tree crowns in an orthophoto or canopy height model -> constellation map.
@@ -81,7 +74,6 @@ pub enum Command {
 /// Runs the chosen subcommand.
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Bench(a) => bench::run(a),
         Command::Chm(a) => chm::run(a),
         Command::Crowns(a) => crowns::run(a),
         Command::Eval(a) => eval::run(a),

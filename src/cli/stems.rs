@@ -141,7 +141,7 @@ pub fn run(a: StemsArgs) -> Result<()> {
         st.status
     );
     println!("rejected: {reasons:?}");
-    if let Some(mb) = super::bench_stems::peak_rss_mb() {
+    if let Some(mb) = super::usage::peak_rss_mb() {
         println!("peak_rss_mb={mb:.1}");
     }
     Ok(())

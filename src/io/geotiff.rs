@@ -54,6 +54,12 @@ pub struct Raster {
 }
 
 impl Raster {
+    /// A raster built in memory: `bands` of equal size holding `kind` samples, no `GDAL_NODATA`
+    /// (NaN cells are no data), `name` standing for the file in messages.
+    pub fn from_bands(bands: Vec<Grid<f32>>, kind: SampleKind, georef: GeoRef, name: &str) -> Raster {
+        Raster { bands, kind, nodata: None, georef, path: PathBuf::from(name) }
+    }
+
     /// Width in pixels.
     pub fn width(&self) -> usize {
         self.bands.first().map_or(0, |b| b.width)

@@ -40,23 +40,25 @@ pub fn write_constellation(path: &Path, map: &Constellation) -> Result<()> {
     }
 }
 
-#[cfg(not(target_arch = "wasm32"))]
+#[cfg(all(feature = "gpkg", not(target_arch = "wasm32")))]
 fn read_gpkg(path: &Path) -> Result<Constellation> {
     crate::io::gpkg::read_constellation(path)
 }
 
-#[cfg(not(target_arch = "wasm32"))]
+#[cfg(all(feature = "gpkg", not(target_arch = "wasm32")))]
 fn write_gpkg(path: &Path, map: &Constellation) -> Result<()> {
     crate::io::gpkg::write_constellation(path, map)
 }
 
-/// GeoPackage needs SQLite, which the web build leaves out: use CSV or GeoJSON there.
-#[cfg(target_arch = "wasm32")]
+/// GeoPackage needs SQLite: the web build leaves it out, and a native build has it with the
+/// `gpkg` feature only. CSV and GeoJSON work everywhere.
+#[cfg(any(not(feature = "gpkg"), target_arch = "wasm32"))]
 fn read_gpkg(path: &Path) -> Result<Constellation> {
-    Err(Error::format(path, "GeoPackage is not available in the web build (use .csv or .geojson)"))
+    let why = if cfg!(target_arch = "wasm32") { "in the web build" } else { "without the `gpkg` feature" };
+    Err(Error::format(path, format!("GeoPackage is not available {why} (use .csv or .geojson)")))
 }
 
-#[cfg(target_arch = "wasm32")]
+#[cfg(any(not(feature = "gpkg"), target_arch = "wasm32"))]
 fn write_gpkg(path: &Path, _map: &Constellation) -> Result<()> {
     read_gpkg(path).map(|_| ())
 }

@@ -6,7 +6,7 @@ pub mod geojson;
 pub mod geokeys;
 pub mod geotiff;
 pub mod geotiff_write;
-#[cfg(not(target_arch = "wasm32"))]
+#[cfg(all(feature = "gpkg", not(target_arch = "wasm32")))]
 pub mod gpkg;
 pub mod lzw_tiles;
 pub mod maps;

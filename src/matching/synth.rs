@@ -7,7 +7,9 @@
 //!    direction, rows [`ROW_SPACING_M`] apart or wider, even spacing along a row for the
 //!    density, each tree jittered by [`ROW_JITTER_M`], [`ROW_GAP_FRACTION`] of the places
 //!    empty).
-//! 2. Map: each tree moved by N(0, sigma) per axis (the overhead detection error).
+//! 2. Map: each tree moved by N(0, sigma) per axis (the overhead detection error);
+//!    [`with_map_errors`] then drops a fraction of the map trees (crowns the overhead image
+//!    does not show) and adds false map trees uniform over the world.
 //! 3. Scan: the true trees within `radius_m` of a pose, each missed with probability
 //!    `miss_fraction`, moved by N(0, stem_sigma), plus false stems (a `false_fraction` of the
 //!    reported stems) uniform in the disk, all rotated into the robot frame.
@@ -29,7 +31,7 @@ const M2_PER_HA: f64 = 10_000.0;
 pub struct World {
     /// True tree positions (index = map tree index).
     pub truth: Vec<[f64; 2]>,
-    /// The overhead map (same order as `truth`).
+    /// The overhead map (in `truth`'s order until [`with_map_errors`] drops and adds trees).
     pub map: Constellation,
     /// Width and height, metres.
     pub size_m: [f64; 2],
@@ -119,6 +121,18 @@ pub fn world_laid_out(
     let noise = Normal::new(0.0, map_sigma_m.max(0.0)).expect("sigma >= 0");
     let trees = truth.iter().map(|t| MapTree::at(t[0] + noise.sample(rng), t[1] + noise.sample(rng))).collect();
     World { truth, map: Constellation { crs: None, trees }, size_m }
+}
+
+/// `w` with each map tree dropped with probability `missing_fraction` and false map trees,
+/// `false_fraction` of the true count, added uniform over the world (module docs, step 2).
+/// The map's order no longer follows `truth`; scans still name the true tree of each stem.
+pub fn with_map_errors(w: World, missing_fraction: f64, false_fraction: f64, rng: &mut ChaCha8Rng) -> World {
+    let mut trees: Vec<MapTree> = w.map.trees.into_iter().filter(|_| rng.gen::<f64>() >= missing_fraction).collect();
+    let n_false = (false_fraction.max(0.0) * w.truth.len() as f64).round() as usize;
+    for _ in 0..n_false {
+        trees.push(MapTree::at(ORIGIN[0] + rng.gen::<f64>() * w.size_m[0], ORIGIN[1] + rng.gen::<f64>() * w.size_m[1]));
+    }
+    World { map: Constellation { crs: w.map.crs, trees }, ..w }
 }
 
 fn poisson(lambda: f64, rng: &mut ChaCha8Rng) -> usize {

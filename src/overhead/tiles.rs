@@ -28,7 +28,7 @@ const OVERLAP_MARGIN_PX: usize = 8;
 
 /// The merged result of a tiled run.
 #[derive(Debug, Clone)]
-pub struct TiledOutput {
+pub struct CrownMap {
     /// Every region of every tile core (verdicts included), centroids in image pixels.
     pub crowns: Vec<Crown>,
     pub constellation: Constellation,
@@ -47,7 +47,7 @@ pub struct TiledOutput {
 /// working tiles stay in cache: bigger ones were slower in the watershed. Tiles run in parallel on the current rayon pool
 /// (each worker reads its windows through its own TIFF handle); the output does not depend on
 /// the number of threads, and peak memory grows with it (one window per thread).
-pub fn run_tiled(path: &Path, p: &CrownParams, tile_px: usize, progress: bool) -> Result<TiledOutput> {
+pub fn run_tiled(path: &Path, p: &CrownParams, tile_px: usize, progress: bool) -> Result<CrownMap> {
     let t0 = Instant::now();
     let tif = GeoTiff::open(path)?;
     let (w, h, px) = (tif.width, tif.height, tif.georef.pixel_m);
@@ -78,7 +78,7 @@ pub fn run_tiled(path: &Path, p: &CrownParams, tile_px: usize, progress: bool) -
     }
     let constellation = to_constellation(&crowns, &tif.georef);
     let ms = t0.elapsed().as_secs_f64() * 1e3;
-    Ok(TiledOutput { crowns, constellation, width: w, height: h, pixel_m: px, tiles: cores.len(), ms, times })
+    Ok(CrownMap { crowns, constellation, width: w, height: h, pixel_m: px, tiles: cores.len(), ms, times })
 }
 
 /// What every tile of one run shares.

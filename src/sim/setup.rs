@@ -44,7 +44,7 @@ pub struct SimInputs {
 
 /// Localization modes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[cfg_attr(not(target_arch = "wasm32"), derive(clap::ValueEnum))]
+#[cfg_attr(all(feature = "cli", not(target_arch = "wasm32")), derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
 pub enum Mode {
     /// The odometry prior.
@@ -57,7 +57,7 @@ pub enum Mode {
 
 /// Stem detectors.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[cfg_attr(not(target_arch = "wasm32"), derive(clap::ValueEnum))]
+#[cfg_attr(all(feature = "cli", not(target_arch = "wasm32")), derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
 pub enum DetectorKind {
     /// Truth stems within range, with occlusion, misses and noise (no ray casting).
@@ -68,7 +68,7 @@ pub enum DetectorKind {
 
 /// Localizers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[cfg_attr(not(target_arch = "wasm32"), derive(clap::ValueEnum))]
+#[cfg_attr(all(feature = "cli", not(target_arch = "wasm32")), derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
 pub enum LocalizerKind {
     /// The matcher's consensus mode (global mode with `--mode global`).

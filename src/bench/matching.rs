@@ -1,4 +1,4 @@
-//! `canopus bench matching`: timings of the matchers, printed as a table.
+//! `canopus-bench matching`: timings of the matchers, printed as a table.
 //!
 //! 1. Thesis mode (1296 starts) on the Python peer's synthetic test (`make_icp_test.py`),
 //!    and the peer `icp2d_grid.py` on the same files in the same run, when the peers' venv
@@ -20,19 +20,6 @@ use canopus::matching::synth::{self, ScanParams};
 use canopus::matching::{GlobalIndex, Localizer, MatchParams, Mode, Prior, Status};
 use canopus::{Error, Result};
 
-/// CPU time of the calling thread, seconds (`CLOCK_THREAD_CPUTIME_ID`: exact, unlike the
-/// scheduler statistics, which advance by whole ticks between context switches).
-fn thread_cpu_secs() -> f64 {
-    let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: `t` is a valid, writable timespec for the duration of the call.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
-    if rc == 0 {
-        t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
-    } else {
-        f64::NAN
-    }
-}
-
 /// Which parts of the benchmark run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Part {
@@ -44,7 +31,7 @@ pub enum Part {
     World,
 }
 
-/// Arguments of `canopus bench matching`.
+/// Arguments of `canopus-bench matching`.
 #[derive(Debug, Args)]
 pub struct BenchArgs {
     /// Folder of the Python peers (with `.venv` made by its `setup.sh`).
@@ -130,13 +117,13 @@ fn thesis_vs_peer(a: &BenchArgs) -> Result<()> {
     let prior = Prior::new(pr[0], pr[1], Some(0.0));
     let mut fix = None;
     for _ in 0..a.reps.max(1) {
-        let (t0, c0) = (Instant::now(), thread_cpu_secs());
+        let (t0, c0) = (Instant::now(), super::usage::thread_cpu_secs());
         let map = read_constellation(&dir.join("MAP.csv"))?;
         let stems = read_stems(&dir.join("LOCAL.csv"))?;
-        read_ms.push((thread_cpu_secs() - c0) * 1e3);
+        read_ms.push((super::usage::thread_cpu_secs() - c0) * 1e3);
         let f = Localizer::new(&map, &p).localize(&stems, Some(&prior));
         ms.push(t0.elapsed().as_secs_f64() * 1e3);
-        cpu_ms.push((thread_cpu_secs() - c0) * 1e3);
+        cpu_ms.push((super::usage::thread_cpu_secs() - c0) * 1e3);
         fix = Some(f);
     }
     let f = fix.expect("ran");
@@ -261,10 +248,10 @@ struct Times {
 
 impl Times {
     fn time<T>(&mut self, f: impl FnOnce() -> T) -> T {
-        let (t0, c0) = (Instant::now(), thread_cpu_secs());
+        let (t0, c0) = (Instant::now(), super::usage::thread_cpu_secs());
         let v = f();
         self.wall.push(t0.elapsed().as_secs_f64() * 1e3);
-        self.cpu.push((thread_cpu_secs() - c0) * 1e3);
+        self.cpu.push((super::usage::thread_cpu_secs() - c0) * 1e3);
         v
     }
     fn summary(&self) -> String {

@@ -1,4 +1,4 @@
-//! `canopus bench rerun --world DIR`: what `--rrd` adds to the simulator's run time.
+//! `canopus-bench rerun --world DIR`: what `--rrd` adds to the simulator's run time.
 //!
 //! Runs the same simulation `--repeat` times without and with a Rerun recording to a
 //! temporary `.rrd` (alternating, so drifting machine load hits both alike), in one process,
@@ -13,10 +13,10 @@ use clap::Args;
 use canopus::viz::Recorder;
 use canopus::{Error, Result};
 
-use super::bench_synth::cpu_seconds;
+use super::usage::process_cpu_secs;
 use canopus::sim::setup::{load, simulate_observed, DetectorKind, LocalizerKind, Mode, SimInputs, SimulateParams};
 
-/// Arguments of `canopus bench rerun`.
+/// Arguments of `canopus-bench rerun`.
 #[derive(Debug, Args)]
 pub struct BenchRerunArgs {
     /// World folder written by `canopus synth`.
@@ -72,9 +72,9 @@ pub fn run(a: BenchRerunArgs) -> Result<()> {
 }
 
 fn timed(f: impl FnOnce() -> Result<f64>) -> Result<Timing> {
-    let (t, c) = (Instant::now(), cpu_seconds());
+    let (t, c) = (Instant::now(), process_cpu_secs());
     let rrd_mb = f()?;
-    let cpu_s = match (c, cpu_seconds()) {
+    let cpu_s = match (c, process_cpu_secs()) {
         (Some(a), Some(b)) => b - a,
         _ => f64::NAN,
     };

@@ -1,4 +1,4 @@
-//! `canopus bench gui`: the inspection tool driven headless (an `egui::Context` fed synthetic
+//! `canopus-bench gui`: the inspection tool driven headless (an `egui::Context` fed synthetic
 //! input; layout + tessellation, no GPU), printing two figures:
 //!
 //! 1. slider-to-updated-view latency on an orthophoto: the green threshold is changed as the
@@ -23,7 +23,7 @@ const SIZE: [f32; 2] = [1280.0, 800.0];
 /// Longest wait for a stage run.
 const WAIT: Duration = Duration::from_secs(600);
 
-/// Arguments of `canopus bench gui`.
+/// Arguments of `canopus-bench gui`.
 #[derive(Debug, Args)]
 pub struct BenchGuiArgs {
     /// Orthophoto for the slider latency.
@@ -156,9 +156,9 @@ fn slider_latency(a: &BenchGuiArgs, stage: SliderStage) -> Result<(Vec<f64>, Vec
 
 /// Thread CPU ms of one call.
 fn cpu_ms<T>(f: impl FnOnce() -> T) -> (T, f64) {
-    let t0 = super::bench_stems::thread_cpu_secs();
+    let t0 = super::usage::thread_cpu_secs();
     let v = f();
-    (v, (super::bench_stems::thread_cpu_secs() - t0) * 1e3)
+    (v, (super::usage::thread_cpu_secs() - t0) * 1e3)
 }
 
 /// Prints the CPU time of every stage a green-threshold change re-runs (median of 5 runs).

@@ -1,4 +1,4 @@
-//! `canopus bench synth`: time world generation, rendering and ray casting.
+//! `canopus-bench synth`: time world generation, rendering and ray casting.
 //!
 //! Default: a 1 km x 1 km world, orthophoto + CHM at 0.33 m, a 200-pose path, and ray casts
 //! of `--scans` of its poses (VLP-16), printing one line per step.
@@ -12,7 +12,7 @@ use canopus::sim::run::scan_to_cloud;
 use canopus::sim::scan::{LocalPose, Scene};
 use canopus::{Error, Result};
 
-/// Arguments of `canopus bench synth`.
+/// Arguments of `canopus-bench synth`.
 #[derive(Debug, Args)]
 pub struct BenchSynthArgs {
     /// World side, metres.
@@ -32,18 +32,6 @@ pub struct BenchSynthArgs {
     pub keep: Option<std::path::PathBuf>,
 }
 
-/// Clock ticks per second of `/proc/self/stat` (Linux `USER_HZ`).
-const USER_HZ: f64 = 100.0;
-
-/// CPU seconds (user + system) used by this process so far, if `/proc` is readable.
-pub fn cpu_seconds() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
-    let rest = stat.rsplit_once(')')?.1;
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let (u, s): (f64, f64) = (f.get(11)?.parse().ok()?, f.get(12)?.parse().ok()?);
-    Some((u + s) / USER_HZ)
-}
-
 /// Runs the benchmark.
 pub fn run(a: BenchSynthArgs) -> Result<()> {
     let dir = a
@@ -56,10 +44,10 @@ pub fn run(a: BenchSynthArgs) -> Result<()> {
     p.path.poses = a.poses;
     p.scans = false;
     let t = Instant::now();
-    let cpu0 = cpu_seconds();
+    let cpu0 = super::usage::process_cpu_secs();
     let (world, paths, tm) = synthesize(&dir, &p)?;
     let total = t.elapsed().as_secs_f64();
-    let cpu = cpu_seconds().zip(cpu0).map(|(b, a)| b - a);
+    let cpu = super::usage::process_cpu_secs().zip(cpu0).map(|(b, a)| b - a);
     println!(
         "bench synth: {:.0} m world, {} trees, {} shrubs, gsd {} m ({} px side), {} poses, {} threads",
         a.size_m,

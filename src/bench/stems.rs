@@ -1,4 +1,4 @@
-//! `canopus bench-stems CLOUD`: points/s per stage and end to end, peak memory, and the numpy
+//! `canopus-bench stems CLOUD`: points/s per stage and end to end, peak memory, and the numpy
 //! peer on the same file.
 //!
 //! 1. Decode CLOUD (LAZ/LAS) and time it alone.
@@ -21,7 +21,7 @@ use canopus::io::cloud::{read_cloud_with, write_cloud, Cloud, ReadOptions};
 use canopus::lidar::{self, dtm, grid, pmf, reject, slice, StemParams};
 use canopus::{Error, Result};
 
-/// Arguments of `canopus bench-stems`.
+/// Arguments of `canopus-bench stems`.
 #[derive(Debug, Args)]
 pub struct BenchStemsArgs {
     /// Input cloud (e.g. ../shared/data/spanner/TLS_Clip.laz).
@@ -46,25 +46,8 @@ pub struct BenchStemsArgs {
     pub repeat: usize,
 }
 
-/// Peak resident memory of this process (VmHWM), MB; `None` off Linux.
-pub fn peak_rss_mb() -> Option<f64> {
-    let s = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb / 1024.0)
-}
-
 fn rate(n: usize, secs: f64) -> String {
     format!("{:>8.1} M pts/s", n as f64 / secs.max(1e-12) / 1e6)
-}
-
-/// CPU time of this thread, seconds (Linux schedstat; NaN elsewhere). On a shared machine the
-/// wall clock includes time spent waiting for a core; this does not.
-pub fn thread_cpu_secs() -> f64 {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()
-        .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
-        .map_or(f64::NAN, |ns| ns * 1e-9)
 }
 
 /// Wall and CPU seconds of one call.
@@ -81,14 +64,13 @@ impl Took {
 }
 
 fn timed<T>(f: impl FnOnce() -> T) -> (T, Took) {
-    let (t, c) = (Instant::now(), thread_cpu_secs());
+    let (t, c) = (Instant::now(), super::usage::thread_cpu_secs());
     let v = f();
-    (v, Took { wall: t.elapsed().as_secs_f64(), cpu: thread_cpu_secs() - c })
+    (v, Took { wall: t.elapsed().as_secs_f64(), cpu: super::usage::thread_cpu_secs() - c })
 }
 
 /// `f` run `runs` times (at least once): the last result, and the run of least wall time (the
-/// least disturbed by other processes; its CPU time is printed beside it). Not the least CPU
-/// time: schedstat advances at scheduler ticks, so a stage of a few ms can read 0 in some runs.
+/// least disturbed by other processes; its CPU time is printed beside it).
 fn fastest<T>(runs: usize, mut f: impl FnMut() -> T) -> (T, Took) {
     let (mut v, mut best) = timed(&mut f);
     for _ in 1..runs {
@@ -198,11 +180,11 @@ fn field(text: &str, key: &str) -> Option<f64> {
 
 /// Whole-process comparison of `canopus stems` and the numpy peer on `las`.
 fn processes(las: &Path, dir: &Path, peers: &Path) -> Result<()> {
-    let exe = std::env::current_exe().map_err(|e| Error::Invalid(e.to_string()))?;
+    let exe = super::canopus_exe()?;
     let ours_csv = dir.join("ours.csv");
     let ours = run_process(&exe, &["stems".as_ref(), las.as_os_str(), "-o".as_ref(), ours_csv.as_os_str()])?;
     println!("process canopus stems: wall {:.3} s, cpu {:.3} s, peak {:.0} MB", ours.wall, ours.cpu, ours.peak_mb);
-    let python = super::bench::peer_python(peers);
+    let python = super::crowns::peer_python(peers);
     let script = peers.join("stems_slice_fit.py");
     if !python.is_file() || !script.is_file() {
         println!("peer: {} not found (run ../shared/peers/setup.sh); skipped", python.display());
@@ -258,6 +240,6 @@ fn big(cloud: &Cloud, a: &BenchStemsArgs, dir: &Path, opts: &ReadOptions) -> Res
     println!("decode tiled LAS: {} ({} MB of columns)", t_dec.line(big.len()), big.heap_bytes() / 1_000_000);
     stage_table("tiled", &big, a.repeat)?;
     drop(big);
-    println!("bench process peak memory so far: {:.0} MB", peak_rss_mb().unwrap_or(f64::NAN));
+    println!("bench process peak memory so far: {:.0} MB", super::usage::peak_rss_mb().unwrap_or(f64::NAN));
     processes(&las, dir, &a.peers)
 }

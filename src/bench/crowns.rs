@@ -1,43 +1,18 @@
-//! `canopus bench crowns`: speed and peak memory of the overhead pipeline on real and
+//! `canopus-bench crowns`: speed and peak memory of the overhead pipeline on real and
 //! generated images, side by side with the scikit-image peer in the same run.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
-use clap::{Args, Subcommand};
+use clap::Args;
 
 use canopus::error::{Error, Result};
 use canopus::geo::GeoRef;
 use canopus::io::geotiff::read_raster;
 use canopus::raster::Grid;
 
-/// Arguments of `canopus bench`.
-#[derive(Debug, Args)]
-pub struct BenchArgs {
-    #[command(subcommand)]
-    pub what: BenchWhat,
-}
-
-/// What to benchmark.
-#[derive(Debug, Subcommand)]
-pub enum BenchWhat {
-    /// The crown pipeline: OSBS_029 and a 5000 x 5000 image (the thesis's size).
-    Crowns(BenchCrownsArgs),
-    /// The stem pipeline: points/s per stage, peak memory, the numpy peer side by side.
-    Stems(super::bench_stems::BenchStemsArgs),
-    /// Matching: thesis/consensus/global fix times, index build and size, Python peer ratio.
-    Matching(super::bench_matching::BenchArgs),
-    /// World generation, orthophoto + CHM rendering, ray casting.
-    Synth(super::bench_synth::BenchSynthArgs),
-    /// The simulator with and without a Rerun recording (`--rrd`): time overhead.
-    Rerun(super::bench_rerun::BenchRerunArgs),
-    /// The inspection tool, headless: slider-to-view latency, frame time while panning.
-    #[cfg(feature = "gui")]
-    Gui(super::bench_gui::BenchGuiArgs),
-}
-
-/// Arguments of `canopus bench crowns`.
+/// Arguments of `canopus-bench crowns`.
 #[derive(Debug, Args)]
 pub struct BenchCrownsArgs {
     /// The real-data folder (../shared/data).
@@ -73,17 +48,9 @@ struct Run {
     stages: Vec<(String, f64)>,
 }
 
-/// Runs the benchmark and prints a table.
-pub fn run(a: BenchArgs) -> Result<()> {
-    match a.what {
-        BenchWhat::Crowns(a) => bench_crowns(a),
-        BenchWhat::Stems(a) => super::bench_stems::run(a),
-        BenchWhat::Matching(a) => super::bench_matching::run(a),
-        BenchWhat::Synth(a) => super::bench_synth::run(a),
-        BenchWhat::Rerun(a) => super::bench_rerun::run(a),
-        #[cfg(feature = "gui")]
-        BenchWhat::Gui(a) => super::bench_gui::run(a),
-    }
+/// Runs the crown benchmark and prints a table.
+pub fn run(a: BenchCrownsArgs) -> Result<()> {
+    bench_crowns(a)
 }
 
 fn bench_crowns(a: BenchCrownsArgs) -> Result<()> {
@@ -238,7 +205,7 @@ fn tile_image(src: &Path, size: usize, out: &Path) -> Result<()> {
 }
 
 fn run_ours(img: &Path, tmp: &Path, params: Option<&Path>, threads: usize) -> Result<Run> {
-    let exe = std::env::current_exe().map_err(|e| Error::io("canopus", e))?;
+    let exe = super::canopus_exe()?;
     let out = tmp.join("ours.csv");
     let t0 = Instant::now();
     let mut cmd = Command::new(exe);
