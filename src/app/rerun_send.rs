@@ -1,5 +1,5 @@
 //! "Send to Rerun" (File menu): logs what the app holds through the same
-//! [`Recorder`](crate::viz::Recorder) as the CLI's `--rerun` / `--rrd`. Nothing is recomputed.
+//! [`Recorder`] as the CLI's `--rerun` / `--rrd`. Nothing is recomputed.
 //!
 //! 1. The open orthophoto (`world/ortho`) and its crown stages (`overhead/*`, the constellation).
 //! 2. Otherwise a loaded map, or the demo world of the last simulation.

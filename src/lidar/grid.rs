@@ -77,7 +77,7 @@ impl Grid {
 
 /// The xy bounding box `(xmin, ymin, xmax, ymax)` of points, or `None` when there are none.
 ///
-/// The coordinates are read as one flat slice, [`BBOX_LANES`] points (x, y, z interleaved) at
+/// The coordinates are read as one flat slice, `BBOX_LANES` points (x, y, z interleaved) at
 /// a time into as many running extrema, which the compiler keeps in vector registers; the z
 /// lanes are computed and ignored. The coordinates are finite (readers drop NaN/inf points).
 pub fn bbox(xyz: &[[f32; 3]]) -> Option<(f32, f32, f32, f32)> {
@@ -141,7 +141,7 @@ struct Acc {
     count: Vec<u32>,
 }
 
-/// Largest column or row index [`CellMap`] handles exactly (2^24, exact in f32).
+/// Largest column or row index `CellMap` handles exactly (2^24, exact in f32).
 pub const MAX_SIDE_CELLS: usize = 1 << 24;
 
 /// The cell geometry of a grid pass: corner, inverse cell size, largest indices, in f32 as

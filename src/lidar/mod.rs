@@ -5,7 +5,7 @@
 //!    features ([`features`]) and linear SVM ([`svm`]); see [`ground`].
 //! 3. DTM by Delaunay triangulation with linear interpolation ([`dtm`]).
 //! 4. Breast-height slice (2 m, first window +-0.2 m, then +-0.3 m per 0.5 m column) and
-//!    clustering into candidate stems ([`slice`]).
+//!    clustering into candidate stems ([`slice`](mod@slice)).
 //! 5. Circle fit per candidate: Taubin, then Levenberg-Marquardt ([`circle`]).
 //! 6. The four bad-fit rejections plus radius and point-count limits ([`reject`]).
 //! 7. Optionally (`fit: cylinder`), a cylinder over a stack of slices per accepted circle:

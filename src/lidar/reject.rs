@@ -127,7 +127,7 @@ pub struct Candidate {
     pub reason: Option<RejectReason>,
 }
 
-/// Largest extent of the points over [`SPACING_DIRECTIONS`] directions.
+/// Largest extent of the points over `SPACING_DIRECTIONS` directions.
 pub fn max_spacing(pts: &[[f64; 2]]) -> f64 {
     (0..SPACING_DIRECTIONS)
         .map(|k| {
@@ -142,7 +142,7 @@ pub fn max_spacing(pts: &[[f64; 2]]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// Angle covered by the points around `(cx, cy)`, degrees, in bins of [`ARC_BIN_DEG`].
+/// Angle covered by the points around `(cx, cy)`, degrees, in bins of `ARC_BIN_DEG`.
 pub fn arc_coverage_deg(pts: &[[f64; 2]], cx: f64, cy: f64) -> f64 {
     let n_bins = (360.0 / ARC_BIN_DEG) as usize;
     let mut bins = vec![false; n_bins];

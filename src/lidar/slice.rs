@@ -171,6 +171,7 @@ fn prefilter_avx512(xyz: &[[f32; 3]], m: CellMap, window: &[(f32, f32)], out: &m
         let mut k = 0usize;
         for i in (start..(start + BLOCK).min(full)).step_by(16) {
             let p = flat[3 * i..3 * i + 48].as_ptr();
+            // SAFETY: the 48 floats of points i..i+16 (stage 1 above).
             let (a, b, c) = unsafe { (_mm512_loadu_ps(p), _mm512_loadu_ps(p.add(16)), _mm512_loadu_ps(p.add(32))) };
             let z = _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, z_ab, b), z_c, c);
             let live = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(z, z_lo) & _mm512_cmp_ps_mask::<_CMP_LE_OQ>(z, z_hi);
@@ -178,6 +179,7 @@ fn prefilter_avx512(xyz: &[[f32; 3]], m: CellMap, window: &[(f32, f32)], out: &m
                 let x = _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, x_ab, b), x_c, c);
                 let y = _mm512_permutex2var_ps(_mm512_permutex2var_ps(a, y_ab, b), y_c, c);
                 let idx = _mm512_add_epi32(_mm512_set1_epi32(i as i32), iota);
+                // SAFETY: 16 lanes at k <= BLOCK - 16 of each buffer (stage 1 above).
                 unsafe {
                     _mm512_storeu_ps(bx.as_mut_ptr().add(k), _mm512_maskz_compress_ps(live, x));
                     _mm512_storeu_ps(by.as_mut_ptr().add(k), _mm512_maskz_compress_ps(live, y));
@@ -193,6 +195,7 @@ fn prefilter_avx512(xyz: &[[f32; 3]], m: CellMap, window: &[(f32, f32)], out: &m
         // `nx * ny == window.len()`, 8 bytes (one `(lo, hi)` pair) each from its start.
         for j in (0..k).step_by(16) {
             let live: u16 = if k - j >= 16 { u16::MAX } else { (1u16 << (k - j)) - 1 };
+            // SAFETY: 16 lanes at j <= BLOCK - 16 of each buffer (stage 2 above).
             let (x, y, z) = unsafe {
                 (
                     _mm512_loadu_ps(bx.as_ptr().add(j)),
@@ -207,6 +210,7 @@ fn prefilter_avx512(xyz: &[[f32; 3]], m: CellMap, window: &[(f32, f32)], out: &m
             let iy = _mm512_min_epi32(_mm512_cvttps_epi32(fy), my);
             let cell = _mm512_add_epi32(_mm512_mullo_epi32(iy, nx), ix);
             // one 8-byte gather per 8 cells fetches both bounds, then even floats are lo, odd hi
+            // SAFETY: cells clamped inside `window` (stage 2 above).
             let (w0, w1) = unsafe {
                 (
                     _mm512_i32gather_pd::<8>(_mm512_castsi512_si256(cell), pair_base),

@@ -2,16 +2,16 @@
 //! be nearest to some point of the cell, so a query is one cell look-up and a few distances.
 //!
 //! 1. Extent: the trees' bounding box grown by [`MARGIN_M`]; cell side
-//!    [`CELL_PER_SPACING`] times the mean tree spacing `sqrt(box area / trees)` (at most
-//!    [`MAX_CELLS`] cells).
+//!    `CELL_PER_SPACING` times the mean tree spacing `sqrt(box area / trees)` (at most
+//!    `MAX_CELLS` cells).
 //! 2. Candidates of a cell (a superset of every point's nearest tree): with `U` the smallest
 //!    distance from any tree to the cell's farthest corner (no point of the cell is farther
 //!    than `U` from its nearest tree), every tree whose distance to the cell is at most `U`.
-//!    The cell is grown by [`SLACK_M`] first, against rounding in the cell index.
+//!    The cell is grown by `SLACK_M` first, against rounding in the cell index.
 //! 3. Query: the candidates in ascending tree order, squared distances exactly as the k-d
 //!    tree computes them, the first strict minimum wins; a point outside the raster returns
 //!    `None` (the caller asks the k-d tree).
-//! 4. Storage: per cell, its first [`SLOTS`] candidates inline (positions and ids, unused
+//! 4. Storage: per cell, its first `SLOTS` candidates inline (positions and ids, unused
 //!    slots at infinity), so most queries read one cell and compare a fixed number of
 //!    distances without branches; the rest of a longer list goes to a shared overflow run.
 

@@ -82,7 +82,7 @@ fn pairing_hash(key: &[u32]) -> u64 {
     h ^ (h >> 32)
 }
 
-/// A hasher for keys that are already hashes ([`pairing_hash`]): passes them through.
+/// A hasher for keys that are already hashes (`pairing_hash`): passes them through.
 #[derive(Default)]
 pub struct KeyHasher(u64);
 

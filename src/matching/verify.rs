@@ -62,7 +62,7 @@ pub const REFINE_FREEDOM: usize = 30;
 /// the quarter and half turns under which planted rows repeat are among them.
 pub const NULL_ROTATIONS: usize = 7;
 /// Shifted copies of the scan in the empirical null, at the hypothesis's heading
-/// ([`neighbour_shifts`]).
+/// (`neighbour_shifts`).
 pub const NULL_SHIFTS: usize = 4;
 /// The shifted copies move at most this far, metres.
 pub const NULL_SHIFT_REACH_M: f64 = 15.0;
@@ -201,7 +201,7 @@ impl NullStats {
 }
 
 /// Refines copies of the scan under `h` turned about its inliers' centroid by 45, 90, ...
-/// 315 deg and shifted by the map's neighbour steps ([`neighbour_shifts`]), and counts their
+/// 315 deg and shifted by the map's neighbour steps (`neighbour_shifts`), and counts their
 /// inliers within `gate`. A copy whose refinement comes back to `h` (the same solution) is
 /// the hypothesis itself, not chance, and does not count.
 pub fn null_inliers(index: &TreeIndex, stems: &[[f64; 2]], h: &Hypothesis, gate: f64) -> NullStats {

@@ -12,7 +12,7 @@
 //! sweeps (down, then up; each row relaxed from the row before, then left to right and right
 //! to left) repeated until a round changes nothing: the same fixed point as Dijkstra on the
 //! same graph, in a few passes of sequential memory. A row is relaxed only when a row it
-//! reads has fallen since ([`RowBook`]), so the rounds after the first touch few rows.
+//! reads has fallen since (`RowBook`), so the rounds after the first touch few rows.
 
 use crate::overhead::blur::{blur, BlurParams};
 use crate::raster::Grid;

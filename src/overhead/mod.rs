@@ -14,7 +14,7 @@
 //!    ([`gwdt`]; the thesis floods the EDT itself);
 //! 8. crown classifier (diameter, eccentricity), 9. centroids in world coordinates ([`classify`]).
 //!
-//! CHM source ([`run_chm`], see [`chm`]): treetops as local maxima in a window that grows with
+//! CHM source (`run_chm`, see [`chm`]): treetops as local maxima in a window that grows with
 //! height, watershed of the inverted CHM from those tops, then the same classifier.
 //!
 //! Big images are processed in overlapping tiles by [`tiles::run_tiled`].

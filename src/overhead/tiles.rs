@@ -43,7 +43,7 @@ pub struct CrownMap {
 }
 
 /// Runs the overhead pipeline over `path` in tile cores of about `tile_px` input pixels
-/// (balanced, see [`spans`], in whole working-resolution blocks; 0 = one tile). Smaller
+/// (balanced, see `spans`, in whole working-resolution blocks; 0 = one tile). Smaller
 /// working tiles stay in cache: bigger ones were slower in the watershed. Tiles run in parallel on the current rayon pool
 /// (each worker reads its windows through its own TIFF handle); the output does not depend on
 /// the number of threads, and peak memory grows with it (one window per thread).

@@ -3,7 +3,7 @@
 //!
 //! 1. **World**: the default synthetic world, its orthophoto with the default georeferencing
 //!    error (2.1 m RMS, smooth), written into the demo folder.
-//! 2. **Run**: one closed path driven [`DemoParams::laps`] times or more, to at least
+//! 2. **Run**: one closed path driven `DemoParams::laps` times or more, to at least
 //!    [`DemoParams::length_m`], a frame every [`DemoParams::spacing_m`]; each frame a
 //!    ray-cast OS1-64 scan and its stems ([`super::simulated`]); odometry from the true
 //!    path with the seeded 2 % drift model ([`super::odometry`]).

@@ -2,7 +2,7 @@
 //!
 //! 1. [`hash64`] mixes integer keys (SplitMix64 finaliser) so each pixel, ray or tree draws
 //!    its own value, and parallel loops stay byte-identical to serial ones.
-//! 2. [`unit`] / [`gauss`] turn a hash into a uniform in (0, 1) or a standard normal.
+//! 2. [`unit()`] / [`gauss`] turn a hash into a uniform in (0, 1) or a standard normal.
 //! 3. [`value_noise`] is smooth 2-D value noise (bilinear over hashed lattice values with a
 //!    smoothstep), used for textures and ground patterns in world metres.
 
