@@ -22,7 +22,7 @@ mod usage;
 
 /// canopus-bench: speed and memory figures of the canopus stages, peers side by side.
 #[derive(Debug, Parser)]
-#[command(name = "canopus-bench", version, about, long_about = None)]
+#[command(name = "canopus-bench", version, long_about = None)]
 struct Bench {
     #[command(subcommand)]
     what: BenchWhat,
