@@ -70,6 +70,7 @@ fn main() {
     println!("| stems | true stems | k_true | fa_true | k_wrong | ll_true | ll_wrong | fix |");
     println!("|---|---|---|---|---|---|---|---|");
     let mut done = 0;
+    let mut reasons = std::collections::BTreeMap::new();
     while done < n {
         let pose = synth::random_pose(&w, MARGIN_M, &mut rng);
         let s = synth::scan(&w, pose, &sp, &mut rng);
@@ -83,6 +84,7 @@ fn main() {
             continue;
         }
         wrong += usize::from(f.status == Status::Fix);
+        *reasons.entry(f.reason.clone()).or_insert(0usize) += 1;
         if count_only {
             continue;
         }
@@ -116,6 +118,7 @@ fn main() {
             eprintln!("{done} scans");
         }
     }
+    println!("not fixed right, by reason: {reasons:?}");
     println!(
         "\n{radius} m: {right}/{n} right, {wrong} wrong; of the {examined} others, {beaten} have a wrong pose with at least the truth's inliers, {unprovable} have fa_true >= the bound, {ml_wrong} have a wrong pose more likely than the truth"
     );
