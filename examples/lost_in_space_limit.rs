@@ -52,7 +52,7 @@ fn main() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let w = synth::world([SIZE_M, SIZE_M], DENSITY, MAP_SIGMA_M, &mut rng);
     let w = synth::with_map_errors(w, missing, extra, &mut rng);
-    let loc = Localizer::new(&w.map, &MatchParams::default());
+    let loc = Localizer::new(&w.map, &MatchParams::default()).unwrap();
     let gate = loc.global_params().gate_m;
     let kd = TreeIndex::new(w.map.trees.iter().map(|t| [t.easting, t.northing]).collect());
     // The world's south-west corner in map coordinates.

@@ -18,6 +18,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 /// The map's tree count and the fix.
 pub fn map_and_fix(ortho: &Path, stems: &Path) -> canopus::Result<(usize, Fix)> {
     let map = crowns(Overhead::File(ortho), &Default::default(), &Default::default())?.constellation;
-    let fix = Localizer::new(&map, &Default::default()).localize(&read_stems(stems)?, None);
+    let fix = Localizer::new(&map, &Default::default())?.localize(&read_stems(stems)?, None);
     Ok((map.trees.len(), fix))
 }

@@ -87,7 +87,7 @@ pub fn quickstart() -> canopus::Result<Quickstart> {
         StemMap { stems: STATIONS.iter().flat_map(|&at| station_stems(&world, &truth, at)).flatten().collect() };
     let stems = merged(stems, 0.5);
     // The fixes.
-    let loc = Localizer::new(&map, &MatchParams::default());
+    let loc = Localizer::new(&map, &MatchParams::default())?;
     let (e, n) = world.to_world(truth.x, truth.y);
     let with_prior = loc.localize(&stems, Some(&Prior::new(e + 4.0, n - 3.0, None)));
     let lost = loc.localize(&stems, None);

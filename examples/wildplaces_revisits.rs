@@ -39,7 +39,7 @@ fn main() -> canopus::Result<()> {
         Ok(j) => serde_json::from_str(&j).map_err(|e| canopus::Error::Invalid(format!("MATCH_PARAMS: {e}")))?,
         Err(_) => MatchParams::default(),
     };
-    let loc = Localizer::new(&map, &params);
+    let loc = Localizer::new(&map, &params)?;
     let gate = loc.gate_for(params.global.gate_m);
     println!("tree spacing {:.2} m, global gate {gate:.2} m", loc.spacing_m());
     let kd = canopus::matching::kd::TreeIndex::new(map.trees.iter().map(|t| [t.easting, t.northing]).collect());
@@ -49,7 +49,7 @@ fn main() -> canopus::Result<()> {
     let all_stems = {
         let mut p = params.clone();
         p.consensus.max_stems = 0;
-        Localizer::new(&map, &p)
+        Localizer::new(&map, &p)?
     };
     let modes: Vec<(Mode, &str)> = match which.as_str() {
         "global" => vec![(Mode::Global, "")],
@@ -220,7 +220,7 @@ fn radii_on_sparse_scans(
     );
     let mut off = params.clone();
     off.stem_radius.enabled = false;
-    let (with, without) = (Localizer::new(map, params), Localizer::new(map, &off));
+    let (with, without) = (Localizer::new(map, params)?, Localizer::new(map, &off)?);
     for k in [10usize, 12, 16, 24] {
         for (name, loc) in [("with radii", &with), ("without", &without)] {
             let mut t = canopus::eval::fixes::FixTally::default();

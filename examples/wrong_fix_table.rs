@@ -35,7 +35,7 @@ fn main() -> canopus::Result<()> {
     if step > 0 {
         let run = treeloc::read_run(&dir)?;
         let map = merge::merge_frames(&run.frames, &merge::MergeParams::default())?;
-        let loc = Localizer::new(&map, &MatchParams::default());
+        let loc = Localizer::new(&map, &MatchParams::default())?;
         let mut t = FixTally::default();
         for f in run.frames.iter().step_by(step) {
             let truth = f.truth.expect("a true pose per frame");
@@ -50,7 +50,7 @@ fn main() -> canopus::Result<()> {
             }
             let mut rng = ChaCha8Rng::seed_from_u64(100 + k as u64 + 10 * layout as u64);
             let w = synth::world_laid_out(layout, [SIZE_M, SIZE_M], density, 0.3, &mut rng);
-            let loc = Localizer::new(&w.map, &MatchParams::default());
+            let loc = Localizer::new(&w.map, &MatchParams::default())?;
             for false_fraction in [0.0, 0.25, 0.5] {
                 let sp = ScanParams { radius_m: 20.0, false_fraction, ..ScanParams::default() };
                 let t = synthetic_trials(&w, &loc, &sp, trials, &mut rng);

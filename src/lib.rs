@@ -24,7 +24,7 @@
 //! use canopus::{crowns, read_stems, Localizer, Overhead};
 //! let map = crowns(Overhead::File("OSBS_029.tif".as_ref()), &Default::default(), &Default::default())?;
 //! let stems = read_stems("stems.csv".as_ref())?;
-//! let fix = Localizer::new(&map.constellation, &Default::default()).localize(&stems, None);
+//! let fix = Localizer::new(&map.constellation, &Default::default())?.localize(&stems, None);
 //! println!("{} at E {:.2} N {:.2}", fix.status.as_str(), fix.easting, fix.northing);
 //! # Ok::<(), canopus::Error>(())
 //! ```
@@ -41,9 +41,10 @@
 //! let world = synth::world([300.0, 300.0], 350.0, 0.3, &mut rng);
 //! let truth = synth::random_pose(&world, 30.0, &mut rng);
 //! let scan = synth::scan(&world, truth, &ScanParams { radius_m: 20.0, ..Default::default() }, &mut rng);
-//! let fix = Localizer::new(&world.map, &MatchParams::default()).localize(&scan.stems, None);
+//! let fix = Localizer::new(&world.map, &MatchParams::default())?.localize(&scan.stems, None);
 //! assert_eq!(fix.status, Status::Fix);
 //! assert!(fix.pose().distance(&truth) < 0.5);
+//! # Ok::<(), canopus::Error>(())
 //! ```
 //!
 //! `examples/quickstart.rs` runs the whole chain in memory (world -> crowns -> stems -> fix);

@@ -88,7 +88,7 @@ impl Tally {
 
 fn global_rates(w: &World, n: usize, radius_m: f64, seed: u64) -> Tally {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let loc = Localizer::new(&w.map, &MatchParams::default());
+    let loc = Localizer::new(&w.map, &MatchParams::default()).unwrap();
     let sp = ScanParams { radius_m, ..ScanParams::default() };
     let mut t = Tally::new();
     // By stem count (8-15, 16-23, 24+): [scans, correct fixes].
@@ -130,7 +130,7 @@ fn scans(w: &World, n: usize, sp: &ScanParams, min_stems: usize, rng: &mut ChaCh
 fn consensus_is_within_1m_at_least_95_percent_on_300m_world() {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let w = synth::world([300.0, 300.0], DENSITY, 0.3, &mut rng);
-    let loc = Localizer::new(&w.map, &MatchParams::default());
+    let loc = Localizer::new(&w.map, &MatchParams::default()).unwrap();
     let mut t = Tally::new();
     for s in scans(&w, 200, &ScanParams::default(), 4, &mut rng) {
         let prior = prior_near(&s, 12.0, &mut rng);
@@ -159,7 +159,7 @@ fn global_on_300m_world_20m_scans_is_right_or_honest() {
 fn global_gives_honest_no_fix_on_3_and_4_stem_scans() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let w = synth::world([300.0, 300.0], DENSITY, 0.3, &mut rng);
-    let loc = Localizer::new(&w.map, &MatchParams::default());
+    let loc = Localizer::new(&w.map, &MatchParams::default()).unwrap();
     let sp = ScanParams { false_fraction: 0.0, miss_fraction: 0.0, ..ScanParams::default() };
     let mut statuses = Vec::new();
     for k in 0..100 {
@@ -222,10 +222,10 @@ fn thesis_vs_consensus(density: f64, seed: u64) -> [Vec<Tally>; 4] {
     let mut p = MatchParams::default();
     p.consensus.gate_m = 3.0;
     p.consensus.max_heading_dev_deg = p.thesis.heading_range_deg;
-    let loc = Localizer::new(&w.map, &p);
+    let loc = Localizer::new(&w.map, &p).unwrap();
     p.consensus.max_false_alarm = 1.0;
     p.thesis.max_false_alarm = 1.0;
-    let forced_loc = Localizer::new(&w.map, &p);
+    let forced_loc = Localizer::new(&w.map, &p).unwrap();
     let sp = ScanParams { radius_m: THESIS_RADIUS_M, miss_fraction: 0.2, false_fraction: 0.1, ..ScanParams::default() };
     let mut out: [Vec<Tally>; 4] = Default::default();
     for _ in 0..THESIS_PATHS {
@@ -337,7 +337,7 @@ fn global_on_clumped_and_row_maps_is_never_confidently_wrong() {
     for (k, (layout, density, false_fraction)) in cells.into_iter().enumerate() {
         let mut rng = ChaCha8Rng::seed_from_u64(40 + k as u64);
         let w = synth::world_laid_out(layout, [300.0, 300.0], density, 0.3, &mut rng);
-        let loc = Localizer::new(&w.map, &MatchParams::default());
+        let loc = Localizer::new(&w.map, &MatchParams::default()).unwrap();
         let sp = ScanParams { radius_m: 20.0, false_fraction, ..ScanParams::default() };
         let mut t = FixTally::default();
         for s in scans(&w, 30, &sp, 8, &mut rng) {

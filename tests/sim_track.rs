@@ -43,7 +43,7 @@ fn a_known_prior_sigma_gives_more_good_fixes_than_the_35m_box() {
     let (w, paths, map) = setup();
     let mp = MatchParams::default();
     let wide = RunParams { prior_sigma_m: 1000.0, ..Default::default() };
-    let mut m = MatcherLocalizer::new(&map, &mp, Mode::Consensus);
+    let mut m = MatcherLocalizer::new(&map, &mp, Mode::Consensus).unwrap();
     let box35 = run(&w, &paths, &mut m, &wide);
     let sized = run(&w, &paths, &mut m, &RunParams::default());
     // The map itself is off by up to ~4 m: an estimate > 6 m away is a wrong fix.
@@ -63,7 +63,7 @@ fn a_known_prior_sigma_gives_more_good_fixes_than_the_35m_box() {
 #[test]
 fn track_mode_estimates_every_pose_near_the_map_error() {
     let (w, paths, map) = setup();
-    let m = MatcherLocalizer::new(&map, &MatchParams::default(), Mode::Consensus);
+    let m = MatcherLocalizer::new(&map, &MatchParams::default(), Mode::Consensus).unwrap();
     let mut t = TrackingLocalizer::new(m, TrackParams::default());
     let rs = run(&w, &paths, &mut t, &RunParams::default());
     let s = summarise(&rs, serde_json::json!({}));
@@ -79,7 +79,7 @@ fn track_mode_estimates_every_pose_near_the_map_error() {
 fn track_mode_without_a_prior_starts_from_a_global_fix() {
     let (w, paths, _) = setup();
     let map = w.truth_constellation(true, true).unwrap();
-    let m = MatcherLocalizer::new(&map, &MatchParams::default(), Mode::Consensus);
+    let m = MatcherLocalizer::new(&map, &MatchParams::default(), Mode::Consensus).unwrap();
     let mut t = TrackingLocalizer::new(m, TrackParams::default());
     let rp = RunParams { prior: canopus::sim::run::PriorMode::None, ..Default::default() };
     let rs = run(&w, &paths[..1], &mut t, &rp);

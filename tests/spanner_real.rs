@@ -62,7 +62,7 @@ fn localize_mls(mls: &std::path::Path, map: &Constellation, name: &str, gate_m: 
     };
     let mut params = MatchParams::default();
     params.consensus.gate_m = gate_m;
-    let loc = Localizer::new(map, &params);
+    let loc = Localizer::new(map, &params).unwrap();
     let prior = Prior::new(e0 + 4.0, n0 - 3.0, Some(25.0));
     for mode in [Mode::Consensus, Mode::Thesis] {
         let fix = loc.localize_with(&robot, Some(&prior), mode);

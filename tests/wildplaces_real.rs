@@ -36,7 +36,7 @@ fn v04_revisits_localize_without_a_prior_and_never_wrong() {
     assert_eq!(run.frames.len(), 1668);
     let half = run.frames.len() / 2;
     let map = first_half_map(&run);
-    let loc = Localizer::new(&map, &MatchParams::default());
+    let loc = Localizer::new(&map, &MatchParams::default()).unwrap();
     let idx = loc.global_index();
     let per_tree = idx.bytes() as f64 / map.trees.len() as f64;
     eprintln!(
@@ -71,7 +71,7 @@ fn v04_frames_outside_the_map_and_mirrored_frames_give_no_fix() {
     let Some(dir) = common::data_dir().map(|d| d.join("WildPlaces/V04")) else { return };
     let run = treeloc::read_run(&dir).unwrap();
     let half = run.frames.len() / 2;
-    let loc = Localizer::new(&first_half_map(&run), &MatchParams::default());
+    let loc = Localizer::new(&first_half_map(&run), &MatchParams::default()).unwrap();
     let covered = run.revisits(half..run.frames.len(), 0..half, 40.0);
     // Every 8th frame of each kind: a frame that matches nowhere is the slowest kind of search.
     let outside: Vec<usize> = (half..run.frames.len()).filter(|i| !covered.contains(i)).step_by(8).collect();
@@ -116,7 +116,7 @@ fn v04_stem_radii_fix_more_sparse_scans_and_none_wrongly() {
     assert!(map.trees.iter().all(|t| t.stem_radius_m.is_some_and(|r| r > 0.0)), "merged trees carry radii");
     let mut off = MatchParams::default();
     off.stem_radius.enabled = false;
-    let locs = [Localizer::new(&map, &MatchParams::default()), Localizer::new(&map, &off)];
+    let locs = [Localizer::new(&map, &MatchParams::default()).unwrap(), Localizer::new(&map, &off).unwrap()];
     let queries: Vec<usize> = run.revisits(half..run.frames.len(), 0..half, 5.0).into_iter().step_by(3).collect();
     let mut tallies = [std::collections::BTreeMap::new(), std::collections::BTreeMap::new()];
     for &i in &queries {
@@ -161,7 +161,7 @@ fn v04_second_half_over_a_first_half_map_tracks_where_covered_and_coasts_elsewhe
     let Some(dir) = common::data_dir().map(|d| d.join("WildPlaces/V04")) else { return };
     let run = treeloc::read_run(&dir).unwrap();
     let half = run.frames.len() / 2;
-    let loc = Localizer::new(&first_half_map(&run), &MatchParams::default());
+    let loc = Localizer::new(&first_half_map(&run), &MatchParams::default()).unwrap();
     let odom = drifted_odometry(&run);
     let out = localize_run(&loc, &run, &odom, half..run.frames.len(), None, &lidar_run_params()).unwrap();
     let covered = run.revisits(half..run.frames.len(), 0..half, 5.0);
@@ -196,7 +196,7 @@ fn v04_frames_over_the_whole_run_map_without_a_prior_are_right_or_refused() {
     let Some(dir) = common::data_dir().map(|d| d.join("WildPlaces/V04")) else { return };
     let run = treeloc::read_run(&dir).unwrap();
     let map = merge::merge_frames(&run.frames, &merge::MergeParams::default()).unwrap();
-    let loc = Localizer::new(&map, &MatchParams::default());
+    let loc = Localizer::new(&map, &MatchParams::default()).unwrap();
     let mut t = FixTally::default();
     for f in run.frames.iter().step_by(4) {
         t.add(&loc.localize(&f.stems, None), &f.truth.unwrap());
@@ -214,7 +214,7 @@ fn v04_whole_run_over_its_own_map_tracks_every_frame() {
     let Some(dir) = common::data_dir().map(|d| d.join("WildPlaces/V04")) else { return };
     let run = treeloc::read_run(&dir).unwrap();
     let map = merge::merge_frames(&run.frames, &merge::MergeParams::default()).unwrap();
-    let loc = Localizer::new(&map, &MatchParams::default());
+    let loc = Localizer::new(&map, &MatchParams::default()).unwrap();
     let out =
         localize_run(&loc, &run, &drifted_odometry(&run), 0..run.frames.len(), None, &lidar_run_params()).unwrap();
     let s = summarize(&out, None);
@@ -231,7 +231,7 @@ fn v04_run_pipeline_recovers_from_a_kidnap() {
     use canopus::run::pipeline::{localize_run, FrameState};
     let Some(dir) = common::data_dir().map(|d| d.join("WildPlaces/V04")) else { return };
     let run = treeloc::read_run(&dir).unwrap();
-    let loc = Localizer::new(&first_half_map(&run), &MatchParams::default());
+    let loc = Localizer::new(&first_half_map(&run), &MatchParams::default()).unwrap();
     let odom = drifted_odometry(&run);
     let order: Vec<usize> = (1070..1140).chain(1530..1610).collect();
     let kidnapped = Run { frames: order.iter().map(|&i| run.frames[i].clone()).collect() };

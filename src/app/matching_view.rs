@@ -52,14 +52,14 @@ pub fn run_match(
     prior: Option<Prior>,
     p: &MatchParams,
     source: String,
-) -> MatchOutcome {
+) -> crate::Result<MatchOutcome> {
     let prior = if p.mode == Mode::Global { None } else { prior };
-    let fix = localize(&map, &stems, prior.as_ref(), p);
+    let fix = localize(&map, &stems, prior.as_ref(), p)?;
     let grid = match (&prior, p.mode) {
         (Some(pr), Mode::Thesis) => StartGrid::new(&map, &stems, pr, p).map(Arc::new),
         _ => None,
     };
-    MatchOutcome { fix, map, stems, truth, prior, source, grid }
+    Ok(MatchOutcome { fix, map, stems, truth, prior, source, grid })
 }
 
 /// The submap at pose `k` of the first path (the truth detector's stems of the poses of the

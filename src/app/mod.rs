@@ -262,7 +262,7 @@ impl CanopusApp {
         if let (Some(map), Some(stems)) = (self.data.constellation(), self.data.stem_map_for_matching()) {
             let stems = (*stems).clone();
             self.data.jobs.fix.start("localize", ctx, move |_| {
-                Ok(matching_view::run_match(map, stems, None, None, &p, "open files".into()))
+                matching_view::run_match(map, stems, None, None, &p, "open files".into())
             });
             return true;
         }
@@ -273,7 +273,7 @@ impl CanopusApp {
                 .ok_or_else(|| crate::Error::param(None, "the world has no path poses"))?;
             let prior = matching_view::demo_prior(&truth);
             let map = Arc::new(w.map.clone());
-            Ok(matching_view::run_match(map, stems, Some(truth), Some(prior), &p, format!("pose {k}")))
+            matching_view::run_match(map, stems, Some(truth), Some(prior), &p, format!("pose {k}"))
         });
         true
     }

@@ -38,7 +38,7 @@ pub struct SimOutcome {
 pub fn simulate(w: Arc<DemoWorld>, p: &MatchParams, progress: &Progress) -> crate::Result<SimOutcome> {
     let det = TruthStems::new(&w.world, TruthStemsParams::default());
     let mode = run_mode(p);
-    let mut loc = MatcherLocalizer::new(&w.map, p, mode);
+    let mut loc = MatcherLocalizer::new(&w.map, p, mode)?;
     let rp = RunParams::default();
     let mut results = Vec::new();
     for (i, path) in w.paths.iter().enumerate() {
@@ -69,7 +69,7 @@ pub fn demo_run_frames(w: &DemoWorld, p: &MatchParams) -> crate::Result<(Vec<Fra
     let times: Vec<f64> = run.frames.iter().map(|f| f.time).collect();
     let odom = drifted(&truth, &times, &DriftParams::default())?;
     let dr = dead_reckon(truth[0], &odom);
-    let loc = Localizer::new(&w.map, &MatchParams { mode: run_mode(p), ..p.clone() });
+    let loc = Localizer::new(&w.map, &MatchParams { mode: run_mode(p), ..p.clone() })?;
     let start = Prior::new(truth[0].e, truth[0].n, Some(truth[0].theta.to_degrees())).with_sigma(Some(2.0), Some(5.0));
     let frames = localize_run(&loc, &run, &odom, 0..run.frames.len(), Some(&start), &PipelineParams::default())?;
     Ok((frames, dr))

@@ -121,7 +121,7 @@ fn thesis_vs_peer(a: &BenchArgs) -> Result<()> {
         let map = read_constellation(&dir.join("MAP.csv"))?;
         let stems = read_stems(&dir.join("LOCAL.csv"))?;
         read_ms.push((super::usage::thread_cpu_secs() - c0) * 1e3);
-        let f = Localizer::new(&map, &p).localize(&stems, Some(&prior));
+        let f = Localizer::new(&map, &p)?.localize(&stems, Some(&prior));
         ms.push(t0.elapsed().as_secs_f64() * 1e3);
         cpu_ms.push((super::usage::thread_cpu_secs() - c0) * 1e3);
         fix = Some(f);
@@ -196,7 +196,7 @@ fn thesis_vs_peer(a: &BenchArgs) -> Result<()> {
 fn matcher_only(dir: &Path, p: &MatchParams, prior: &Prior, reps: usize) -> Result<MatcherTimes> {
     let map = read_constellation(&dir.join("MAP.csv"))?;
     let stems = read_stems(&dir.join("LOCAL.csv"))?;
-    let loc = Localizer::new(&map, p);
+    let loc = Localizer::new(&map, p)?;
     let fix = loc.localize(&stems, Some(prior));
     let mut t = Times::default();
     for _ in 0..reps {
@@ -233,7 +233,7 @@ fn world_benches(a: &BenchArgs) {
         format!("{:.1} B", idx.bytes() as f64 / pts.len() as f64),
         &format!("{} bytes total (file = RAM payload)", idx.bytes()),
     );
-    let loc = Localizer::from_index(idx, &p);
+    let loc = Localizer::from_index(idx, &p).expect("the default parameters are valid");
     for &radius in &a.radius {
         poses_bench(a, &w, &loc, radius, &mut rng);
     }

@@ -55,13 +55,13 @@ pub enum LocalMode {
 pub fn load_localizer(map: &Path, params: &MatchParams) -> Result<Localizer> {
     let is_idx = map.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("idx"));
     if is_idx {
-        return Ok(Localizer::from_index(GlobalIndex::load(map)?, params));
+        return Localizer::from_index(GlobalIndex::load(map)?, params);
     }
     let c = read_constellation(map)?;
     if c.trees.is_empty() {
         return Err(Error::format(map, "the map has no trees"));
     }
-    Ok(Localizer::new(&c, params))
+    Localizer::new(&c, params)
 }
 
 /// Runs the command.
@@ -76,7 +76,6 @@ pub fn run(a: LocalizeArgs) -> Result<()> {
             LocalMode::Consensus => Mode::Consensus,
         };
     }
-    p.validate()?;
     let sigma = a.prior_sigma.as_deref().map(parse_sigma).transpose()?;
     let prior = match &a.prior {
         Some(s) => Some(s.parse::<Prior>().map_err(|m| Error::param(None, m))?),

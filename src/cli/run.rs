@@ -117,7 +117,7 @@ pub fn run(a: RunArgs) -> Result<()> {
         (Some(m), None) => load_localizer(m, &p)?,
         (None, Some(r)) => {
             let map = merge::merge_frames(&run.frames[r.clone()], &merge::MergeParams::default())?;
-            canopus::matching::Localizer::new(&map, &p)
+            canopus::matching::Localizer::new(&map, &p)?
         }
         _ => return Err(Error::param(None, "give exactly one of --map FILE or --map-frames A..B")),
     };

@@ -435,30 +435,34 @@ impl std::fmt::Debug for Localizer {
 }
 
 impl Localizer {
-    /// Builds the map k-d tree (trees with non-finite coordinates are ignored).
-    pub fn new(map: &Constellation, params: &MatchParams) -> Localizer {
+    /// Builds the map k-d tree (trees with non-finite coordinates are ignored) after
+    /// checking `params` ([`MatchParams::validate`]; the error names the field).
+    pub fn new(map: &Constellation, params: &MatchParams) -> Result<Localizer> {
+        params.validate()?;
         let (pts, tree_ids) = finite_trees(map);
         let trees = TreeIndex::new(pts);
         let radii = MapRadii::new(tree_ids.iter().map(|&i| map.trees[i].stem_radius_m), &params.stem_radius);
-        Localizer {
+        Ok(Localizer {
             trees,
             tree_ids,
             epsg: map.crs.map(|c| c.epsg()).unwrap_or(0),
             params: params.clone(),
             global: OnceLock::new(),
             radii,
-        }
+        })
     }
 
-    /// A localizer over the trees of a loaded global index (no rebuild).
-    pub fn from_index(index: GlobalIndex, params: &MatchParams) -> Localizer {
+    /// A localizer over the trees of a loaded global index (no rebuild), after checking
+    /// `params` as [`Localizer::new`] does.
+    pub fn from_index(index: GlobalIndex, params: &MatchParams) -> Result<Localizer> {
+        params.validate()?;
         let pts = index.trees.clone();
         let global = OnceLock::new();
         let epsg = index.epsg;
         let radii = MapRadii::new(index.radii.iter().map(|&r| Some(f64::from(r))), &params.stem_radius);
         let _ = global.set(index);
         let trees = TreeIndex::new(pts.clone());
-        Localizer { tree_ids: (0..pts.len()).collect(), trees, epsg, params: params.clone(), global, radii }
+        Ok(Localizer { tree_ids: (0..pts.len()).collect(), trees, epsg, params: params.clone(), global, radii })
     }
 
     /// The parameters in use.
@@ -818,9 +822,10 @@ impl Localizer {
 /// better hypothesis than any the search found at that place.
 pub const RUNNER_UP_NULL_RATIO: f64 = 1.0 / 3.0;
 
-/// One-shot convenience: builds a [`Localizer`] and localizes one stem map.
-pub fn localize(map: &Constellation, stems: &StemMap, prior: Option<&Prior>, params: &MatchParams) -> Fix {
-    Localizer::new(map, params).localize(stems, prior)
+/// One-shot convenience: builds a [`Localizer`] and localizes one stem map (an error when
+/// `params` are out of range).
+pub fn localize(map: &Constellation, stems: &StemMap, prior: Option<&Prior>, params: &MatchParams) -> Result<Fix> {
+    Ok(Localizer::new(map, params)?.localize(stems, prior))
 }
 
 #[cfg(test)]
@@ -865,7 +870,7 @@ mod tests {
         let map = forest();
         let truth = Pose2::new(400_031.0, 3_000_029.0, 0.7);
         let stems = scan_of(&map, &truth, 14.0);
-        let loc = Localizer::new(&map, &MatchParams::default());
+        let loc = Localizer::new(&map, &MatchParams::default()).unwrap();
         for mode in [Mode::Thesis, Mode::Consensus, Mode::Global] {
             let f = loc.localize_with(&stems, Some(&prior_of(&truth, 6.0, -7.0)), mode);
             assert_eq!(f.status, Status::Fix, "{mode:?}: {} {f:?}", f.reason);
@@ -882,7 +887,7 @@ mod tests {
         let truth = Pose2::new(400_031.0, 3_000_029.0, 0.7);
         let mut stems = scan_of(&map, &truth, 14.0);
         stems.stems.truncate(3);
-        let loc = Localizer::new(&map, &MatchParams::default());
+        let loc = Localizer::new(&map, &MatchParams::default()).unwrap();
         for mode in [Mode::Thesis, Mode::Consensus, Mode::Global] {
             let f = loc.localize_with(&stems, Some(&prior_of(&truth, 0.0, 0.0)), mode);
             assert_eq!(f.status, Status::TooFew);
@@ -898,11 +903,11 @@ mod tests {
         let truth = Pose2::new(400_031.0, 3_000_029.0, 0.7);
         let stems = scan_of(&forest(), &truth, 14.0);
         let empty = Constellation { crs: None, trees: vec![] };
-        let loc = Localizer::new(&empty, &MatchParams::default());
+        let loc = Localizer::new(&empty, &MatchParams::default()).unwrap();
         for mode in [Mode::Thesis, Mode::Consensus, Mode::Global] {
             assert_eq!(loc.localize_with(&stems, Some(&prior_of(&truth, 0.0, 0.0)), mode).status, Status::NoFix);
         }
-        let loc = Localizer::new(&forest(), &MatchParams::default());
+        let loc = Localizer::new(&forest(), &MatchParams::default()).unwrap();
         for mode in [Mode::Thesis, Mode::Consensus] {
             let f = loc.localize_with(&stems, Some(&prior_of(&truth, 50_000.0, 0.0)), mode);
             assert_eq!(f.status, Status::NoFix);
@@ -917,7 +922,7 @@ mod tests {
         let stems = StemMap {
             stems: (0..12).map(|k| Stem::at((k as f64 * 7.3) % 20.0 - 10.0, (k as f64 * 3.1) % 17.0 - 8.0)).collect(),
         };
-        let loc = Localizer::new(&map, &MatchParams::default());
+        let loc = Localizer::new(&map, &MatchParams::default()).unwrap();
         let prior = Prior::new(400_030.0, 3_000_030.0, None);
         let c = loc.localize(&stems, Some(&prior));
         assert_eq!(c.status, Status::NoFix, "{c:?}");
@@ -928,14 +933,14 @@ mod tests {
         // The thesis's own rule answers anyway.
         let mut forced = MatchParams::default();
         forced.thesis.max_false_alarm = 1.0;
-        let f = Localizer::new(&map, &forced).localize_with(&stems, Some(&prior), Mode::Thesis);
+        let f = Localizer::new(&map, &forced).unwrap().localize_with(&stems, Some(&prior), Mode::Thesis);
         assert_eq!(f.status, Status::Fix);
     }
 
     #[test]
     fn collinear_and_duplicated_stems_never_panic() {
         let map = forest();
-        let loc = Localizer::new(&map, &MatchParams::default());
+        let loc = Localizer::new(&map, &MatchParams::default()).unwrap();
         let line = StemMap { stems: (0..8).map(|k| Stem::at(k as f64 * 2.0, 0.0)).collect() };
         let dup = StemMap { stems: vec![Stem::at(3.0, 4.0); 10] };
         let prior = Prior::new(400_030.0, 3_000_030.0, Some(0.0));
@@ -982,6 +987,10 @@ mod tests {
         r.stem_radius.max_ratio = 0.5;
         assert!(r.validate().unwrap_err().to_string().contains("stem_radius.max_ratio"));
         assert!(MatchParams::default().validate().is_ok());
+        let zero_gate =
+            MatchParams { global: GlobalParams { gate_m: 0.0, ..Default::default() }, ..Default::default() };
+        let e = Localizer::new(&forest(), &zero_gate).unwrap_err().to_string();
+        assert!(e.contains("global.gate_m"), "{e}");
         let e = crate::params::from_json::<MatchParams>("{\"serch_box_m\": 3}").unwrap_err();
         assert!(e.contains("serch_box_m"));
     }
@@ -997,7 +1006,7 @@ mod tests {
             let truth = Pose2::new(400_000.0 + px, 3_000_000.0 + py, th);
             let stems = scan_of(&map, &truth, 13.0);
             prop_assume!(stems.stems.len() >= 6);
-            let loc = Localizer::new(&map, &MatchParams::default());
+            let loc = Localizer::new(&map, &MatchParams::default()).unwrap();
             let prior = Prior::new(truth.e + de, truth.n + dn, None);
             let c = loc.localize_with(&stems, Some(&prior), Mode::Consensus);
             prop_assert_eq!(c.status, Status::Fix);

@@ -154,7 +154,7 @@ pub fn run_demo(dir: &Path, p: &DemoParams) -> Result<Demo> {
         ("consensus, CHM crowns (good map)", &good_map, Mode::Consensus, good_floor),
     ];
     for (name, map, mode, map_floor_m) in jobs {
-        let loc = Localizer::new(map, &MatchParams { mode, ..p.matching.clone() });
+        let loc = Localizer::new(map, &MatchParams { mode, ..p.matching.clone() })?;
         let frames = localize_run(&loc, &run, &odom, 0..run.frames.len(), Some(&start), &p.run)?;
         let summary = summarize(&frames, Some(&dead_reckoning));
         tracks.push(DemoTrack { name: name.into(), map_trees: map.trees.len(), map_floor_m, frames, summary });

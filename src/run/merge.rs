@@ -42,9 +42,8 @@ impl MergeParams {
 }
 
 /// The position error of a tree map merged from LiDAR frames, 1 sigma, metres: the run
-/// pipeline's `track.fix_sigma_floor_m` for such a map. Measured on Wild-Places V-04 (map of
-/// frames 0-833, frames 834-1667 over it): with 0.05 the track error over the revisits is
-/// 0.05 m RMS, with 0.15 0.074 m, with the overhead maps' 0.5 0.21 m.
+/// pipeline's `track.fix_sigma_floor_m` for such a map (the V-04 run's track error at
+/// 0.05, 0.15 and 0.5 is in BENCHMARKS.md).
 pub const LIDAR_MAP_SIGMA_M: f64 = 0.05;
 
 /// One merged tree.

@@ -70,15 +70,13 @@ pub struct RunParams {
     /// See `fix_overlap_weight`.
     pub max_fix_inflation: f64,
     /// The local fix's false-alarm bound while the filter runs (default 0.03, against the
-    /// matcher's own 0.01): the filter's innovation gate tests each fix again. Measured on
-    /// the demo run (orthophoto map, seed 1): 0.01 fixes 49 % of the frames, 0.03 62 %, the
-    /// same track error.
+    /// matcher's own 0.01): the filter's innovation gate tests each fix again (the demo
+    /// run's figures are in BENCHMARKS.md).
     pub tracking_max_false_alarm: f64,
     /// The local fix (step 3) runs only while the filter's position sigma is at most this,
     /// metres (default 5): after a long coast the prediction is no prior worth the name, and a
-    /// box of many sigmas over a dense map collects chance inliers (measured on Wild-Places
-    /// V-04: after 40 m of coasting, 4 local fixes 48-74 m off passed); the global mode,
-    /// with its calibrated test, takes over.
+    /// box of many sigmas over a dense map collects chance inliers; the global mode, with its
+    /// calibrated test, takes over.
     pub max_local_sigma_m: f64,
     /// While lost (step 5), the global mode matches the submap's frames of the last this many
     /// metres of travel (default 5).

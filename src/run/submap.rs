@@ -23,10 +23,9 @@ use crate::tracking::Odometry;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SubmapParams {
-    /// Travel kept in the submap, metres (default 25; 0 = the frame's own stems only).
-    /// Measured on the demo run (OS1-64 scans, 7 stems each; orthophoto map): 15 m gives 21
-    /// stems and fixes 34 % of the frames, 25 m 28 stems and 49 %, 40 m 35 stems and 54 % but
-    /// with fixes 9 m off (odometry drift bends a long submap).
+    /// Travel kept in the submap, metres (default 25; 0 = the frame's own stems only). A
+    /// longer submap holds more stems, and odometry drift bends it more (the figures of the
+    /// demo run are in BENCHMARKS.md).
     pub length_m: f64,
     /// Detections of two frames closer than this in the current frame are one stem, metres
     /// (default 0.5).

@@ -13,9 +13,9 @@ pub struct MatcherLocalizer {
 }
 
 impl MatcherLocalizer {
-    /// Builds the map index once for all poses.
-    pub fn new(map: &Constellation, params: &MatchParams, mode: Mode) -> MatcherLocalizer {
-        MatcherLocalizer { localizer: Localizer::new(map, params), mode, last: None }
+    /// Builds the map index once for all poses (an error when `params` are out of range).
+    pub fn new(map: &Constellation, params: &MatchParams, mode: Mode) -> crate::Result<MatcherLocalizer> {
+        Ok(MatcherLocalizer { localizer: Localizer::new(map, params)?, mode, last: None })
     }
     /// The full fix for `stems` (global mode without a prior).
     pub fn fix(&self, stems: &StemMap, prior: Option<&PriorPose>) -> Fix {

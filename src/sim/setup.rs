@@ -197,7 +197,7 @@ pub fn make_localizer(
                 &loaded
             }
         };
-        let m = MatcherLocalizer::new(map, &p.matching, mode);
+        let m = MatcherLocalizer::new(map, &p.matching, mode)?;
         Ok(match s.mode {
             Mode::Track => Box::new(TrackingLocalizer::new(m, p.track.clone())),
             _ => Box::new(m),
