@@ -35,7 +35,7 @@ impl GuiPreset {
     }
 }
 
-/// Reads a preset: a [`GuiPreset`], or a bare `CrownParams` file (as in assets/presets).
+/// Reads a preset: a [`GuiPreset`], or a bare `CrownParams` file (as in presets).
 pub fn read_preset(path: &Path) -> Result<GuiPreset> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     preset_from_text(path, &text)

@@ -18,7 +18,7 @@ pub struct CrownsArgs {
     /// Output map; the format follows the extension: .csv, .geojson or .gpkg.
     #[arg(short, long)]
     pub output: PathBuf,
-    /// JSON preset of `CrownParams` (any subset of fields; see `canopus params crowns`).
+    /// JSON of `CrownParams` (any subset of fields; see `canopus params crowns`), or a combined preset such as presets/basic.json (its `crowns` section).
     #[arg(long)]
     pub params: Option<PathBuf>,
     /// Overhead source; overrides the preset's `source`.
@@ -53,7 +53,7 @@ pub enum SourceArg {
 
 /// Runs the pipeline and writes the map; prints a summary table on stdout.
 pub fn run(a: CrownsArgs) -> Result<()> {
-    let mut p: CrownParams = params::load(a.params.as_deref())?;
+    let mut p: CrownParams = params::load_stage(a.params.as_deref(), "crowns")?;
     if let Some(s) = a.source {
         p.source = match s {
             SourceArg::Rgb => Source::Rgb,

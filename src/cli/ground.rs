@@ -42,7 +42,7 @@ pub struct GroundArgs {
     /// Sensor X,Y,Z (the SVM's ray-tracing feature).
     #[arg(long, value_parser = parse_xyz)]
     pub sensor: Option<[f64; 3]>,
-    /// Stem parameters JSON; its `ground` section is used.
+    /// Stem parameters JSON, or a combined preset (its `stems` section); the `ground` part is used.
     #[arg(long)]
     pub params: Option<PathBuf>,
 }
@@ -60,7 +60,7 @@ pub fn load_model(path: Option<&std::path::Path>) -> Result<SvmModel> {
 
 /// Classifies, writes, and scores against existing class-2 labels.
 pub fn run(a: GroundArgs) -> Result<()> {
-    let sp: StemParams = canopus::params::load(a.params.as_deref())?;
+    let sp: StemParams = canopus::params::load_stage(a.params.as_deref(), "stems")?;
     let mut p = sp.ground;
     if let Some(m) = a.method {
         p.method = m.into();

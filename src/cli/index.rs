@@ -17,14 +17,14 @@ pub struct IndexArgs {
     /// Output index file (e.g. map.idx).
     #[arg(short, long)]
     pub output: PathBuf,
-    /// Matching parameters JSON (uses `global.index`).
+    /// Matching parameters JSON, or a combined preset (its `matching` section); uses `global.index`.
     #[arg(long)]
     pub params: Option<PathBuf>,
 }
 
 /// Runs the command; prints a one-line summary on stderr.
 pub fn run(a: IndexArgs) -> Result<()> {
-    let p: MatchParams = canopus::params::load(a.params.as_deref())?;
+    let p: MatchParams = canopus::params::load_stage(a.params.as_deref(), "matching")?;
     p.validate()?;
     let map = read_constellation(&a.map)?;
     let t0 = Instant::now();

@@ -35,7 +35,7 @@ pub struct LocalizeArgs {
     /// Lost in space: no prior, match against the whole map.
     #[arg(long)]
     pub global: bool,
-    /// Matching parameters JSON (`canopus params matching` prints the defaults).
+    /// Matching parameters JSON (`canopus params matching` prints the defaults), or a combined preset such as presets/basic.json (its `matching` section).
     #[arg(long)]
     pub params: Option<PathBuf>,
     #[command(flatten)]
@@ -66,7 +66,7 @@ pub fn load_localizer(map: &Path, params: &MatchParams) -> Result<Localizer> {
 
 /// Runs the command.
 pub fn run(a: LocalizeArgs) -> Result<()> {
-    let mut p: MatchParams = canopus::params::load(a.params.as_deref())?;
+    let mut p: MatchParams = canopus::params::load_stage(a.params.as_deref(), "matching")?;
     if let Some(b) = a.box_m {
         p.search_box_m = b;
     }

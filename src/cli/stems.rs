@@ -22,7 +22,7 @@ pub struct StemsArgs {
     /// Sensor position X,Y,Z in the cloud's frame (enables the far-side rule).
     #[arg(long, value_parser = parse_xyz)]
     pub sensor: Option<[f64; 3]>,
-    /// Parameters (JSON, any subset of `canopus params stems`).
+    /// Parameters (JSON, any subset of `canopus params stems`), or a combined preset such as presets/basic.json (its `stems` section).
     #[arg(long)]
     pub params: Option<PathBuf>,
     /// Ground filter (overrides the params file).
@@ -84,7 +84,7 @@ pub fn parse_xyz(s: &str) -> std::result::Result<[f64; 3], String> {
 
 /// Runs the pipeline and writes the stems.
 pub fn run(a: StemsArgs) -> Result<()> {
-    let mut p: StemParams = canopus::params::load(a.params.as_deref())?;
+    let mut p: StemParams = canopus::params::load_stage(a.params.as_deref(), "stems")?;
     if a.sensor.is_some() {
         p.sensor = a.sensor;
     }

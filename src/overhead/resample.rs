@@ -18,7 +18,7 @@ pub struct ResampleParams {
     /// Ground sample distance the RGB stages work at, metres; the input is averaged over
     /// whole blocks of pixels to the nearest integer multiple of its own pixel size, and is
     /// never upsampled. 0 = the input's native resolution. Default 0 (native): at 0.3 m (the
-    /// thesis's own pixel size; `assets/presets/crowns_fast.json`) the crown stages take less
+    /// thesis's own pixel size; `presets/crowns_fast.json`) the crown stages take less
     /// CPU and lose narrow crowns (BENCHMARKS.md: the crown benchmark and OSBS_029).
     pub work_gsd_m: f64,
 }
