@@ -1,3 +1,4 @@
+#![warn(missing_docs)]
 //! # canopus: absolute forest localization without GNSS
 //!
 //! A ground robot's LiDAR sees tree stems; a georeferenced overhead image shows tree crowns.
@@ -64,7 +65,10 @@ pub mod run;
 pub mod sim;
 pub mod tracking;
 pub mod viz;
+/// The web build's entry (wasm32): a face over the inspection tool.
 #[cfg(all(feature = "gui", target_arch = "wasm32"))]
+#[doc(hidden)]
+#[allow(missing_docs)]
 pub mod web;
 
 pub use error::{Error, Result};
@@ -76,5 +80,9 @@ pub use map::{Constellation, MapTree, Stem, StemMap};
 pub use matching::{Fix, Localizer, MatchParams, Mode, Prior, Status};
 pub use overhead::tiles::CrownMap;
 pub use overhead::{crowns, CrownOptions, CrownParams, Overhead};
+/// The inspection tool (egui/eframe): a face over the library for the `canopus gui` binary
+/// and the web build, not part of the library's API.
 #[cfg(feature = "gui")]
+#[doc(hidden)]
+#[allow(missing_docs)]
 pub mod app;
