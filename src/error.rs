@@ -12,19 +12,38 @@ pub enum Error {
     /// Reading or writing a file failed at the OS level.
     #[error("{path}: {source}")]
     Io {
+        /// The file being read or written.
         path: PathBuf,
+        /// The OS error.
         #[source]
         source: std::io::Error,
     },
     /// A file was read but its content is not what was expected.
     #[error("{path}: {msg}")]
-    Format { path: PathBuf, msg: String },
+    Format {
+        /// The file whose content is wrong.
+        path: PathBuf,
+        /// What is wrong, and where in the file.
+        msg: String,
+    },
     /// A GeoTIFF tag is missing or holds something canopus cannot use.
     #[error("{path}: TIFF tag {tag}: {msg}")]
-    Tiff { path: PathBuf, tag: String, msg: String },
+    Tiff {
+        /// The TIFF file.
+        path: PathBuf,
+        /// Name and number of the tag, e.g. `ModelPixelScaleTag (33550)`.
+        tag: String,
+        /// What is missing or wrong in the tag.
+        msg: String,
+    },
     /// A parameter (file or command line) is invalid.
     #[error("parameters{}: {msg}", origin.as_ref().map(|p| format!(" ({})", p.display())).unwrap_or_default())]
-    Param { origin: Option<PathBuf>, msg: String },
+    Param {
+        /// The params file the parameter came from (`None` for the command line or defaults).
+        origin: Option<PathBuf>,
+        /// Which parameter is invalid and why.
+        msg: String,
+    },
     /// The input is valid in form but unusable (e.g. an empty raster).
     #[error("{0}")]
     Invalid(String),

@@ -56,9 +56,19 @@ impl GeoTransform {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Crs {
     /// UTM in metres: EPSG code, zone 1..=60, northern hemisphere or not.
-    Utm { epsg: u32, zone: u8, north: bool },
+    Utm {
+        /// EPSG code of the CRS.
+        epsg: u32,
+        /// UTM zone, 1..=60.
+        zone: u8,
+        /// True for a northern-hemisphere zone (false northing 0), false for a southern one.
+        north: bool,
+    },
     /// Geographic longitude/latitude in degrees (EPSG:4326, 4269, 4258).
-    Geographic { epsg: u32 },
+    Geographic {
+        /// EPSG code of the CRS.
+        epsg: u32,
+    },
 }
 
 impl Crs {
@@ -126,7 +136,9 @@ impl Crs {
 /// A raster's georeference: its transform, its CRS, and the metric map CRS it outputs to.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct GeoRef {
+    /// Pixel-corner -> `crs` transform.
     pub transform: GeoTransform,
+    /// The raster's own CRS.
     pub crs: Crs,
     /// The CRS of map coordinates: `crs` itself when projected, else the UTM zone of the
     /// raster centre.

@@ -65,7 +65,7 @@ pub mod run;
 pub mod sim;
 pub mod tracking;
 pub mod viz;
-/// The web build's entry (wasm32): a face over the inspection tool.
+// The web build's entry (wasm32): a face over the inspection tool.
 #[cfg(all(feature = "gui", target_arch = "wasm32"))]
 #[doc(hidden)]
 #[allow(missing_docs)]
@@ -80,8 +80,8 @@ pub use map::{Constellation, MapTree, Stem, StemMap};
 pub use matching::{Fix, Localizer, MatchParams, Mode, Prior, Status};
 pub use overhead::tiles::CrownMap;
 pub use overhead::{crowns, CrownOptions, CrownParams, Overhead};
-/// The inspection tool (egui/eframe): a face over the library for the `canopus gui` binary
-/// and the web build, not part of the library's API.
+// The inspection tool (egui/eframe): a face over the library for the `canopus gui` binary
+// and the web build, not part of the library's API.
 #[cfg(feature = "gui")]
 #[doc(hidden)]
 #[allow(missing_docs)]

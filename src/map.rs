@@ -45,13 +45,16 @@ impl MapTree {
 pub struct Constellation {
     /// The CRS of `easting`/`northing` (UTM), if known.
     pub crs: Option<Crs>,
+    /// The trees of the map.
     pub trees: Vec<MapTree>,
 }
 
 /// One stem of the local map, in the robot frame (x forward, y left, metres).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Stem {
+    /// Forward coordinate, metres.
     pub x: f64,
+    /// Leftward coordinate, metres.
     pub y: f64,
     /// Fitted stem radius at breast height, metres (0 when unknown).
     pub radius_m: f64,
@@ -73,5 +76,6 @@ impl Stem {
 /// The local stem map M, in the robot frame.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct StemMap {
+    /// The detected stems.
     pub stems: Vec<Stem>,
 }

@@ -7,8 +7,11 @@ use serde::{Deserialize, Serialize};
 /// A `width x height` grid of `T`, row-major, row 0 at the top.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Grid<T> {
+    /// Number of columns.
     pub width: usize,
+    /// Number of rows.
     pub height: usize,
+    /// The cells, row-major: cell `(c, r)` is at index `r * width + c`.
     pub data: Vec<T>,
 }
 

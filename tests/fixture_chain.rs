@@ -40,7 +40,7 @@ fn in_robot_frame(m: &StemMap, robot: [f64; 2], heading: f64) -> StemMap {
         .iter()
         .map(|st| {
             let (dx, dy) = (st.x - robot[0], st.y - robot[1]);
-            Stem { x: c * dx + s * dy, y: -s * dx + c * dy, ..st.clone() }
+            Stem { x: c * dx + s * dy, y: -s * dx + c * dy, ..*st }
         })
         .collect();
     StemMap { stems }

@@ -300,24 +300,32 @@ fn table9(paths: &[Tally]) -> String {
 
 /// The issue's acceptance setting: 1 km2, 350 trees/ha, 0.3 m map noise, 15 % of the trees
 /// missing from the map and 10 % false map trees, 30 % missed and 30 % false stems, at least
-/// 8 stems. 1000 random poses with 20 m scans: under 1 % confident wrong and at least 93 %
+/// 8 stems. 1000 random poses with 20 m scans: at most 0.1 % confident wrong and at least 93 %
 /// correct (measured 943/1000, 0 wrong; the 99 % the issue quotes was measured on the map
-/// without its errors). 15 m scans (300 poses): under 1 % confident wrong; many
+/// without its errors). 15 m scans (300 poses): no confident wrong fix; many
 /// hold too few true stems for a count test to take them anywhere in 1 km2 (BENCHMARKS.md),
-/// so only 45 % correct is asserted (measured 146/300). Rates by stem count and every miss
-/// are printed.
+/// so only 45 % correct is asserted (measured 146/300): under the world's own generative model
+/// a wrong pose is more likely than the truth in at least 4 % of them, which bounds any rule
+/// near 96 % (BENCHMARKS.md). The same world's map without its errors, 20 m scans (1000
+/// poses): the issue's 99 % (measured 990/1000, 0 wrong). Rates by stem count and every
+/// miss are printed.
 #[test]
-#[ignore = "slow: 1300 global fixes on a 1 km2 map (about 2-3 min in the dev profile)"]
+#[ignore = "slow: 2300 global fixes on a 1 km2 map (about 3-4 min in the dev profile)"]
 fn global_on_1km2_world() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let w = synth::world([1000.0, 1000.0], DENSITY, 0.3, &mut rng);
-    let w = synth::with_map_errors(w, MAP_MISSING, MAP_FALSE, &mut rng);
-    for (radius, n, min_correct) in [(20.0, 1000, 0.93), (15.0, 300, 0.45)] {
-        let t = global_rates(&w, n, radius, 2);
-        t.print(&format!("global 1km2 r{radius}"));
+    let clean = synth::world([1000.0, 1000.0], DENSITY, 0.3, &mut rng);
+    let w = synth::with_map_errors(clean.clone(), MAP_MISSING, MAP_FALSE, &mut rng);
+    let cases = [
+        (&w, "map errors", 20.0, 1000, 0.93),
+        (&w, "map errors", 15.0, 300, 0.45),
+        (&clean, "clean map", 20.0, 1000, 0.99),
+    ];
+    for (world, name, radius, n, min_correct) in cases {
+        let t = global_rates(world, n, radius, 2);
+        t.print(&format!("global 1km2 {name} r{radius}"));
         let correct = t.fixes - t.wrong_fix;
         assert!(correct as f64 >= min_correct * t.n as f64, "r {radius}: correct {correct} of {}", t.n);
-        assert!((t.wrong_fix as f64) < 0.01 * t.n as f64, "r {radius}: {} confident wrong", t.wrong_fix);
+        assert!((t.wrong_fix as f64) <= 0.001 * t.n as f64, "r {radius}: {} confident wrong", t.wrong_fix);
     }
 }
 

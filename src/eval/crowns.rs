@@ -12,13 +12,19 @@ use crate::io::csv_table::CsvTable;
 /// Detection scores of a one-to-one matching within a radius.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Score {
+    /// Matched fraction of the predictions, `tp / (tp + fp)` (0 without predictions).
     pub precision: f64,
+    /// Matched fraction of the truth positions, `tp / (tp + fn)` (0 without truth positions).
     pub recall: f64,
+    /// Harmonic mean of precision and recall (0 when both are 0).
     pub f1: f64,
     /// RMS distance of the matched pairs, metres.
     pub rmse_m: f64,
+    /// True positives: matched prediction-truth pairs.
     pub tp: usize,
+    /// False positives: predictions left unmatched.
     pub fp: usize,
+    /// False negatives: truth positions left unmatched (serialised as `fn`).
     #[serde(rename = "fn")]
     pub fn_: usize,
 }

@@ -21,7 +21,9 @@ pub const MAX_SETTINGS: usize = 100_000;
 /// One swept parameter and its values.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Axis {
+    /// Dotted path into the params JSON, or a bare field name that occurs once in it.
     pub name: String,
+    /// The values to sweep, in order.
     pub values: Vec<f64>,
 }
 

@@ -29,19 +29,29 @@ pub use crate::matching::Status;
 /// One pose of a simulated path.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PoseResult {
+    /// Name of the path the pose belongs to.
     pub path: String,
+    /// Index of the pose within its path (from 0).
     pub pose: usize,
+    /// True easting, metres (map CRS).
     pub true_e: f64,
+    /// True northing, metres (map CRS).
     pub true_n: f64,
+    /// True heading, degrees counter-clockwise from east.
     pub true_heading_deg: f64,
     /// Estimate (present when the localizer gave one; errors count only `fix` poses).
     pub est: Option<[f64; 3]>,
+    /// The localizer's status for this pose.
     pub status: Status,
+    /// Number of stems the detector reported.
     pub n_stems: usize,
+    /// Number of stems the localizer matched to map trees.
     pub n_matched: usize,
     /// Stem detection plus localization time, milliseconds.
     pub ms: f64,
+    /// Stem detection time, milliseconds.
     pub stems_ms: f64,
+    /// Localization time, milliseconds.
     pub loc_ms: f64,
 }
 
@@ -59,9 +69,11 @@ impl PoseResult {
 /// Counts of errors in fixed-width bins from 0.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Histogram {
+    /// Width of each bin, metres.
     pub bin_width_m: f64,
     /// Bin edges, metres (`counts.len() + 1` values).
     pub edges_m: Vec<f64>,
+    /// Number of errors in each bin `[edges_m[i], edges_m[i + 1])`.
     pub counts: Vec<usize>,
     /// Errors at or above the last edge.
     pub overflow: usize,
@@ -89,17 +101,29 @@ impl Histogram {
 /// Table 9 of one path (or of all paths).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PathSummary {
+    /// Path name (`all` for the summary over all paths).
     pub path: String,
+    /// Number of poses.
     pub poses: usize,
+    /// Number of poses with status `fix` and an estimate.
     pub fixes: usize,
+    /// `fixes / poses` (NaN without poses).
     pub fix_rate: f64,
+    /// Mean position error over the fixes, metres.
     pub mean_m: f64,
+    /// Sample standard deviation (n - 1) of the position error over the fixes, metres.
     pub std_m: f64,
+    /// Root mean square position error over the fixes, metres.
     pub rmse_m: f64,
+    /// 95th percentile (nearest rank) of the position error over the fixes, metres.
     pub p95_m: f64,
+    /// Largest position error over the fixes, metres.
     pub max_m: f64,
+    /// Mean absolute heading error over the fixes, degrees.
     pub mean_abs_heading_deg: f64,
+    /// Median processing time ([`PoseResult::ms`]) over all poses, milliseconds.
     pub median_ms: f64,
+    /// Histogram of the position errors over the fixes ([`HIST_BIN_M`] bins up to [`HIST_MAX_M`]).
     pub histogram: Histogram,
 }
 
@@ -108,7 +132,9 @@ pub struct PathSummary {
 pub struct Summary {
     /// Free-form description of the run (mode, detector, localizer).
     pub run: serde_json::Value,
+    /// One summary per path, in order of first appearance.
     pub paths: Vec<PathSummary>,
+    /// The summary over all poses of all paths.
     pub all: PathSummary,
 }
 

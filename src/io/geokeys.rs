@@ -12,10 +12,13 @@ use std::path::Path;
 use crate::error::{Error, Result};
 use crate::geo::{Crs, GeoTransform};
 
-/// GeoKey ids used here.
+/// GeoKey id of `GTModelTypeGeoKey` (projected or geographic model).
 pub const KEY_MODEL_TYPE: u16 = 1024;
+/// GeoKey id of `GTRasterTypeGeoKey` (PixelIsArea or PixelIsPoint).
 pub const KEY_RASTER_TYPE: u16 = 1025;
+/// GeoKey id of `GeographicTypeGeoKey` (EPSG code of a geographic CRS).
 pub const KEY_GEOGRAPHIC_TYPE: u16 = 2048;
+/// GeoKey id of `ProjectedCSTypeGeoKey` (EPSG code of a projected CRS).
 pub const KEY_PROJECTED_CS_TYPE: u16 = 3072;
 /// `GTModelTypeGeoKey` values.
 const MODEL_PROJECTED: u16 = 1;
@@ -28,9 +31,13 @@ const USER_DEFINED: u16 = 32767;
 /// The raw georeference tags of one image.
 #[derive(Debug, Clone, Default)]
 pub struct GeoTags {
+    /// `GeoKeyDirectoryTag` (34735) values, if present.
     pub geokeys: Option<Vec<u16>>,
+    /// `ModelPixelScaleTag` (33550) values `(sx, sy, sz)`, if present.
     pub pixel_scale: Option<Vec<f64>>,
+    /// `ModelTiepointTag` (33922) values, six per tiepoint `(i, j, k, x, y, z)`, if present.
     pub tiepoints: Option<Vec<f64>>,
+    /// `ModelTransformationTag` (34264) values (4 x 4 matrix, row-major), if present.
     pub transformation: Option<Vec<f64>>,
 }
 

@@ -21,11 +21,17 @@ use crate::raster::Grid;
 /// The numeric type of the samples in the file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum SampleKind {
+    /// 8-bit unsigned integer.
     U8,
+    /// 16-bit unsigned integer.
     U16,
+    /// 16-bit signed integer.
     I16,
+    /// 32-bit unsigned integer.
     U32,
+    /// 32-bit IEEE float.
     F32,
+    /// 64-bit IEEE float.
     F64,
 }
 
@@ -43,7 +49,9 @@ impl SampleKind {
 /// A decoded window of a GeoTIFF: one `f32` grid per band plus its georeference.
 #[derive(Debug, Clone)]
 pub struct Raster {
+    /// One grid per band, all of the same size, holding the sample values as `f32`.
     pub bands: Vec<Grid<f32>>,
+    /// The numeric type of the samples in the file.
     pub kind: SampleKind,
     /// `GDAL_NODATA` if the file has it.
     pub nodata: Option<f64>,
@@ -102,11 +110,17 @@ pub type TiffDecoder = Decoder<Box<dyn TiffInput>>;
 pub struct GeoTiff {
     path: PathBuf,
     decoder: TiffDecoder,
+    /// Image width, pixels.
     pub width: usize,
+    /// Image height, pixels.
     pub height: usize,
+    /// Samples (bands) per pixel (`SamplesPerPixel`, 1 if absent).
     pub samples: usize,
+    /// The numeric type of the samples.
     pub kind: SampleKind,
+    /// `GDAL_NODATA` if the file has it.
     pub nodata: Option<f64>,
+    /// Georeference of the whole image.
     pub georef: GeoRef,
     planar: bool,
     chunk_w: usize,

@@ -24,12 +24,15 @@ pub const COMPRESSION_LZW: u16 = 5;
 pub struct TileLayout {
     /// Full (padded) tile size in pixels.
     pub tile_w: usize,
+    /// Full (padded) tile height in pixels.
     pub tile_h: usize,
     /// Data area of this tile (edge tiles are smaller).
     pub data_w: usize,
+    /// Height of the data area in pixels.
     pub data_h: usize,
     /// Samples per pixel in this chunk (1 for planar images).
     pub samples: usize,
+    /// Bits per sample.
     pub bits: usize,
 }
 

@@ -22,6 +22,7 @@ pub mod grid;
 pub mod ground;
 pub mod lm;
 pub mod pmf;
+mod prefilter;
 pub mod reject;
 pub mod slice;
 pub mod svm;

@@ -61,6 +61,7 @@ pub struct StartGrid {
     pub tree_ids: Vec<usize>,
     /// Finite stems in the robot frame, and their indices in the stem map.
     pub stems: Vec<[f64; 2]>,
+    /// Index in the stem map of each entry of `stems`.
     pub stem_ids: Vec<usize>,
     /// One entry per grid start, in grid order.
     pub outcomes: Vec<StartOutcome>,

@@ -47,9 +47,13 @@ impl Default for ClassifyParams {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Verdict {
+    /// Passes every rule: a crown of the map.
     Valid,
+    /// Equivalent diameter at or below `min_diameter_m`.
     TooSmall,
+    /// Equivalent diameter at or above `max_diameter_m`.
     TooLarge,
+    /// Eccentricity at or above `max_eccentricity`.
     TooEccentric,
 }
 
@@ -58,17 +62,22 @@ pub enum Verdict {
 pub struct Crown {
     /// Its watershed label.
     pub label: u32,
+    /// Area of the region, square metres.
     pub area_m2: f64,
     /// Diameter of the circle of the same area, metres.
     pub diameter_m: f64,
+    /// Eccentricity of the ellipse with the region's second moments (0 circle .. 1 line).
     pub eccentricity: f64,
     /// Centroid in pixel-corner coordinates of the image (col, row).
     pub centroid_px: (f64, f64),
-    /// Position in map coordinates: the centroid (RGB) or the treetop (CHM).
+    /// Easting of the tree position, metres (map CRS): the centroid, or the marker (the
+    /// treetop for a CHM) with `Position::Marker`.
     pub easting: f64,
+    /// Northing of the tree position, metres (map CRS), as for `easting`.
     pub northing: f64,
     /// Tree height (CHM source only).
     pub height_m: Option<f64>,
+    /// The classifier's verdict (`Valid` until [`classify`] runs).
     pub verdict: Verdict,
 }
 

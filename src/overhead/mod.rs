@@ -72,15 +72,23 @@ pub enum Source {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default, deny_unknown_fields)]
 pub struct CrownParams {
+    /// Which source to read the raster as. Default [`Source::Rgb`].
     pub source: Source,
     /// RGB only: the working resolution (stage 0).
     pub resample: ResampleParams,
+    /// RGB only: green index threshold (stage 1).
     pub green: GreenParams,
+    /// RGB only: Gaussian blur (stage 3).
     pub blur: BlurParams,
+    /// RGB only: binary image and noise removal (stages 4 and 5).
     pub binary: BinaryParams,
+    /// RGB only: relief and markers of the watershed (stage 7).
     pub watershed: WatershedParams,
+    /// RGB only: merging of over-segmented crowns after the watershed (stage 7b).
     pub merge: MergeParams,
+    /// Crown classifier and crown position (stages 8 and 9), for both sources.
     pub classify: ClassifyParams,
+    /// CHM only: height threshold, treetop window and smoothing of the CHM pipeline.
     pub chm: ChmParams,
 }
 

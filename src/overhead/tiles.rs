@@ -31,11 +31,17 @@ const OVERLAP_MARGIN_PX: usize = 8;
 pub struct CrownMap {
     /// Every region of every tile core (verdicts included), centroids in image pixels.
     pub crowns: Vec<Crown>,
+    /// The valid crowns as the constellation map.
     pub constellation: Constellation,
+    /// Image width, input pixels.
     pub width: usize,
+    /// Image height, input pixels.
     pub height: usize,
+    /// Ground size of one input pixel, metres.
     pub pixel_m: f64,
+    /// Number of tiles processed.
     pub tiles: usize,
+    /// Wall-clock time of the whole run, milliseconds.
     pub ms: f64,
     /// Milliseconds per stage summed over the tiles (the time of every thread), with the
     /// window reads as `read`.

@@ -6,6 +6,7 @@ use web_time::Instant;
 /// Milliseconds per stage, in pipeline order.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct StageTimes {
+    /// `(stage name, milliseconds)`, in the order the stages first ran.
     pub stages: Vec<(&'static str, f64)>,
 }
 

@@ -11,10 +11,15 @@ pub type Bbox = [f64; 4];
 /// A uniform grid index over a rectangle.
 #[derive(Debug, Clone, Default)]
 pub struct GridIndex {
+    /// Cell side, metres.
     pub cell_m: f64,
+    /// Local x of the grid's left (west) edge, metres.
     pub x0: f64,
+    /// Local y of the grid's bottom (south) edge, metres.
     pub y0: f64,
+    /// Number of cells along x.
     pub nx: usize,
+    /// Number of cells along y.
     pub ny: usize,
     starts: Vec<u32>,
     items: Vec<u32>,

@@ -24,12 +24,17 @@ use super::world::{World, WorldParams, WORLD_VERSION};
 use crate::error::{Error, Result};
 use crate::io::maps::write_atomic;
 
-/// File names inside a world folder.
+/// World description file inside a world folder (file names here are relative to the folder).
 pub const WORLD_JSON: &str = "world.json";
+/// Truth table of the trees ([`TRUTH_CSV_HEADER`]).
 pub const TRUTH_CSV: &str = "truth_trees.csv";
+/// Default robot paths.
 pub const PATH_CSV: &str = "path.csv";
+/// RGB orthophoto (GeoTIFF).
 pub const ORTHO_TIF: &str = "ortho.tif";
+/// Canopy height model (float32 GeoTIFF, metres above ground).
 pub const CHM_TIF: &str = "chm.tif";
+/// Folder of the scans and their sidecars.
 pub const SCANS_DIR: &str = "scans";
 /// Header of `truth_trees.csv`.
 pub const TRUTH_CSV_HEADER: &str = "easting,northing,dbh_m,height_m,crown_radius_m,visible_from_above,species,\
@@ -39,9 +44,13 @@ crown_easting,crown_northing,image_easting,image_northing";
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SynthParams {
+    /// World generation parameters.
     pub world: WorldParams,
+    /// Orthophoto and CHM rendering parameters.
     pub render: RenderParams,
+    /// Default path generation parameters.
     pub path: PathParams,
+    /// Scanner parameters of the written scans.
     pub scan: ScanParams,
     /// Write the scans of the default paths (default true).
     pub scans: bool,
@@ -62,9 +71,13 @@ impl Default for SynthParams {
 /// The sidecar of one scan: its true pose and frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ScanSidecar {
+    /// Name of the path the scan belongs to.
     pub path: String,
+    /// Pose index along the path.
     pub pose: usize,
+    /// True easting of the robot, metres (CRS `epsg`).
     pub easting: f64,
+    /// True northing of the robot, metres (CRS `epsg`).
     pub northing: f64,
     /// Robot x axis, counter-clockwise from east, degrees.
     pub heading_deg: f64,
@@ -72,15 +85,20 @@ pub struct ScanSidecar {
     pub ground_elevation_m: f64,
     /// Sensor height in the scan's frame, metres.
     pub sensor_z_m: f64,
+    /// EPSG code of the world's CRS.
     pub epsg: u32,
+    /// Scanner model of the scan.
     pub pattern: super::scan::ScanPattern,
+    /// Number of points in the scan.
     pub points: usize,
+    /// Description of the scan's coordinate frame (axes and origin).
     pub frame: String,
 }
 
 /// Wall time per step of [`synthesize`], seconds.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct Timings {
+    /// `(step name, wall time in seconds)`, in execution order.
     pub steps: Vec<(String, f64)>,
 }
 

@@ -33,7 +33,9 @@ pub const PATH_CSV_HEADER: &str = "path,pose,easting,northing,heading_deg";
 /// One pose in world coordinates.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Pose {
+    /// Easting, metres (world CRS).
     pub easting: f64,
+    /// Northing, metres (world CRS).
     pub northing: f64,
     /// Robot x axis, counter-clockwise from east, degrees.
     pub heading_deg: f64,
@@ -42,7 +44,9 @@ pub struct Pose {
 /// A named sequence of poses.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RobotPath {
+    /// Path name (`path01`, `path02`, ... for generated paths).
     pub name: String,
+    /// Poses in travel order.
     pub poses: Vec<Pose>,
 }
 

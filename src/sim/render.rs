@@ -85,8 +85,11 @@ impl Default for RenderParams {
 
 /// The rendered overhead images and their (nominal, error-free-looking) georeference.
 pub struct Overhead {
+    /// RGB orthophoto, 8 bits per channel.
     pub ortho: Grid<[u8; 3]>,
+    /// Canopy height model, metres above the terrain.
     pub chm: Grid<f32>,
+    /// Nominal georeference shared by both images (the georeferencing error is not in it).
     pub georef: GeoRef,
 }
 

@@ -71,8 +71,11 @@ pub trait StemDetector: Sync {
 /// The prior a localizer may use: a pose guess with its uncertainty.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PriorPose {
+    /// Prior easting, metres (world CRS).
     pub easting: f64,
+    /// Prior northing, metres (world CRS).
     pub northing: f64,
+    /// Prior heading, counter-clockwise from east, degrees.
     pub heading_deg: f64,
     /// 1-sigma position uncertainty relative to the map, metres.
     pub sigma_m: f64,
@@ -82,7 +85,9 @@ pub struct PriorPose {
 
 /// What a localizer gets for one pose.
 pub struct LocalizeInput<'a> {
+    /// Pose number along the path.
     pub pose_index: usize,
+    /// Detected stems in the robot frame.
     pub stems: &'a StemMap,
     /// Dead-reckoned prior (`None` in global mode).
     pub prior: Option<PriorPose>,
@@ -93,10 +98,15 @@ pub struct LocalizeInput<'a> {
 /// A localizer's answer for one pose.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PoseEstimate {
+    /// Outcome of the localization.
     pub status: Status,
+    /// Estimated easting, metres (map frame; NaN without an estimate).
     pub easting: f64,
+    /// Estimated northing, metres (map frame; NaN without an estimate).
     pub northing: f64,
+    /// Estimated heading, counter-clockwise from east, degrees (NaN without an estimate).
     pub heading_deg: f64,
+    /// Number of detected stems matched to map trees.
     pub n_matched: usize,
     /// The localizer's own time, ms (the loop records its measured time separately).
     pub ms: f64,
@@ -139,8 +149,11 @@ pub enum PriorMode {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RunParams {
+    /// Scanner parameters (default [`ScanParams::default`]).
     pub scan: ScanParams,
+    /// Odometry noise (default [`OdometryParams::default`]).
     pub odometry: OdometryParams,
+    /// Source of the prior (default odometry).
     pub prior: PriorMode,
     /// Prior 1-sigma reported to the localizer, metres (default 0 = from the odometry model and
     /// `map_sigma_m`, see [`prior_sigma`]).
@@ -219,6 +232,7 @@ pub fn scan_to_cloud(p: &ScanPoints) -> Cloud {
 pub struct PoseDetail<'a> {
     /// Index of the path in the run.
     pub path_index: usize,
+    /// The evaluation record of the pose.
     pub result: &'a PoseResult,
     /// The robot-frame scan, when the detector used one.
     pub scan: Option<&'a Cloud>,
@@ -381,6 +395,7 @@ pub struct TruthStems {
     origin: (f64, f64),
     stems: Vec<WorldStem>,
     index: GridIndex,
+    /// Detection parameters.
     pub params: TruthStemsParams,
 }
 
@@ -501,9 +516,13 @@ impl PoseLocalizer for OdometryOnly {
 /// `too_few` below `min_stems` stems.
 pub struct Oracle {
     truth: Vec<Pose>,
+    /// Position noise 1 sigma per axis, metres.
     pub sigma_m: f64,
+    /// Heading noise 1 sigma, degrees.
     pub sigma_heading_deg: f64,
+    /// Fewer detected stems than this give [`Status::TooFew`].
     pub min_stems: usize,
+    /// Seed of the noise.
     pub seed: u64,
 }
 

@@ -174,8 +174,11 @@ impl ScanParams {
 /// A robot pose in local world metres; heading counter-clockwise from east, radians.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LocalPose {
+    /// Local x (east), metres.
     pub x: f64,
+    /// Local y (north), metres.
     pub y: f64,
+    /// Heading of the robot x axis, counter-clockwise from east, radians.
     pub heading_rad: f64,
 }
 
@@ -199,6 +202,7 @@ pub struct ScanPoints {
 /// The world prepared for ray casting: all objects in one grid index, and the terrain
 /// sampled on a fine grid (bilinear; sine-free and with a tight slope bound).
 pub struct Scene<'a> {
+    /// The world being scanned.
     pub world: &'a World,
     index: GridIndex,
     dem: TerrainGrid,

@@ -36,6 +36,7 @@ pub enum CrownKind {
 /// A crown: vertical axis, base and top heights above ground, radius and curvature.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Crown {
+    /// Crown family (profile shape).
     pub kind: CrownKind,
     /// Largest horizontal radius, metres.
     pub radius_m: f64,
@@ -92,6 +93,7 @@ impl Crown {
 pub struct Species {
     /// Species name (written to the truth table).
     pub name: String,
+    /// Crown family (default conifer).
     pub kind: CrownKind,
     /// Median DBH, metres (log-normal).
     pub dbh_median_m: f64,

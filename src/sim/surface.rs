@@ -25,11 +25,15 @@ type TopCell = (f32, f32, u32, [f32; 2]);
 
 /// One rasterised top surface in true (undistorted) local coordinates.
 pub struct Surface {
-    /// Local x of the left edge and y of the top edge, metres.
+    /// Local x of the left edge, metres.
     pub left: f64,
+    /// Local y of the top edge, metres.
     pub top: f64,
+    /// Cell side, metres.
     pub cell_m: f64,
+    /// Number of columns (cells along x).
     pub width: usize,
+    /// Number of rows (cells along y).
     pub height: usize,
     /// Absolute surface height.
     pub z: Vec<f32>,

@@ -17,9 +17,13 @@ const WAVELENGTH_M: (f64, f64) = (60.0, 250.0);
 /// One undulation `amp * sin(kx*x + ky*y + phase)`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Wave {
+    /// Amplitude, metres.
     pub amp_m: f64,
+    /// Wavenumber along x (east), radians per metre.
     pub kx: f64,
+    /// Wavenumber along y (north), radians per metre.
     pub ky: f64,
+    /// Phase, radians.
     pub phase: f64,
 }
 
@@ -32,6 +36,7 @@ pub struct Terrain {
     pub grad_x: f64,
     /// Plane gradient dz/dy (north).
     pub grad_y: f64,
+    /// Sinusoidal undulations added to the plane.
     pub waves: Vec<Wave>,
     /// Upper bound of `height - base_m` over the world (for ray early exits).
     pub max_rel_m: f64,

@@ -36,10 +36,15 @@ impl Default for GeorefErrorParams {
 /// One warp component: displacement `(ax, ay) * sin(kx x + ky y + phase)`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct WarpWave {
+    /// Amplitude of the east displacement, metres.
     pub ax: f64,
+    /// Amplitude of the north displacement, metres.
     pub ay: f64,
+    /// Wavenumber along x (east), radians per metre.
     pub kx: f64,
+    /// Wavenumber along y (north), radians per metre.
     pub ky: f64,
+    /// Phase, radians.
     pub phase: f64,
 }
 
@@ -48,6 +53,7 @@ pub struct WarpWave {
 pub struct GeorefError {
     /// Systematic offset `(east, north)`, metres.
     pub offset_m: [f64; 2],
+    /// Plane waves of the smooth warp.
     pub waves: Vec<WarpWave>,
 }
 

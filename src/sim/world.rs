@@ -184,8 +184,9 @@ pub struct Tree {
     pub id: u32,
     /// Index of the species: 0 conifer, 1 deciduous.
     pub species: u8,
-    /// Stem base, local metres.
+    /// Stem base x (east), local metres.
     pub x: f64,
+    /// Stem base y (north), local metres.
     pub y: f64,
     /// Terrain height at the stem base.
     pub ground_m: f64,
@@ -193,9 +194,11 @@ pub struct Tree {
     pub dbh_m: f64,
     /// Stem lean: horizontal offset per metre of height `(dx/dz, dy/dz)`.
     pub lean: [f64; 2],
-    /// Crown axis position, local metres.
+    /// Crown axis x (east), local metres.
     pub crown_x: f64,
+    /// Crown axis y (north), local metres.
     pub crown_y: f64,
+    /// Crown shape, heights above the ground at the stem base.
     pub crown: Crown,
     /// At least half of the crown is the top surface seen from above.
     pub visible_from_above: bool,
@@ -234,20 +237,30 @@ impl Tree {
 /// A shrub: a porous ellipsoid standing on the ground.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Shrub {
+    /// Centre x (east), local metres.
     pub x: f64,
+    /// Centre y (north), local metres.
     pub y: f64,
+    /// Terrain elevation at the centre, metres.
     pub ground_m: f64,
+    /// Horizontal radius, metres.
     pub radius_m: f64,
+    /// Height from the ground to the top, metres.
     pub height_m: f64,
 }
 
 /// A sapling: a thin vertical stem with no crown seen from above.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Sapling {
+    /// Stem x (east), local metres.
     pub x: f64,
+    /// Stem y (north), local metres.
     pub y: f64,
+    /// Terrain elevation at the stem, metres.
     pub ground_m: f64,
+    /// Stem radius, metres.
     pub radius_m: f64,
+    /// Stem height above the ground, metres.
     pub height_m: f64,
 }
 
@@ -256,11 +269,17 @@ pub struct Sapling {
 pub struct World {
     /// Format version of this description.
     pub version: u32,
+    /// Parameters the world was generated from.
     pub params: WorldParams,
+    /// Terrain surface.
     pub terrain: Terrain,
+    /// Georeferencing error of the overhead image.
     pub georef_error: GeorefError,
+    /// Trees, indexed by [`Tree::id`].
     pub trees: Vec<Tree>,
+    /// Shrubs.
     pub shrubs: Vec<Shrub>,
+    /// Saplings.
     pub saplings: Vec<Sapling>,
 }
 
