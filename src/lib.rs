@@ -80,6 +80,11 @@ pub use map::{Constellation, MapTree, Stem, StemMap};
 pub use matching::{Fix, Localizer, MatchParams, Mode, Prior, Status};
 pub use overhead::tiles::CrownMap;
 pub use overhead::{crowns, CrownOptions, CrownParams, Overhead};
+
+/// The README's code blocks, compiled as doctests so its library program stays true.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;
 // The inspection tool (egui/eframe): a face over the library for the `canopus gui` binary
 // and the web build, not part of the library's API.
 #[cfg(feature = "gui")]
