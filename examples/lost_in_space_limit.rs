@@ -27,7 +27,7 @@
 use canopus::matching::consensus::{self, ConsensusParams, Region};
 use canopus::matching::geom::Pose2;
 use canopus::matching::kd::TreeIndex;
-use canopus::matching::synth::{self, ScanParams};
+use canopus::matching::synth::{self, PointScanParams};
 use canopus::matching::verify::{chance_probability, false_alarm, refine};
 use canopus::matching::{Localizer, MatchParams, Status};
 use rand::SeedableRng;
@@ -58,7 +58,7 @@ fn main() {
     // The world's south-west corner in map coordinates.
     let lo = kd.points().iter().fold([f64::INFINITY; 2], |a, p| [a[0].min(p[0]), a[1].min(p[1])]);
     let mut rng = ChaCha8Rng::seed_from_u64(2);
-    let sp = ScanParams { radius_m: radius, ..ScanParams::default() };
+    let sp = PointScanParams { radius_m: radius, ..PointScanParams::default() };
     let model = Model::of(&sp, missing, extra);
     let (mut right, mut wrong, mut examined) = (0, 0, 0);
     let (mut beaten, mut unprovable, mut ml_wrong) = (0, 0, 0);
@@ -79,7 +79,7 @@ fn main() {
         }
         done += 1;
         let f = loc.localize(&s.stems, None);
-        if f.status == Status::Fix && f.pose().distance(&s.pose) < 2.0 {
+        if f.status == Status::Fix && f.pose().is_some_and(|p| p.distance(&s.pose) < 2.0) {
             right += 1;
             continue;
         }
@@ -103,7 +103,7 @@ fn main() {
         let ll_wrong = wrongs.iter().map(|h| model.best_near(&kd, &pts, h.0)).fold(f64::NEG_INFINITY, f64::max);
         let true_stems = s.tree.iter().filter(|t| t.is_some()).count();
         let fix = if f.status == Status::Fix {
-            format!("wrong, {:.0} m", f.pose().distance(&s.pose))
+            format!("wrong, {:.0} m", f.pose().map_or(f64::NAN, |p| p.distance(&s.pose)))
         } else {
             f.reason.clone()
         };
@@ -136,7 +136,7 @@ struct Model {
 }
 
 impl Model {
-    fn of(sp: &ScanParams, missing: f64, extra: f64) -> Model {
+    fn of(sp: &PointScanParams, missing: f64, extra: f64) -> Model {
         let s2 = MAP_SIGMA_M.powi(2) + sp.stem_sigma_m.powi(2);
         let seen = (1.0 - sp.miss_fraction) * DENSITY / 1e4;
         // A map tree is a real tree with probability 1 / (1 + extra / (1 - missing)).

@@ -9,12 +9,12 @@ use canopus::io::geotiff::SampleKind;
 use canopus::overhead::Source;
 use canopus::sim::render::{render, RenderParams};
 use canopus::sim::run::scan_to_cloud;
-use canopus::sim::scan::{LocalPose, ScanParams, ScanPattern, Scene};
+use canopus::sim::scan::{ScanParams, ScanPattern, Scene};
 use canopus::sim::warp::GeorefErrorParams;
 use canopus::sim::world::{World, WorldParams};
 use canopus::{
-    crowns, CrownOptions, CrownParams, Fix, Localizer, MatchParams, Overhead, Prior, Raster, Status, Stem, StemMap,
-    StemParams,
+    crowns, CrownOptions, CrownParams, Fix, Localizer, MatchParams, Overhead, Pose2, Prior, Raster, Status, Stem,
+    StemMap, StemParams,
 };
 
 fn main() -> canopus::Result<()> {
@@ -25,7 +25,8 @@ fn main() -> canopus::Result<()> {
     {
         println!("{what}: {} ({:?} mode) {}", fix.status.as_str(), fix.mode, fix.reason);
         if fix.status == Status::Fix {
-            println!("  at E {:.2} N {:.2}, {error_m:.2} m from the truth", fix.easting, fix.northing);
+            let (e, n) = (fix.easting.unwrap_or(f64::NAN), fix.northing.unwrap_or(f64::NAN));
+            println!("  at E {e:.2} N {n:.2}, {error_m:.2} m from the truth");
         }
     }
     Ok(())
@@ -35,9 +36,9 @@ fn main() -> canopus::Result<()> {
 const STATIONS: [[f64; 2]; 4] = [[0.0, 0.0], [8.0, 0.0], [8.0, 8.0], [0.0, 8.0]];
 
 /// The stems of a panoramic scan from `at` (the robot's frame at `truth`), in that frame.
-fn station_stems(world: &World, truth: &LocalPose, at: [f64; 2]) -> canopus::Result<Vec<Stem>> {
-    let (s, c) = truth.heading_rad.sin_cos();
-    let pose = LocalPose { x: truth.x + c * at[0] - s * at[1], y: truth.y + s * at[0] + c * at[1], ..*truth };
+fn station_stems(world: &World, truth: &Pose2, at: [f64; 2]) -> canopus::Result<Vec<Stem>> {
+    let [x, y] = truth.apply(at);
+    let pose = Pose2 { e: x, n: y, ..*truth };
     let scanner = ScanParams { pattern: ScanPattern::Panoramic, ..ScanParams::default() };
     let scan = Scene::new(world).scan(pose, 1, &scanner);
     let p = StemParams { sensor: Some([0.0, 0.0, scan.sensor_z_m]), ..StemParams::default() };
@@ -82,16 +83,16 @@ pub fn quickstart() -> canopus::Result<Quickstart> {
     let map = crowns(Overhead::Raster(&chm), &chm_params, &CrownOptions::default())?.constellation;
     // The robot's stems: four panoramic scans on an 8 m square, registered to the first
     // (as a survey's stations are), the stems of each in the first scan's frame.
-    let truth = LocalPose { x: 75.0, y: 75.0, heading_rad: 0.5 };
+    let truth = Pose2::new(75.0, 75.0, 0.5);
     let stems =
         StemMap { stems: STATIONS.iter().flat_map(|&at| station_stems(&world, &truth, at)).flatten().collect() };
     let stems = merged(stems, 0.5);
     // The fixes.
     let loc = Localizer::new(&map, &MatchParams::default())?;
-    let (e, n) = world.to_world(truth.x, truth.y);
+    let (e, n) = world.to_world(truth.e, truth.n);
     let with_prior = loc.localize(&stems, Some(&Prior::new(e + 4.0, n - 3.0, None)));
     let lost = loc.localize(&stems, None);
-    let error = |f: &Fix| (f.easting - e).hypot(f.northing - n);
+    let error = |f: &Fix| f.pose().map_or(f64::NAN, |p| (p.e - e).hypot(p.n - n));
     Ok(Quickstart {
         trees: map.trees.len(),
         stems: stems.stems.len(),

@@ -18,6 +18,7 @@ use std::path::PathBuf;
 
 use canopus::matching::{Localizer, MatchParams, Mode, Prior, Status};
 use canopus::run::{merge, treeloc};
+use canopus::Pose2;
 
 fn main() -> canopus::Result<()> {
     let mut args = std::env::args().skip(1);
@@ -74,8 +75,9 @@ fn main() -> canopus::Result<()> {
             let fix = loc.localize_with(&f.stems, prior.as_ref(), mode);
             ms.push(fix.ms);
             by_stems.push((f.stems.stems.len(), fix.ms));
-            let d = fix.pose().distance(&truth);
-            let h = fix.pose().heading_diff(&truth).to_degrees();
+            let pose = fix.pose().unwrap_or(Pose2::new(f64::NAN, f64::NAN, f64::NAN));
+            let d = pose.distance(&truth);
+            let h = pose.heading_diff(&truth).to_degrees();
             let ok = fix.status == Status::Fix && d <= 0.5 && h <= 5.0;
             if !ok && verbose {
                 let pts: Vec<[f64; 2]> = f.stems.stems.iter().map(|s| [s.x, s.y]).collect();
@@ -87,7 +89,7 @@ fn main() -> canopus::Result<()> {
                 );
                 println!(
                     "  frame {i}: {} stems, {} ({}), matched {}, {d:.2} m, {h:.1} deg, fa {:.1e}, runner-up {:.2}, {:.1} ms",
-                    fix.n_stems, fix.status.as_str(), fix.reason, fix.matched, fix.false_alarm, fix.runner_up_ratio, fix.ms
+                    fix.n_stems, fix.status.as_str(), fix.reason, fix.matched, fix.false_alarm.unwrap_or(f64::NAN), fix.runner_up_ratio, fix.ms
                 );
             }
             if fix.status == Status::Fix {
@@ -152,7 +154,7 @@ fn main() -> canopus::Result<()> {
                 let t = run.frames[i].truth.expect("true pose");
                 println!(
                     "  mirrored frame {i}: {} stems, fix {:.1} m from the truth, matched {}, fa {:.1e}, runner-up {:.2}",
-                    f.n_stems, f.pose().distance(&t), f.matched, f.false_alarm, f.runner_up_ratio
+                    f.n_stems, f.pose().map_or(f64::NAN, |p| p.distance(&t)), f.matched, f.false_alarm.unwrap_or(f64::NAN), f.runner_up_ratio
                 );
             }
             ms.push(f.ms);

@@ -15,7 +15,7 @@
 use std::path::PathBuf;
 
 use canopus::eval::fixes::FixTally;
-use canopus::matching::synth::{self, Layout, ScanParams};
+use canopus::matching::synth::{self, Layout, PointScanParams};
 use canopus::matching::{Localizer, MatchParams, Mode};
 use canopus::run::{merge, treeloc};
 use rand::SeedableRng;
@@ -52,7 +52,7 @@ fn main() -> canopus::Result<()> {
             let w = synth::world_laid_out(layout, [SIZE_M, SIZE_M], density, 0.3, &mut rng);
             let loc = Localizer::new(&w.map, &MatchParams::default())?;
             for false_fraction in [0.0, 0.25, 0.5] {
-                let sp = ScanParams { radius_m: 20.0, false_fraction, ..ScanParams::default() };
+                let sp = PointScanParams { radius_m: 20.0, false_fraction, ..PointScanParams::default() };
                 let t = synthetic_trials(&w, &loc, &sp, trials, &mut rng);
                 row(layout.as_str(), &format!("{density:.0}"), &format!("{:.0} %", 100.0 * false_fraction), &t);
             }
@@ -61,7 +61,13 @@ fn main() -> canopus::Result<()> {
     Ok(())
 }
 
-fn synthetic_trials(w: &synth::World, loc: &Localizer, sp: &ScanParams, n: usize, rng: &mut ChaCha8Rng) -> FixTally {
+fn synthetic_trials(
+    w: &synth::PointWorld,
+    loc: &Localizer,
+    sp: &PointScanParams,
+    n: usize,
+    rng: &mut ChaCha8Rng,
+) -> FixTally {
     let mut t = FixTally::default();
     while t.trials() < n {
         let s = synth::scan(w, synth::random_pose(w, MARGIN_M, rng), sp, rng);

@@ -26,7 +26,7 @@
 //! let map = crowns(Overhead::File("OSBS_029.tif".as_ref()), &Default::default(), &Default::default())?;
 //! let stems = read_stems("stems.csv".as_ref())?;
 //! let fix = Localizer::new(&map.constellation, &Default::default())?.localize(&stems, None);
-//! println!("{} at E {:.2} N {:.2}", fix.status.as_str(), fix.easting, fix.northing);
+//! println!("{fix}");
 //! # Ok::<(), canopus::Error>(())
 //! ```
 //!
@@ -34,17 +34,17 @@
 //! 20 m of range, 30 % of the trees missed and 30 % false stems:
 //!
 //! ```
-//! use canopus::matching::synth::{self, ScanParams};
+//! use canopus::matching::synth::{self, PointScanParams};
 //! use canopus::{Localizer, MatchParams, Status};
 //! use rand::SeedableRng;
 //!
 //! let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
 //! let world = synth::world([300.0, 300.0], 350.0, 0.3, &mut rng);
 //! let truth = synth::random_pose(&world, 30.0, &mut rng);
-//! let scan = synth::scan(&world, truth, &ScanParams { radius_m: 20.0, ..Default::default() }, &mut rng);
+//! let scan = synth::scan(&world, truth, &PointScanParams { radius_m: 20.0, ..Default::default() }, &mut rng);
 //! let fix = Localizer::new(&world.map, &MatchParams::default())?.localize(&scan.stems, None);
 //! assert_eq!(fix.status, Status::Fix);
-//! assert!(fix.pose().distance(&truth) < 0.5);
+//! assert!(fix.pose().is_some_and(|p| p.distance(&truth) < 0.5));
 //! # Ok::<(), canopus::Error>(())
 //! ```
 //!
@@ -77,6 +77,7 @@ pub use io::geotiff::{read_raster, Raster};
 pub use io::maps::{read_constellation, read_stems, write_constellation, write_stems};
 pub use lidar::{run as stems, StemParams, StemStages};
 pub use map::{Constellation, MapTree, Stem, StemMap};
+pub use matching::geom::Pose2;
 pub use matching::{Fix, Localizer, MatchParams, Mode, Prior, Status};
 pub use overhead::tiles::CrownMap;
 pub use overhead::{crowns, CrownOptions, CrownParams, Overhead};

@@ -26,7 +26,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::io::csv_table::CsvTable;
-use crate::matching::geom::wrap_angle;
+use crate::matching::geom::{wrap_angle, Pose2};
+use crate::matching::{Fix, Status};
 
 /// Degrees per radian.
 const DEG: f64 = 180.0 / std::f64::consts::PI;
@@ -104,6 +105,20 @@ pub struct TimedFix {
     pub heading_deg: f64,
     /// Covariance over (e m, n m, heading deg).
     pub covariance: [[f64; 3]; 3],
+}
+
+impl TimedFix {
+    /// A matcher's fix at time `t`, when it is a fix whose pose and covariance are all finite
+    /// (what a filter can take).
+    pub fn of(fix: &Fix, t: f64) -> Option<TimedFix> {
+        let covariance = fix.covariance.filter(|c| c.iter().flatten().all(|v| v.is_finite()))?;
+        let (easting, northing, heading_deg) = (fix.easting?, fix.northing?, fix.heading_deg?);
+        (fix.status == Status::Fix).then_some(TimedFix { t, easting, northing, heading_deg, covariance })
+    }
+    /// The fix's pose.
+    pub fn pose(&self) -> Pose2 {
+        Pose2::from_deg(self.easting, self.northing, self.heading_deg)
+    }
 }
 
 /// How a node used its fix.

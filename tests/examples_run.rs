@@ -55,6 +55,6 @@ fn map_and_fix_localizes_a_stem_csv_on_osbs_029() {
     eprintln!("OSBS_029: {trees} trees, {} stems: {:?} {:?} {}", fix.n_stems, fix.status, fix.mode, fix.reason);
     assert_eq!(trees, map.trees.len());
     assert_eq!(fix.status, Status::Fix, "{}", fix.reason);
-    let error_m = (fix.easting - truth.e).hypot(fix.northing - truth.n);
+    let error_m = fix.pose().map_or(f64::NAN, |p| p.distance(&truth));
     assert!(error_m < 0.05, "fix {error_m:.3} m from the truth");
 }

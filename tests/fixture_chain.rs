@@ -71,12 +71,13 @@ fn orthophoto_and_scan_fixtures_give_the_trees_and_a_fix() {
     let prior = Prior::new(robot[0] + 4.0, robot[1] - 3.0, None);
     let fix = loc.localize(&scan, Some(&prior));
     assert_eq!(fix.status, Status::Fix, "{}", fix.reason);
-    assert!((fix.easting - robot[0]).hypot(fix.northing - robot[1]) < 0.3, "{fix:?}");
-    assert!((fix.heading_deg - 40.0).abs() < 1.0, "{}", fix.heading_deg);
+    let pose = fix.pose().expect("a pose");
+    assert!((pose.e - robot[0]).hypot(pose.n - robot[1]) < 0.3, "{fix:?}");
+    assert!((pose.heading_deg() - 40.0).abs() < 1.0, "{}", pose.heading_deg());
     // Without a prior, eight trees may not prove a place: a fix must be right, or no fix.
     let lost = loc.localize(&scan, None);
     if lost.status == Status::Fix {
-        assert!((lost.easting - robot[0]).hypot(lost.northing - robot[1]) < 0.3, "{lost:?}");
+        assert!(lost.pose().is_some_and(|p| (p.e - robot[0]).hypot(p.n - robot[1]) < 0.3), "{lost:?}");
     }
 }
 

@@ -226,17 +226,14 @@ fn the_matching_views_first_look_at_the_demo_world_is_a_working_fix() {
         f.reason,
         f.matched,
         f.n_stems,
-        f.false_alarm,
+        f.false_alarm.unwrap_or(f64::NAN),
         m.source
     );
     let t = m.truth.expect("the demo pose's truth");
-    let err = (f.easting - t.easting).hypot(f.northing - t.northing);
-    eprintln!(
-        "first look: {} of {} matched, fa {:.1e}, {err:.2} m from the truth",
-        f.matched, f.n_stems, f.false_alarm
-    );
+    let err = f.pose().map_or(f64::NAN, |p| p.distance(&t));
+    eprintln!("first look: {} of {} matched, fa {:?}, {err:.2} m from the truth", f.matched, f.n_stems, f.false_alarm);
     assert!(err < 3.0, "first-look fix {err:.2} m from the truth (the map's own error is about 2 m)");
-    h.get_by_label_contains(&format!("E {:.2}", f.easting));
+    h.get_by_label_contains(&format!("E {:.2}", f.easting.expect("a fix has an easting")));
     assert!(h.query_by_label_contains("NaN").is_none(), "a missing value reads NaN");
 }
 

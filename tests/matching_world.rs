@@ -4,7 +4,7 @@
 use canopus::eval::fixes::FixTally;
 use canopus::eval::metrics;
 use canopus::matching::geom::Pose2;
-use canopus::matching::synth::{self, Layout, ScanParams, World};
+use canopus::matching::synth::{self, Layout, PointScanParams, PointWorld};
 use canopus::matching::{Fix, Localizer, MatchParams, Mode, Prior, Status};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -27,12 +27,12 @@ const MARGIN_M: f64 = 20.0;
 /// A fix farther than this from the truth is wrong, metres.
 const WRONG_M: f64 = 2.0;
 
-fn err(f: &Fix, s: &synth::Scan) -> f64 {
-    (f.easting - s.pose.e).hypot(f.northing - s.pose.n)
+fn err(f: &Fix, s: &synth::PointScan) -> f64 {
+    f.pose().map_or(f64::NAN, |p| p.distance(&s.pose))
 }
 
 /// A prior within `max_off` metres of the truth, with a heading within +-20 deg.
-fn prior_near(s: &synth::Scan, max_off: f64, rng: &mut ChaCha8Rng) -> Prior {
+fn prior_near(s: &synth::PointScan, max_off: f64, rng: &mut ChaCha8Rng) -> Prior {
     let a = rng.gen::<f64>() * std::f64::consts::TAU;
     let r = max_off * rng.gen::<f64>();
     let heading = s.pose.theta.to_degrees() + rng.gen_range(-20.0..20.0);
@@ -54,7 +54,7 @@ impl Tally {
     fn new() -> Tally {
         Tally { n: 0, fixes: 0, within_1m: 0, wrong_fix: 0, sq_err: 0.0, sq_bound: 0.0, errors: Vec::new() }
     }
-    fn add(&mut self, f: &Fix, s: &synth::Scan, sigma_radial: f64) {
+    fn add(&mut self, f: &Fix, s: &synth::PointScan, sigma_radial: f64) {
         self.n += 1;
         if f.status != Status::Fix {
             return;
@@ -86,10 +86,10 @@ impl Tally {
     }
 }
 
-fn global_rates(w: &World, n: usize, radius_m: f64, seed: u64) -> Tally {
+fn global_rates(w: &PointWorld, n: usize, radius_m: f64, seed: u64) -> Tally {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let loc = Localizer::new(&w.map, &MatchParams::default()).unwrap();
-    let sp = ScanParams { radius_m, ..ScanParams::default() };
+    let sp = PointScanParams { radius_m, ..PointScanParams::default() };
     let mut t = Tally::new();
     // By stem count (8-15, 16-23, 24+): [scans, correct fixes].
     let mut by_n = [[0usize; 2]; 3];
@@ -103,7 +103,7 @@ fn global_rates(w: &World, n: usize, radius_m: f64, seed: u64) -> Tally {
         if f.status != Status::Fix && s.stems.stems.len() >= 24 {
             let true_stems = s.tree.iter().filter(|t| t.is_some()).count();
             eprintln!(
-                "  no fix: {} stems ({true_stems} true), best {} inliers, false alarm {:.2e}",
+                "  no fix: {} stems ({true_stems} true), best {} inliers, false alarm {:?}",
                 s.stems.stems.len(),
                 f.matched,
                 f.false_alarm
@@ -114,7 +114,13 @@ fn global_rates(w: &World, n: usize, radius_m: f64, seed: u64) -> Tally {
     t
 }
 
-fn scans(w: &World, n: usize, sp: &ScanParams, min_stems: usize, rng: &mut ChaCha8Rng) -> Vec<synth::Scan> {
+fn scans(
+    w: &PointWorld,
+    n: usize,
+    sp: &PointScanParams,
+    min_stems: usize,
+    rng: &mut ChaCha8Rng,
+) -> Vec<synth::PointScan> {
     let mut v = Vec::new();
     while v.len() < n {
         let pose = synth::random_pose(w, MARGIN_M, rng);
@@ -132,7 +138,7 @@ fn consensus_is_within_1m_at_least_95_percent_on_300m_world() {
     let w = synth::world([300.0, 300.0], DENSITY, 0.3, &mut rng);
     let loc = Localizer::new(&w.map, &MatchParams::default()).unwrap();
     let mut t = Tally::new();
-    for s in scans(&w, 200, &ScanParams::default(), 4, &mut rng) {
+    for s in scans(&w, 200, &PointScanParams::default(), 4, &mut rng) {
         let prior = prior_near(&s, 12.0, &mut rng);
         let f = loc.localize(&s.stems, Some(&prior));
         t.add(&f, &s, 0.3 * std::f64::consts::SQRT_2);
@@ -160,7 +166,7 @@ fn global_gives_honest_no_fix_on_3_and_4_stem_scans() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let w = synth::world([300.0, 300.0], DENSITY, 0.3, &mut rng);
     let loc = Localizer::new(&w.map, &MatchParams::default()).unwrap();
-    let sp = ScanParams { false_fraction: 0.0, miss_fraction: 0.0, ..ScanParams::default() };
+    let sp = PointScanParams { false_fraction: 0.0, miss_fraction: 0.0, ..PointScanParams::default() };
     let mut statuses = Vec::new();
     for k in 0..100 {
         let pose = synth::random_pose(&w, MARGIN_M, &mut rng);
@@ -226,7 +232,12 @@ fn thesis_vs_consensus(density: f64, seed: u64) -> [Vec<Tally>; 4] {
     p.consensus.max_false_alarm = 1.0;
     p.thesis.max_false_alarm = 1.0;
     let forced_loc = Localizer::new(&w.map, &p).unwrap();
-    let sp = ScanParams { radius_m: THESIS_RADIUS_M, miss_fraction: 0.2, false_fraction: 0.1, ..ScanParams::default() };
+    let sp = PointScanParams {
+        radius_m: THESIS_RADIUS_M,
+        miss_fraction: 0.2,
+        false_fraction: 0.1,
+        ..PointScanParams::default()
+    };
     let mut out: [Vec<Tally>; 4] = Default::default();
     for _ in 0..THESIS_PATHS {
         let mut t = [Tally::new(), Tally::new(), Tally::new(), Tally::new()];
@@ -249,7 +260,7 @@ fn thesis_vs_consensus(density: f64, seed: u64) -> [Vec<Tally>; 4] {
 }
 /// `THESIS_PATH_POSES` poses 0.5 m apart on a straight line in a random direction, heading
 /// along it, starting at a random pose far enough inside the world.
-fn straight_path(w: &World, rng: &mut ChaCha8Rng) -> Vec<Pose2> {
+fn straight_path(w: &PointWorld, rng: &mut ChaCha8Rng) -> Vec<Pose2> {
     let length = 0.5 * THESIS_PATH_POSES as f64;
     let start = synth::random_pose(w, MARGIN_M + length, rng);
     let (c, s) = (start.theta.cos(), start.theta.sin());
@@ -346,7 +357,7 @@ fn global_on_clumped_and_row_maps_is_never_confidently_wrong() {
         let mut rng = ChaCha8Rng::seed_from_u64(40 + k as u64);
         let w = synth::world_laid_out(layout, [300.0, 300.0], density, 0.3, &mut rng);
         let loc = Localizer::new(&w.map, &MatchParams::default()).unwrap();
-        let sp = ScanParams { radius_m: 20.0, false_fraction, ..ScanParams::default() };
+        let sp = PointScanParams { radius_m: 20.0, false_fraction, ..PointScanParams::default() };
         let mut t = FixTally::default();
         for s in scans(&w, 30, &sp, 8, &mut rng) {
             t.add(&loc.localize(&s.stems, None), &s.pose);

@@ -1,13 +1,14 @@
 //! The ray caster against literal scenes: one cylinder, flat ground.
 
 use canopus::sim::noise::hash64;
-use canopus::sim::path::{Pose, RobotPath};
+use canopus::sim::path::RobotPath;
 use canopus::sim::run::{scan_to_cloud, ScanSource};
-use canopus::sim::scan::{LocalPose, ScanParams, ScanPattern, Scene, CLASS_GROUND, CLASS_STEM};
+use canopus::sim::scan::{ScanParams, ScanPattern, Scene, CLASS_GROUND, CLASS_STEM};
 use canopus::sim::species::{Crown, CrownKind};
 use canopus::sim::terrain::Terrain;
 use canopus::sim::warp::GeorefError;
 use canopus::sim::world::{Tree, World, WorldParams, WORLD_VERSION};
+use canopus::Pose2;
 
 /// A 100 m flat world with one vertical stem of radius `r` at `(x, y)`.
 fn one_stem(x: f64, y: f64, r: f64) -> World {
@@ -43,7 +44,7 @@ fn single_cylinder_is_hit_at_the_right_range_within_noise() {
     let scene = Scene::new(&w);
     let p = ScanParams { range_noise_m: sigma, ..Default::default() };
     // Robot at the centre facing east: the stem is straight ahead (robot +x).
-    let s = scene.scan(LocalPose { x: 50.0, y: 50.0, heading_rad: 0.0 }, 1, &p);
+    let s = scene.scan(Pose2::new(50.0, 50.0, 0.0), 1, &p);
     let stem: Vec<[f32; 3]> = s.xyz.iter().zip(&s.class).filter(|(_, &c)| c == CLASS_STEM).map(|(p, _)| *p).collect();
     assert!(stem.len() > 40, "only {} stem points", stem.len());
     let mut worst: f64 = 0.0;
@@ -77,7 +78,7 @@ fn heading_rotates_the_robot_frame() {
     let scene = Scene::new(&w);
     let p = ScanParams { range_noise_m: 0.0, ..Default::default() };
     // Facing north, the stem 10 m north is straight ahead.
-    let s = scene.scan(LocalPose { x: 50.0, y: 50.0, heading_rad: std::f64::consts::FRAC_PI_2 }, 1, &p);
+    let s = scene.scan(Pose2::new(50.0, 50.0, std::f64::consts::FRAC_PI_2), 1, &p);
     let stem: Vec<&[f32; 3]> = s.xyz.iter().zip(&s.class).filter(|(_, &c)| c == CLASS_STEM).map(|(p, _)| p).collect();
     let my = stem.iter().map(|q| q[1] as f64).sum::<f64>() / stem.len() as f64;
     let mx = stem.iter().map(|q| q[0] as f64).sum::<f64>() / stem.len() as f64;
@@ -91,8 +92,8 @@ fn patterns_have_their_beam_counts_and_are_deterministic() {
     for (pat, beams) in [(ScanPattern::Vlp16, 16usize), (ScanPattern::Os1_64, 64), (ScanPattern::Panoramic, 501)] {
         assert_eq!(pat.elevations_deg().len(), beams);
         let p = ScanParams { pattern: pat, azimuth_step_deg: 2.0, ..Default::default() };
-        let a = scene.scan(LocalPose { x: 50.0, y: 50.0, heading_rad: 0.3 }, 5, &p);
-        let b = scene.scan(LocalPose { x: 50.0, y: 50.0, heading_rad: 0.3 }, 5, &p);
+        let a = scene.scan(Pose2::new(50.0, 50.0, 0.3), 5, &p);
+        let b = scene.scan(Pose2::new(50.0, 50.0, 0.3), 5, &p);
         assert_eq!(a, b);
         let rings = a.ring.iter().copied().max().unwrap() as usize + 1;
         assert!(rings <= beams && !a.xyz.is_empty(), "{pat:?}");
@@ -104,8 +105,7 @@ fn patterns_have_their_beam_counts_and_are_deterministic() {
 fn scan_source_gives_a_robot_frame_cloud() {
     let w = one_stem(60.0, 50.0, 0.2);
     let src = ScanSource::RayCast(Scene::new(&w));
-    let pose =
-        Pose { easting: w.params.origin_easting + 50.0, northing: w.params.origin_northing + 50.0, heading_deg: 0.0 };
+    let pose = Pose2::from_deg(w.params.origin_easting + 50.0, w.params.origin_northing + 50.0, 0.0);
     let (cloud, z) = src.scan(Some(&w), &pose, hash64(0, 0, 0, 0), &ScanParams::default()).unwrap();
     assert_eq!(z, 1.0);
     assert_eq!(cloud.origin, [0.0; 3]);

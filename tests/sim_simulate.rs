@@ -72,7 +72,7 @@ fn truth_stems_are_in_the_robot_frame_and_odometry_drifts() {
     assert!(rs.last().unwrap().error_m().unwrap() > 0.0);
     // Every truth stem within range is reported: count them directly at pose 0.
     let pose = paths[0].poses[0];
-    let (x, y) = w.to_local(pose.easting, pose.northing);
+    let (x, y) = w.to_local(pose.e, pose.n);
     let n = w
         .trees
         .iter()

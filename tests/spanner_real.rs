@@ -66,13 +66,19 @@ fn localize_mls(mls: &std::path::Path, map: &Constellation, name: &str, gate_m: 
     let prior = Prior::new(e0 + 4.0, n0 - 3.0, Some(25.0));
     for mode in [Mode::Consensus, Mode::Thesis] {
         let fix = loc.localize_with(&robot, Some(&prior), mode);
-        let err = (fix.easting - e0).hypot(fix.northing - n0);
+        let err = fix.pose().map_or(f64::NAN, |p| (p.e - e0).hypot(p.n - n0));
         eprintln!(
             "spanner {name} {mode:?}: {:?} ({}) error {err:.2} m heading {:.1} matched {} of {}, false alarm {:.1e}",
-            fix.status, fix.reason, fix.heading_deg, fix.matched, fix.n_stems, fix.false_alarm
+            fix.status,
+            fix.reason,
+            fix.heading_deg.unwrap_or(f64::NAN),
+            fix.matched,
+            fix.n_stems,
+            fix.false_alarm.unwrap_or(f64::NAN)
         );
         assert_eq!(fix.status, Status::Fix, "{name} {mode:?}");
         assert!(err < 1.5, "{name} {mode:?}: error {err:.2} m");
-        assert!((fix.heading_deg - HEADING_DEG).abs() < 3.0, "{name} {mode:?}: heading {}", fix.heading_deg);
+        let heading = fix.heading_deg.unwrap_or(f64::NAN);
+        assert!((heading - HEADING_DEG).abs() < 3.0, "{name} {mode:?}: heading {heading}");
     }
 }

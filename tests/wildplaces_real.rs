@@ -80,7 +80,7 @@ fn v04_frames_outside_the_map_and_mirrored_frames_give_no_fix() {
     for &i in &outside {
         let f = loc.localize(&run.frames[i].stems, None);
         if f.status == Status::Fix {
-            fixes.push(format!("outside frame {i}: {} matched, fa {:.1e}", f.matched, f.false_alarm));
+            fixes.push(format!("outside frame {i}: {} matched, fa {:?}", f.matched, f.false_alarm));
         }
     }
     for &i in &mirrored {
@@ -88,7 +88,7 @@ fn v04_frames_outside_the_map_and_mirrored_frames_give_no_fix() {
             StemMap { stems: run.frames[i].stems.stems.iter().map(|s| canopus::Stem { y: -s.y, ..*s }).collect() };
         let f = loc.localize(&stems, None);
         if f.status == Status::Fix {
-            fixes.push(format!("mirrored frame {i}: {} matched, fa {:.1e}", f.matched, f.false_alarm));
+            fixes.push(format!("mirrored frame {i}: {} matched, fa {:?}", f.matched, f.false_alarm));
         }
     }
     let trials = outside.len() + mirrored.len();
@@ -243,7 +243,7 @@ fn v04_run_pipeline_recovers_from_a_kidnap() {
     let wrong = out
         .iter()
         .filter(|f| matches!(f.state, FrameState::Tracking | FrameState::Relocalized))
-        .filter(|f| f.fix.pose().distance(&f.truth.unwrap()) > 3.0)
+        .filter(|f| f.fix.pose().is_some_and(|p| p.distance(&f.truth.unwrap()) > 3.0))
         .count();
     eprintln!("kidnap by {jump:.0} m: re-localized {back} frames after it, {wrong} fixes > 3 m off taken");
     assert!(jump > 100.0, "the kidnap moves {jump:.0} m");

@@ -13,11 +13,11 @@ use egui::Color32;
 use egui_plot::{Line, MarkerShape, Plot, Points};
 
 use crate::map::{Constellation, StemMap};
+use crate::matching::geom::Pose2;
 use crate::matching::trace::StartGrid;
 use crate::matching::{localize, Fix, MatchParams, Mode, Prior};
 use crate::run::odometry::relative;
 use crate::run::submap::{Submap, SubmapParams};
-use crate::sim::path::Pose;
 use crate::sim::run::{ScanInput, StemDetector, TruthStems, TruthStemsParams};
 use crate::tracking::Odometry;
 
@@ -37,7 +37,7 @@ pub struct MatchOutcome {
     pub map: Arc<Constellation>,
     /// Stems in the robot frame.
     pub stems: StemMap,
-    pub truth: Option<Pose>,
+    pub truth: Option<Pose2>,
     pub prior: Option<Prior>,
     pub source: String,
     /// Thesis mode with a prior: every grid start and its final E.
@@ -48,7 +48,7 @@ pub struct MatchOutcome {
 pub fn run_match(
     map: Arc<Constellation>,
     stems: StemMap,
-    truth: Option<Pose>,
+    truth: Option<Pose2>,
     prior: Option<Prior>,
     p: &MatchParams,
     source: String,
@@ -64,21 +64,20 @@ pub fn run_match(
 
 /// The submap at pose `k` of the first path (the truth detector's stems of the poses of the
 /// last [`SubmapParams::length_m`], moved into pose `k`'s frame), with the true pose.
-pub fn demo_scan(w: &DemoWorld, k: usize) -> Option<(StemMap, Pose)> {
+pub fn demo_scan(w: &DemoWorld, k: usize) -> Option<(StemMap, Pose2)> {
     let path = w.paths.first()?;
     let k = k.min(path.poses.len().checked_sub(1)?);
     let det = TruthStems::new(&w.world, TruthStemsParams::default());
     let sp = SubmapParams::default();
     let mut sm = Submap::new(&sp).ok()?;
-    let pose2 = crate::run::simulated::pose2;
     let (mut first, mut travelled) = (k, 0.0);
     while first > 0 && travelled <= sp.length_m {
-        travelled += pose2(&path.poses[first - 1]).distance(&pose2(&path.poses[first]));
+        travelled += path.poses[first - 1].distance(&path.poses[first]);
         first -= 1;
     }
     for j in first..=k {
         let (dx, dy, dh) = match j.checked_sub(1).filter(|_| j > first) {
-            Some(i) => relative(&pose2(&path.poses[i]), &pose2(&path.poses[j])),
+            Some(i) => relative(&path.poses[i], &path.poses[j]),
             None => (0.0, 0.0, 0.0),
         };
         let input = ScanInput { cloud: None, sensor_z_m: 0.0, pose_index: j, true_pose: path.poses[j] };
@@ -88,9 +87,9 @@ pub fn demo_scan(w: &DemoWorld, k: usize) -> Option<(StemMap, Pose)> {
 }
 
 /// A prior near the true pose, with the sigmas a tracking filter would give it.
-pub fn demo_prior(t: &Pose) -> Prior {
+pub fn demo_prior(t: &Pose2) -> Prior {
     let (dx, dy, dh) = DEMO_PRIOR_OFFSET;
-    Prior::new(t.easting + dx, t.northing + dy, Some(t.heading_deg + dh)).with_sigma(Some(3.0), Some(5.0))
+    Prior::new(t.e + dx, t.n + dy, Some(t.heading_deg() + dh)).with_sigma(Some(3.0), Some(5.0))
 }
 
 /// Side panel: mode, pose, run button, fix summary, start stepping, MatchParams sliders.
@@ -119,11 +118,10 @@ pub fn side(ui: &mut egui::Ui, st: &mut AppState, data: &Data, steps: &mut Match
 }
 
 /// `v` with `digits` decimals, or "-" when it is not a number.
-pub fn or_dash(v: f64, digits: usize) -> String {
-    if v.is_finite() {
-        format!("{v:.digits$}")
-    } else {
-        "-".into()
+pub fn or_dash(v: impl Into<Option<f64>>, digits: usize) -> String {
+    match v.into() {
+        Some(v) if v.is_finite() => format!("{v:.digits$}"),
+        _ => "-".into(),
     }
 }
 
@@ -136,8 +134,7 @@ fn fix_summary(ui: &mut egui::Ui, m: &MatchOutcome) {
     let (rmse, q) = (or_dash(f.rmse_m, 2), or_dash(f.quality, 2));
     ui.label(format!("{} of {} stems matched, rmse {rmse} m, quality {q}", f.matched, f.n_stems));
     if let Some(t) = &m.truth {
-        let err = (f.easting - t.easting).hypot(f.northing - t.northing);
-        ui.label(format!("error vs truth {} m", or_dash(err, 2)));
+        ui.label(format!("error vs truth {} m", or_dash(f.pose().map(|p| p.distance(t)), 2)));
     }
 }
 
@@ -182,14 +179,14 @@ fn draw_stems_at_fix(pui: &mut egui_plot::PlotUi, m: &MatchOutcome) {
 
 /// Where the stems are drawn: at the fix, else at the prior, else at the truth.
 fn pose_for_drawing(m: &MatchOutcome) -> (f64, f64, f64) {
-    if m.fix.easting.is_finite() && m.fix.status == crate::matching::Status::Fix {
-        return (m.fix.easting, m.fix.northing, m.fix.heading_deg);
+    if let Some(p) = m.fix.pose().filter(|_| m.fix.status == crate::matching::Status::Fix) {
+        return (p.e, p.n, p.heading_deg());
     }
     if let Some(p) = &m.prior {
         return (p.easting, p.northing, p.heading_deg.unwrap_or(0.0));
     }
     if let Some(t) = m.truth {
-        return (t.easting, t.northing, t.heading_deg);
+        return (t.e, t.n, t.heading_deg());
     }
     map_centre(&m.map)
 }
@@ -216,22 +213,22 @@ fn to_world((e, n, h): (f64, f64, f64), x: f64, y: f64) -> [f64; 2] {
 fn draw_fix(pui: &mut egui_plot::PlotUi, m: &MatchOutcome) {
     let f = &m.fix;
     if let Some(t) = &m.truth {
-        let tip = to_world((t.easting, t.northing, t.heading_deg), 3.0, 0.0);
-        pui.line(Line::new("true pose", vec![[t.easting, t.northing], tip]).color(Color32::WHITE).width(2.0));
-        pui.points(Points::new("true pose", vec![[t.easting, t.northing]]).radius(5.0).color(Color32::WHITE));
+        let tip = to_world((t.e, t.n, t.heading_deg()), 3.0, 0.0);
+        pui.line(Line::new("true pose", vec![[t.e, t.n], tip]).color(Color32::WHITE).width(2.0));
+        pui.points(Points::new("true pose", vec![[t.e, t.n]]).radius(5.0).color(Color32::WHITE));
     }
-    if f.status != crate::matching::Status::Fix || !f.easting.is_finite() {
+    let Some(pose) = f.pose().filter(|_| f.status == crate::matching::Status::Fix) else {
         return;
+    };
+    pui.points(Points::new("fix", vec![[pose.e, pose.n]]).shape(MarkerShape::Plus).radius(8.0).color(Color32::RED));
+    if let Some(c) = f.covariance {
+        pui.line(Line::new("fix 2σ", ellipse(&pose, &c)).color(Color32::RED).width(2.0));
     }
-    pui.points(
-        Points::new("fix", vec![[f.easting, f.northing]]).shape(MarkerShape::Plus).radius(8.0).color(Color32::RED),
-    );
-    pui.line(Line::new("fix 2σ", ellipse(f)).color(Color32::RED).width(2.0));
 }
 
-/// The 2-D position covariance ellipse at [`ELLIPSE_SIGMA`].
-fn ellipse(f: &Fix) -> Vec<[f64; 2]> {
-    let (a, b, d) = (f.covariance[0][0], f.covariance[0][1], f.covariance[1][1]);
+/// The 2-D position covariance ellipse at [`ELLIPSE_SIGMA`] around `pose`.
+fn ellipse(pose: &Pose2, cov: &[[f64; 3]; 3]) -> Vec<[f64; 2]> {
+    let (a, b, d) = (cov[0][0], cov[0][1], cov[1][1]);
     let tr = (a + d) / 2.0;
     let disc = (((a - d) / 2.0).powi(2) + b * b).sqrt();
     let (l1, l2) = ((tr + disc).max(0.0), (tr - disc).max(0.0));
@@ -242,7 +239,7 @@ fn ellipse(f: &Fix) -> Vec<[f64; 2]> {
         .map(|k| {
             let t = k as f64 / 48.0 * std::f64::consts::TAU;
             let (x, y) = (r1 * t.cos(), r2 * t.sin());
-            [f.easting + c * x - s * y, f.northing + s * x + c * y]
+            [pose.e + c * x - s * y, pose.n + s * x + c * y]
         })
         .collect()
 }

@@ -170,7 +170,7 @@ pub fn central(ui: &mut egui::Ui, data: &Data, player: &mut RunPlayer) {
         let trees: Vec<[f64; 2]> = s.world.map.trees.iter().map(|t| [t.easting, t.northing]).collect();
         pui.points(Points::new("map S", trees).radius(1.5).color(Color32::from_rgb(60, 140, 60)).allow_hover(false));
         for path in &s.world.paths {
-            let truth: Vec<[f64; 2]> = path.poses.iter().map(|p| [p.easting, p.northing]).collect();
+            let truth: Vec<[f64; 2]> = path.poses.iter().map(|p| [p.e, p.n]).collect();
             pui.line(Line::new("true path", truth).color(Color32::WHITE).width(2.0));
         }
         let est: Vec<[f64; 2]> = s.results.iter().filter_map(|r| r.est).map(|e| [e[0], e[1]]).collect();

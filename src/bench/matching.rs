@@ -16,7 +16,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use canopus::io::maps::{read_constellation, read_stems};
-use canopus::matching::synth::{self, ScanParams};
+use canopus::matching::synth::{self, PointScanParams};
 use canopus::matching::{GlobalIndex, Localizer, MatchParams, Mode, Prior, Status};
 use canopus::{Error, Result};
 
@@ -145,7 +145,7 @@ fn thesis_vs_peer(a: &BenchArgs) -> Result<()> {
     let text = String::from_utf8_lossy(&peer.stdout);
     let peer_s = text.lines().find_map(|l| l.strip_prefix("elapsed_s=")).and_then(|v| v.trim().parse::<f64>().ok());
     let peer_json: Option<serde_json::Value> = text.lines().next().and_then(|l| serde_json::from_str(l).ok());
-    let err = (f.easting - te[0]).hypot(f.northing - te[1]);
+    let err = f.pose().map_or(f64::NAN, |p| (p.e - te[0]).hypot(p.n - te[1]));
     let (cpu, read) = (median(cpu_ms), median(read_ms));
     row(
         "thesis fix, 1296 starts (read+match)",
@@ -154,10 +154,10 @@ fn thesis_vs_peer(a: &BenchArgs) -> Result<()> {
             "wall, median of {}; cpu {:.2} ms; error {err:.3} m; fix {:.6} {:.6} {:.6} deg, rmse {:.6} m, {} matched",
             a.reps.max(1),
             cpu,
-            f.easting,
-            f.northing,
-            f.heading_deg,
-            f.rmse_m,
+            f.easting.unwrap_or(f64::NAN),
+            f.northing.unwrap_or(f64::NAN),
+            f.heading_deg.unwrap_or(f64::NAN),
+            f.rmse_m.unwrap_or(f64::NAN),
             f.matched
         ),
     );
@@ -267,8 +267,8 @@ impl Times {
     }
 }
 
-fn poses_bench(a: &BenchArgs, w: &synth::World, loc: &Localizer, radius: f64, rng: &mut ChaCha8Rng) {
-    let sp = ScanParams { radius_m: radius, ..ScanParams::default() };
+fn poses_bench(a: &BenchArgs, w: &synth::PointWorld, loc: &Localizer, radius: f64, rng: &mut ChaCha8Rng) {
+    let sp = PointScanParams { radius_m: radius, ..PointScanParams::default() };
     let (mut g, mut c) = (Times::default(), Times::default());
     let (mut g_ok, mut g_wrong, mut c_ok, mut n) = (0, 0, 0, 0);
     while n < a.poses {
@@ -279,12 +279,12 @@ fn poses_bench(a: &BenchArgs, w: &synth::World, loc: &Localizer, radius: f64, rn
         }
         n += 1;
         let f = g.time(|| loc.localize(&s.stems, None));
-        let e = (f.easting - pose.e).hypot(f.northing - pose.n);
+        let e = f.pose().map_or(f64::NAN, |p| p.distance(&pose));
         g_ok += usize::from(f.status == Status::Fix && e < 2.0);
         g_wrong += usize::from(f.status == Status::Fix && e >= 2.0);
         let prior = Prior::new(pose.e + 8.0, pose.n - 5.0, None);
         let f = c.time(|| loc.localize(&s.stems, Some(&prior)));
-        c_ok += usize::from(f.status == Status::Fix && (f.easting - pose.e).hypot(f.northing - pose.n) < 1.0);
+        c_ok += usize::from(f.status == Status::Fix && f.pose().is_some_and(|p| p.distance(&pose) < 1.0));
     }
     row(
         &format!("global fix, 1 km2, r {radius} m (median)"),

@@ -7,9 +7,10 @@ use std::time::Instant;
 
 use clap::Args;
 
+use canopus::matching::geom::Pose2;
 use canopus::sim::output::{synthesize, SynthParams};
 use canopus::sim::run::scan_to_cloud;
-use canopus::sim::scan::{LocalPose, Scene};
+use canopus::sim::scan::Scene;
 use canopus::{Error, Result};
 
 /// Arguments of `canopus-bench synth`.
@@ -71,9 +72,9 @@ pub fn run(a: BenchSynthArgs) -> Result<()> {
     let n = a.scans.min(paths[0].poses.len());
     let (mut cast, mut write, mut points) = (0.0, 0.0, 0usize);
     for (k, pose) in paths[0].poses.iter().take(n).enumerate() {
-        let (x, y) = world.to_local(pose.easting, pose.northing);
+        let (x, y) = world.to_local(pose.e, pose.n);
         let t = Instant::now();
-        let s = scene.scan(LocalPose { x, y, heading_rad: pose.heading_deg.to_radians() }, k as u64, &p.scan);
+        let s = scene.scan(Pose2::new(x, y, pose.theta), k as u64, &p.scan);
         cast += t.elapsed().as_secs_f64();
         points += s.xyz.len();
         let t = Instant::now();

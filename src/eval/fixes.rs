@@ -29,11 +29,11 @@ pub enum Outcome {
 
 /// Scores `fix` against `truth`.
 pub fn outcome(fix: &Fix, truth: &Pose2) -> Outcome {
-    if fix.status != Status::Fix {
+    let Some(pose) = fix.pose().filter(|_| fix.status == Status::Fix) else {
         return Outcome::NoFix;
-    }
-    let d = fix.pose().distance(truth);
-    if d <= RIGHT_M && fix.pose().heading_diff(truth).to_degrees() <= RIGHT_DEG {
+    };
+    let d = pose.distance(truth);
+    if d <= RIGHT_M && pose.heading_diff(truth).to_degrees() <= RIGHT_DEG {
         Outcome::Right
     } else if d > WRONG_M {
         Outcome::Wrong
@@ -94,7 +94,7 @@ mod tests {
 
     fn fix_at(e: f64, n: f64, heading_deg: f64) -> Fix {
         let mut f = Fix::empty(Status::Fix, Mode::Global, 10);
-        (f.easting, f.northing, f.heading_deg) = (e, n, heading_deg);
+        (f.easting, f.northing, f.heading_deg) = (Some(e), Some(n), Some(heading_deg));
         f
     }
 

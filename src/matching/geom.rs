@@ -31,6 +31,18 @@ impl Pose2 {
     pub fn new(e: f64, n: f64, theta: f64) -> Pose2 {
         Pose2 { e, n, theta }
     }
+    /// A pose from position and heading in degrees (counter-clockwise from east).
+    pub fn from_deg(e: f64, n: f64, heading_deg: f64) -> Pose2 {
+        Pose2 { e, n, theta: heading_deg.to_radians() }
+    }
+    /// Heading, radians counter-clockwise from east.
+    pub fn heading_rad(&self) -> f64 {
+        self.theta
+    }
+    /// Heading, degrees counter-clockwise from east (not wrapped).
+    pub fn heading_deg(&self) -> f64 {
+        self.theta.to_degrees()
+    }
     /// World coordinates of robot-frame point `p`.
     #[inline]
     pub fn apply(&self, p: [f64; 2]) -> [f64; 2] {

@@ -262,16 +262,19 @@ impl Status {
     }
 }
 
-fn nan_f64<'de, D: Deserializer<'de>>(d: D) -> std::result::Result<f64, D::Error> {
-    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+/// Writes a missing covariance as a 3x3 matrix of nulls (the shape a reader expects).
+fn null_cov<S: serde::Serializer>(c: &Option<[[f64; 3]; 3]>, s: S) -> std::result::Result<S::Ok, S::Error> {
+    c.unwrap_or([[f64::NAN; 3]; 3]).map(|r| r.map(|x| x.is_finite().then_some(x))).serialize(s)
 }
 
-fn nan_cov<'de, D: Deserializer<'de>>(d: D) -> std::result::Result<[[f64; 3]; 3], D::Error> {
-    let v = <[[Option<f64>; 3]; 3]>::deserialize(d)?;
-    Ok(v.map(|r| r.map(|x| x.unwrap_or(f64::NAN))))
+/// Reads a covariance written as a matrix (a matrix with a null cell or `null` is none).
+fn opt_cov<'de, D: Deserializer<'de>>(d: D) -> std::result::Result<Option<[[f64; 3]; 3]>, D::Error> {
+    let v = Option::<[[Option<f64>; 3]; 3]>::deserialize(d)?;
+    Ok(v.and_then(|m| m.iter().flatten().all(Option::is_some).then(|| m.map(|r| r.map(|x| x.unwrap_or(f64::NAN))))))
 }
 
-/// A position fix. Unknown numbers are NaN (`null` in JSON).
+/// A position fix. The pose, its covariance and the fit figures are `None` (`null` in JSON)
+/// without a pose.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Fix {
     /// fix | no_fix | too_few.
@@ -279,20 +282,16 @@ pub struct Fix {
     /// The matcher that produced it.
     pub mode: Mode,
     /// Robot (stem-map origin) easting, metres.
-    #[serde(deserialize_with = "nan_f64")]
-    pub easting: f64,
+    pub easting: Option<f64>,
     /// Robot northing, metres.
-    #[serde(deserialize_with = "nan_f64")]
-    pub northing: f64,
+    pub northing: Option<f64>,
     /// Heading, degrees counter-clockwise from east, [0, 360).
-    #[serde(deserialize_with = "nan_f64")]
-    pub heading_deg: f64,
+    pub heading_deg: Option<f64>,
     /// Covariance over (easting m, northing m, heading deg) from the inlier residuals.
-    #[serde(deserialize_with = "nan_cov")]
-    pub covariance: [[f64; 3]; 3],
+    #[serde(serialize_with = "null_cov", deserialize_with = "opt_cov")]
+    pub covariance: Option<[[f64; 3]; 3]>,
     /// RMS distance of the matched stems to their trees, metres.
-    #[serde(deserialize_with = "nan_f64")]
-    pub rmse_m: f64,
+    pub rmse_m: Option<f64>,
     /// Number of matched stems.
     pub matched: usize,
     /// Number of finite stems in the scan.
@@ -303,9 +302,9 @@ pub struct Fix {
     pub quality: f64,
     /// 0..1, near 1 = ambiguous; see the module docs.
     pub runner_up_ratio: f64,
-    /// Binomial false-alarm probability of the solution (consensus, global); NaN in thesis mode.
-    #[serde(deserialize_with = "nan_f64")]
-    pub false_alarm: f64,
+    /// Binomial false-alarm probability of the solution (consensus, global); `None` in thesis
+    /// mode.
+    pub false_alarm: Option<f64>,
     /// Time spent, milliseconds.
     pub ms: f64,
     /// Why there is no fix (empty with a fix): `too few stems`, `empty map`, `no prior`, `no
@@ -321,17 +320,17 @@ impl Fix {
         Fix {
             status,
             mode,
-            easting: f64::NAN,
-            northing: f64::NAN,
-            heading_deg: f64::NAN,
-            covariance: [[f64::NAN; 3]; 3],
-            rmse_m: f64::NAN,
+            easting: None,
+            northing: None,
+            heading_deg: None,
+            covariance: None,
+            rmse_m: None,
             matched: 0,
             n_stems,
             inliers: Vec::new(),
             quality: 0.0,
             runner_up_ratio: 0.0,
-            false_alarm: f64::NAN,
+            false_alarm: None,
             ms: 0.0,
             reason: String::new(),
         }
@@ -340,13 +339,37 @@ impl Fix {
     pub fn refused(status: Status, mode: Mode, n_stems: usize, reason: &str) -> Fix {
         Fix { reason: reason.to_string(), ..Fix::empty(status, mode, n_stems) }
     }
-    /// The pose (heading in radians); NaN fields without a fix.
-    pub fn pose(&self) -> Pose2 {
-        Pose2::new(self.easting, self.northing, self.heading_deg.to_radians())
+    /// The pose, when the fix has one.
+    pub fn pose(&self) -> Option<Pose2> {
+        Some(Pose2::from_deg(self.easting?, self.northing?, self.heading_deg?))
     }
     /// The fix as one JSON line.
     pub fn to_json(&self) -> String {
         serde_json::to_string(self).expect("fix serialises")
+    }
+}
+
+/// `Some(x)` when `x` is finite.
+pub(crate) fn finite(x: f64) -> Option<f64> {
+    x.is_finite().then_some(x)
+}
+
+/// One line: `fix at E 403829.12 N 3287412.55, heading 93.1 deg, 12 of 30 stems matched`, or
+/// the status and the reason (`no_fix: too few inliers`).
+impl std::fmt::Display for Fix {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match (self.status, self.pose()) {
+            (Status::Fix, Some(p)) => write!(
+                f,
+                "fix at E {:.2} N {:.2}, heading {:.1} deg, {} of {} stems matched",
+                p.e,
+                p.n,
+                self.heading_deg.unwrap_or(f64::NAN),
+                self.matched,
+                self.n_stems
+            ),
+            (s, _) => write!(f, "{}: {}", s.as_str(), self.reason),
+        }
     }
 }
 
@@ -582,12 +605,12 @@ impl Localizer {
         let (verdict, fa) = self.thesis_verdict(scan, prior, &r.pose, &pairs, max_false_alarm);
         if let Err(why) = verdict {
             let mut f = Fix::refused(Status::NoFix, Mode::Thesis, scan.pts.len(), why);
-            (f.matched, f.false_alarm, f.runner_up_ratio) = (pairs.len(), fa, ratio);
+            (f.matched, f.false_alarm, f.runner_up_ratio) = (pairs.len(), finite(fa), ratio);
             return f;
         }
         let mut fix = self.make_fix(Status::Fix, Mode::Thesis, scan, &r.pose, &pairs, &kept_pairs, rmse);
         fix.runner_up_ratio = ratio;
-        fix.false_alarm = fa;
+        fix.false_alarm = finite(fa);
         fix.quality = (1.0 - fa) * pairs.len() as f64 / scan.pts.len() as f64;
         fix
     }
@@ -721,11 +744,11 @@ impl Localizer {
         let ratio = sel.runner_up.as_ref().map_or(0.0, |r| r.inliers.len() as f64 / k.max(1) as f64);
         if let Err(why) = verdict {
             let mut f = Fix::refused(Status::NoFix, mode, n, why);
-            (f.matched, f.false_alarm, f.runner_up_ratio) = (k, fa, ratio);
+            (f.matched, f.false_alarm, f.runner_up_ratio) = (k, finite(fa), ratio);
             return f;
         }
         let mut f = self.hypothesis_fix(scan, mode, &best);
-        f.false_alarm = fa;
+        f.false_alarm = finite(fa);
         f.runner_up_ratio = ratio;
         f.quality = (1.0 - fa) * k as f64 / n as f64;
         f
@@ -800,16 +823,16 @@ impl Localizer {
         rmse_m: f64,
     ) -> Fix {
         let mut f = Fix::empty(status, mode, scan.pts.len());
-        f.easting = pose.e;
-        f.northing = pose.n;
-        f.heading_deg = (pose.theta * DEG).rem_euclid(360.0);
+        f.easting = Some(pose.e);
+        f.northing = Some(pose.n);
+        f.heading_deg = Some((pose.theta * DEG).rem_euclid(360.0));
         if cov_pairs.len() >= MIN_COV_PAIRS {
             let (src, dst) = pair_points(&self.trees, &scan.pts, cov_pairs);
             if let Some(c) = pose_covariance(pose, &src, &dst, self.params.min_sigma_m) {
-                f.covariance = c;
+                f.covariance = Some(c);
             }
         }
-        f.rmse_m = rmse_m;
+        f.rmse_m = finite(rmse_m);
         f.matched = pairs.len();
         f.inliers = pairs.iter().map(|p| [scan.ids[p[0]], self.tree_ids[p[1]]]).collect();
         f
@@ -874,10 +897,11 @@ mod tests {
         for mode in [Mode::Thesis, Mode::Consensus, Mode::Global] {
             let f = loc.localize_with(&stems, Some(&prior_of(&truth, 6.0, -7.0)), mode);
             assert_eq!(f.status, Status::Fix, "{mode:?}: {} {f:?}", f.reason);
-            assert!(f.pose().distance(&truth) < 1e-6, "{mode:?} {f:?}");
-            assert!(f.pose().heading_diff(&truth) < 1e-6);
+            let pose = f.pose().unwrap();
+            assert!(pose.distance(&truth) < 1e-6, "{mode:?} {f:?}");
+            assert!(pose.heading_diff(&truth) < 1e-6);
             assert_eq!(f.matched, stems.stems.len());
-            assert!(f.covariance[0][0] > 0.0 && f.quality > 0.5);
+            assert!(f.covariance.unwrap()[0][0] > 0.0 && f.quality > 0.5);
         }
     }
 
@@ -891,7 +915,7 @@ mod tests {
         for mode in [Mode::Thesis, Mode::Consensus, Mode::Global] {
             let f = loc.localize_with(&stems, Some(&prior_of(&truth, 0.0, 0.0)), mode);
             assert_eq!(f.status, Status::TooFew);
-            assert!(f.easting.is_nan());
+            assert!(f.easting.is_none() && f.pose().is_none());
         }
         // Non-finite stems do not count.
         stems.stems.push(Stem::at(f64::NAN, 1.0));
@@ -958,7 +982,7 @@ mod tests {
         stems.stems.extend(extra);
         let f = loc.localize(&stems, Some(&prior_of(&truth, 3.0, 3.0)));
         assert_eq!(f.status, Status::Fix);
-        assert!(f.pose().distance(&truth) < 1e-6);
+        assert!(f.pose().unwrap().distance(&truth) < 1e-6);
         assert_eq!(f.matched * 2, stems.stems.len());
     }
 
@@ -967,8 +991,17 @@ mod tests {
         let f = Fix::empty(Status::NoFix, Mode::Global, 5);
         let j = f.to_json();
         assert!(j.contains("\"status\":\"no_fix\"") && j.contains("\"easting\":null"), "{j}");
+        assert!(j.contains("\"covariance\":[[null,null,null],[null,null,null],[null,null,null]]"), "{j}");
         let back: Fix = serde_json::from_str(&j).unwrap();
-        assert!(back.easting.is_nan() && back.status == Status::NoFix);
+        assert_eq!(back, f);
+        let mut with = Fix::empty(Status::Fix, Mode::Global, 5);
+        (with.easting, with.northing, with.heading_deg) = (Some(1.5), Some(-2.0), Some(90.0));
+        with.covariance = Some([[0.01, 0.0, 0.0], [0.0, 0.01, 0.0], [0.0, 0.0, 0.2]]);
+        let back: Fix = serde_json::from_str(&with.to_json()).unwrap();
+        assert_eq!(back, with);
+        assert_eq!(back.pose(), Some(Pose2::from_deg(1.5, -2.0, 90.0)));
+        assert_eq!(with.to_string(), "fix at E 1.50 N -2.00, heading 90.0 deg, 0 of 5 stems matched");
+        assert_eq!(Fix::refused(Status::NoFix, Mode::Global, 5, "no candidate").to_string(), "no_fix: no candidate");
     }
 
     #[test]
@@ -1010,7 +1043,7 @@ mod tests {
             let prior = Prior::new(truth.e + de, truth.n + dn, None);
             let c = loc.localize_with(&stems, Some(&prior), Mode::Consensus);
             prop_assert_eq!(c.status, Status::Fix);
-            prop_assert!(c.pose().distance(&truth) < 1e-6);
+            prop_assert!(c.pose().unwrap().distance(&truth) < 1e-6);
             // ICP from a start near the truth converges exactly.
             let pts: Vec<[f64; 2]> = stems.stems.iter().map(|s| [s.x, s.y]).collect();
             let start = Pose2::new(truth.e + de * 0.05, truth.n + dn * 0.05, th + 0.02);

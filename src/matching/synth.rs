@@ -1,4 +1,5 @@
-//! Small synthetic worlds for the matching tests and benchmarks (independent of `sim`).
+//! Small synthetic point worlds for the matching tests and benchmarks: trees as points, scans as
+//! noisy subsets (independent of `sim`, whose [`crate::sim::world::World`] is a 3-D forest).
 //!
 //! 1. Forest: a Poisson number of trees (density per hectare) in a rectangle whose
 //!    lower-left corner is at UTM-like coordinates, laid out ([`Layout`]) uniformly, in
@@ -28,7 +29,7 @@ const M2_PER_HA: f64 = 10_000.0;
 
 /// A synthetic world: the true trees and the noisy overhead map of them.
 #[derive(Debug, Clone)]
-pub struct World {
+pub struct PointWorld {
     /// True tree positions (index = map tree index).
     pub truth: Vec<[f64; 2]>,
     /// The overhead map (in `truth`'s order until [`with_map_errors`] drops and adds trees).
@@ -39,7 +40,7 @@ pub struct World {
 
 /// How a scan is made.
 #[derive(Debug, Clone, PartialEq)]
-pub struct ScanParams {
+pub struct PointScanParams {
     /// Trees within this range of the robot are seen, metres.
     pub radius_m: f64,
     /// Probability that a tree in range is missed.
@@ -50,15 +51,15 @@ pub struct ScanParams {
     pub stem_sigma_m: f64,
 }
 
-impl Default for ScanParams {
+impl Default for PointScanParams {
     fn default() -> Self {
-        ScanParams { radius_m: 15.0, miss_fraction: 0.3, false_fraction: 0.3, stem_sigma_m: 0.03 }
+        PointScanParams { radius_m: 15.0, miss_fraction: 0.3, false_fraction: 0.3, stem_sigma_m: 0.03 }
     }
 }
 
 /// A scan with its truth.
 #[derive(Debug, Clone)]
-pub struct Scan {
+pub struct PointScan {
     /// Stems in the robot frame.
     pub stems: StemMap,
     /// The true pose.
@@ -101,7 +102,7 @@ pub const ROW_JITTER_M: f64 = 0.25;
 pub const ROW_GAP_FRACTION: f64 = 0.1;
 
 /// Step 1-2 of the module docs, uniform trees.
-pub fn world(size_m: [f64; 2], density_per_ha: f64, map_sigma_m: f64, rng: &mut ChaCha8Rng) -> World {
+pub fn world(size_m: [f64; 2], density_per_ha: f64, map_sigma_m: f64, rng: &mut ChaCha8Rng) -> PointWorld {
     world_laid_out(Layout::Uniform, size_m, density_per_ha, map_sigma_m, rng)
 }
 
@@ -112,7 +113,7 @@ pub fn world_laid_out(
     density_per_ha: f64,
     map_sigma_m: f64,
     rng: &mut ChaCha8Rng,
-) -> World {
+) -> PointWorld {
     let truth = match layout {
         Layout::Uniform => uniform_trees(size_m, density_per_ha, rng),
         Layout::Clumped => clumped_trees(size_m, density_per_ha, rng),
@@ -120,19 +121,19 @@ pub fn world_laid_out(
     };
     let noise = Normal::new(0.0, map_sigma_m.max(0.0)).expect("sigma >= 0");
     let trees = truth.iter().map(|t| MapTree::at(t[0] + noise.sample(rng), t[1] + noise.sample(rng))).collect();
-    World { truth, map: Constellation { crs: None, trees }, size_m }
+    PointWorld { truth, map: Constellation { crs: None, trees }, size_m }
 }
 
 /// `w` with each map tree dropped with probability `missing_fraction` and false map trees,
 /// `false_fraction` of the true count, added uniform over the world (module docs, step 2).
 /// The map's order no longer follows `truth`; scans still name the true tree of each stem.
-pub fn with_map_errors(w: World, missing_fraction: f64, false_fraction: f64, rng: &mut ChaCha8Rng) -> World {
+pub fn with_map_errors(w: PointWorld, missing_fraction: f64, false_fraction: f64, rng: &mut ChaCha8Rng) -> PointWorld {
     let mut trees: Vec<MapTree> = w.map.trees.into_iter().filter(|_| rng.gen::<f64>() >= missing_fraction).collect();
     let n_false = (false_fraction.max(0.0) * w.truth.len() as f64).round() as usize;
     for _ in 0..n_false {
         trees.push(MapTree::at(ORIGIN[0] + rng.gen::<f64>() * w.size_m[0], ORIGIN[1] + rng.gen::<f64>() * w.size_m[1]));
     }
-    World { map: Constellation { crs: w.map.crs, trees }, ..w }
+    PointWorld { map: Constellation { crs: w.map.crs, trees }, ..w }
 }
 
 fn poisson(lambda: f64, rng: &mut ChaCha8Rng) -> usize {
@@ -190,7 +191,7 @@ fn row_trees(size_m: [f64; 2], density_per_ha: f64, rng: &mut ChaCha8Rng) -> Vec
 }
 
 /// A uniformly random pose at least `margin_m` inside the world, any heading.
-pub fn random_pose(w: &World, margin_m: f64, rng: &mut ChaCha8Rng) -> Pose2 {
+pub fn random_pose(w: &PointWorld, margin_m: f64, rng: &mut ChaCha8Rng) -> Pose2 {
     let span = |s: f64| (s - 2.0 * margin_m).max(0.0);
     Pose2::new(
         ORIGIN[0] + margin_m + rng.gen::<f64>() * span(w.size_m[0]),
@@ -200,7 +201,7 @@ pub fn random_pose(w: &World, margin_m: f64, rng: &mut ChaCha8Rng) -> Pose2 {
 }
 
 /// Step 3 of the module docs (stems shuffled so their order carries no information).
-pub fn scan(w: &World, pose: Pose2, p: &ScanParams, rng: &mut ChaCha8Rng) -> Scan {
+pub fn scan(w: &PointWorld, pose: Pose2, p: &PointScanParams, rng: &mut ChaCha8Rng) -> PointScan {
     let noise = Normal::new(0.0, p.stem_sigma_m.max(0.0)).expect("sigma >= 0");
     let mut items: Vec<([f64; 2], Option<usize>)> = Vec::new();
     for (i, t) in w.truth.iter().enumerate() {
@@ -220,7 +221,7 @@ pub fn scan(w: &World, pose: Pose2, p: &ScanParams, rng: &mut ChaCha8Rng) -> Sca
     for k in (1..items.len()).rev() {
         items.swap(k, rng.gen_range(0..=k));
     }
-    Scan {
+    PointScan {
         stems: StemMap { stems: items.iter().map(|x| Stem::at(x.0[0], x.0[1])).collect() },
         pose,
         tree: items.iter().map(|x| x.1).collect(),

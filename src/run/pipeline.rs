@@ -211,18 +211,6 @@ impl FrameResult {
     }
 }
 
-fn timed(f: &Fix, t: f64) -> TimedFix {
-    TimedFix { t, easting: f.easting, northing: f.northing, heading_deg: f.heading_deg, covariance: f.covariance }
-}
-
-fn fix_pose(f: &Fix) -> Pose2 {
-    Pose2::new(f.easting, f.northing, f.heading_deg.to_radians())
-}
-
-fn usable(f: &Fix) -> bool {
-    f.status == Status::Fix && f.covariance.iter().flatten().all(|v| v.is_finite())
-}
-
 /// The `k` stems nearest the robot, in their original order.
 pub fn nearest_stems(stems: &StemMap, k: usize) -> StemMap {
     if stems.stems.len() <= k {
@@ -318,13 +306,13 @@ impl<'a> RunState<'a> {
     /// No filter: a global fix starts one.
     fn start(&mut self, time: f64, stems: &StemMap) -> (FrameState, Fix) {
         let fix = self.loc.localize_with(stems, None, Mode::Global);
-        if !usable(&fix) {
+        let Some(tf) = TimedFix::of(&fix, time) else {
             return (FrameState::Lost, fix);
-        }
-        self.filter = Some(Filter::from_fix(&timed(&fix, time), &self.p.track));
+        };
+        self.filter = Some(Filter::from_fix(&tf, &self.p.track));
         self.misses = 0;
         self.calibration.interrupt();
-        self.calibration.observe(fix_pose(&fix));
+        self.calibration.observe(tf.pose());
         self.last_fix_m = self.submap.travelled_m();
         (FrameState::Relocalized, fix)
     }
@@ -350,11 +338,13 @@ impl<'a> RunState<'a> {
         };
         let inflation = self.inflation();
         let filter = self.filter.as_mut().expect("a running filter");
-        if usable(&fix) && filter.update_inflated(&timed(&fix, time), &self.p.track, inflation) == FixUse::Used {
-            self.misses = 0;
-            self.last_fix_m = self.submap.travelled_m();
-            self.calibration.observe(fix_pose(&fix));
-            return (FrameState::Tracking, fix);
+        if let Some(tf) = TimedFix::of(&fix, time) {
+            if filter.update_inflated(&tf, &self.p.track, inflation) == FixUse::Used {
+                self.misses = 0;
+                self.last_fix_m = self.submap.travelled_m();
+                self.calibration.observe(tf.pose());
+                return (FrameState::Tracking, fix);
+            }
         }
         self.misses += 1;
         if self.misses < self.p.global_after_misses.max(1) {
@@ -362,10 +352,10 @@ impl<'a> RunState<'a> {
         }
         let recent = self.submap.stems_since(self.p.lost_submap_m);
         let global = self.loc.localize_with(&recent, None, Mode::Global);
-        if !usable(&global) {
-            return (FrameState::Coasting, fix);
+        match TimedFix::of(&global, time) {
+            Some(tf) => self.take(tf, global),
+            None => (FrameState::Coasting, fix),
         }
-        self.take(time, global)
     }
 
     /// The factor on the next fix's covariance (see [`RunParams::fix_overlap_weight`]).
@@ -377,19 +367,18 @@ impl<'a> RunState<'a> {
     /// A global fix found while lost: it enters the filter if the gate lets it, else the
     /// filter and the submap restart there (the submap's older frames may belong to the place
     /// the robot was taken from).
-    fn take(&mut self, time: f64, fix: Fix) -> (FrameState, Fix) {
+    fn take(&mut self, tf: TimedFix, fix: Fix) -> (FrameState, Fix) {
         let filter = self.filter.as_mut().expect("a running filter");
-        let tf = timed(&fix, time);
         self.misses = 0;
         self.last_fix_m = self.submap.travelled_m();
         if filter.update(&tf, &self.p.track) == FixUse::Used {
-            self.calibration.observe(fix_pose(&fix));
+            self.calibration.observe(tf.pose());
             return (FrameState::Tracking, fix);
         }
         *filter = Filter::from_fix(&tf, &self.p.track);
         self.submap.restart();
         self.calibration.interrupt();
-        self.calibration.observe(fix_pose(&fix));
+        self.calibration.observe(tf.pose());
         (FrameState::Relocalized, fix)
     }
 }

@@ -67,10 +67,9 @@ pub struct Playback {
 
 /// Where a frame's submap is drawn: at its fix, else at its filtered pose.
 fn submap_pose(f: &FrameResult) -> Option<Pose2> {
-    if f.fix.status == Status::Fix {
-        Some(f.fix.pose())
-    } else {
-        f.pose
+    match f.fix.status {
+        Status::Fix => f.fix.pose(),
+        _ => f.pose,
     }
 }
 
@@ -83,7 +82,7 @@ impl Playback {
                 frame: f.frame,
                 state: f.state,
                 pose: f.pose,
-                fix: (f.fix.status == Status::Fix).then(|| f.fix.pose()),
+                fix: f.fix.pose().filter(|_| f.fix.status == Status::Fix),
                 truth: f.truth,
                 dead_reckoning: dead_reckoning.and_then(|d| d.get(f.frame).copied()),
                 n_submap: f.n_submap,
@@ -233,7 +232,13 @@ mod tests {
         let truth = Pose2::new(100.0 + k as f64, 200.0, 0.5);
         let mut fix = Fix::refused(Status::NoFix, Mode::Consensus, 3, "too few inliers");
         if fixed {
-            fix = Fix { status: Status::Fix, easting: truth.e + 0.1, northing: truth.n, heading_deg: 30.0, ..fix };
+            fix = Fix {
+                status: Status::Fix,
+                easting: Some(truth.e + 0.1),
+                northing: Some(truth.n),
+                heading_deg: Some(30.0),
+                ..fix
+            };
         }
         FrameResult {
             frame: k,

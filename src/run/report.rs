@@ -80,8 +80,11 @@ pub fn summarize(frames: &[FrameResult], dead_reckoning: Option<&[Pose2]>) -> Su
     let count = |s: FrameState| frames.iter().filter(|f| f.state == s).count();
     let errors: Vec<f64> = frames.iter().filter_map(FrameResult::error_m).collect();
     let took_fix = |f: &&FrameResult| matches!(f.state, FrameState::Tracking | FrameState::Relocalized);
-    let fixes_over_3m =
-        frames.iter().filter(took_fix).filter(|f| f.truth.is_some_and(|t| f.fix.pose().distance(&t) > 3.0)).count();
+    let fixes_over_3m = frames
+        .iter()
+        .filter(took_fix)
+        .filter(|f| f.truth.zip(f.fix.pose()).is_some_and(|(t, p)| p.distance(&t) > 3.0))
+        .count();
     let dr: Vec<f64> = match dead_reckoning {
         Some(d) => frames.iter().filter_map(|f| Some(d.get(f.frame)?.distance(&f.truth?))).collect(),
         None => Vec::new(),
@@ -147,7 +150,7 @@ pub fn track_csv(frames: &[FrameResult], dead_reckoning: Option<&[Pose2]>) -> St
         let c = &f.covariance;
         let sigma = (0.5 * (c[0][0] + c[1][1])).sqrt();
         let cov = [c[0][0], c[0][1], c[1][1], c[0][2], c[1][2], c[2][2]].map(|v| num(Some(v))).join(",");
-        let fixed = (f.fix.status == crate::matching::Status::Fix).then(|| f.fix.pose());
+        let fixed = f.fix.pose().filter(|_| f.fix.status == crate::matching::Status::Fix);
         let dr = dead_reckoning.and_then(|d| d.get(f.frame).copied());
         let dr_error = dr.zip(f.truth).map(|(d, t)| d.distance(&t));
         let _ = writeln!(

@@ -23,7 +23,7 @@ use crate::sim::noise::hash64;
 use crate::sim::output::{ScanSidecar, SCANS_DIR};
 use crate::sim::path::RobotPath;
 use crate::sim::run::{scan_to_cloud, ScanInput, StemDetector, TruthStems, TruthStemsParams};
-use crate::sim::scan::{LocalPose, ScanParams, ScanPattern, Scene};
+use crate::sim::scan::{ScanParams, ScanPattern, Scene};
 use crate::sim::world::World;
 
 /// Parameters of a simulated run.
@@ -50,26 +50,21 @@ impl Default for SimRunParams {
     }
 }
 
-/// The true pose of a path pose as a [`Pose2`].
-pub fn pose2(p: &crate::sim::path::Pose) -> Pose2 {
-    Pose2::new(p.easting, p.northing, p.heading_deg.to_radians())
-}
-
 /// The run of `path` through `world`; see the module docs.
 pub fn ray_cast_run(world: &World, path: &RobotPath, p: &SimRunParams) -> Result<Run> {
     let detector = LidarStems::new(&p.stems)?;
     let scene = Scene::new(world);
-    let times = times_of(&path.poses.iter().map(pose2).collect::<Vec<_>>(), p.speed_m_s)?;
+    let times = times_of(&path.poses, p.speed_m_s)?;
     let frames = path
         .poses
         .par_iter()
         .enumerate()
         .map(|(k, pose)| {
-            let (x, y) = world.to_local(pose.easting, pose.northing);
-            let lp = LocalPose { x, y, heading_rad: pose.heading_deg.to_radians() };
+            let (x, y) = world.to_local(pose.e, pose.n);
+            let lp = Pose2::new(x, y, pose.theta);
             let pts = scene.scan(lp, hash64(0x5CA, k as u64, 0, 0), &p.scan);
             let (stems, _) = detector.stems_of(&scan_to_cloud(&pts), pts.sensor_z_m);
-            Frame { time: times[k], stems, truth: Some(pose2(pose)) }
+            Frame { time: times[k], stems, truth: Some(*pose) }
         })
         .collect();
     Ok(Run { frames })
@@ -80,11 +75,11 @@ pub fn ray_cast_run(world: &World, path: &RobotPath, p: &SimRunParams) -> Result
 /// (the GUI's Simulation view, in the browser too).
 pub fn truth_stem_run(world: &World, path: &RobotPath, p: &TruthStemsParams, speed_m_s: f64) -> Result<Run> {
     let det = TruthStems::new(world, p.clone());
-    let times = times_of(&path.poses.iter().map(pose2).collect::<Vec<_>>(), speed_m_s)?;
+    let times = times_of(&path.poses, speed_m_s)?;
     let frames = (path.poses.iter().enumerate())
         .map(|(k, pose)| {
             let input = ScanInput { cloud: None, sensor_z_m: 0.0, pose_index: k, true_pose: *pose };
-            Frame { time: times[k], stems: det.detect(&input), truth: Some(pose2(pose)) }
+            Frame { time: times[k], stems: det.detect(&input), truth: Some(*pose) }
         })
         .collect();
     Ok(Run { frames })

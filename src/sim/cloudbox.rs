@@ -9,7 +9,7 @@
 //!    minus the heading (x forward, y left, z up).
 
 use crate::io::cloud::Cloud;
-use crate::sim::path::Pose;
+use crate::matching::geom::Pose2;
 
 /// Radius around the pose used to find the ground height, metres.
 pub const GROUND_RADIUS_M: f64 = 2.0;
@@ -88,9 +88,9 @@ impl CloudBoxes {
     }
 
     /// Ground height under `pose` (low percentile near it), if any point is near.
-    pub fn ground_at(&self, pose: &Pose) -> Option<f64> {
+    pub fn ground_at(&self, pose: &Pose2) -> Option<f64> {
         let r = GROUND_RADIUS_M;
-        let (e, n) = (pose.easting, pose.northing);
+        let (e, n) = (pose.e, pose.n);
         let mut z: Vec<f64> = self
             .points_in(e - r, n - r, e + r, n + r)
             .into_iter()
@@ -106,12 +106,12 @@ impl CloudBoxes {
     }
 
     /// The box around `pose` in the robot frame (empty when the pose is off the cloud).
-    pub fn cut(&self, pose: &Pose) -> Cloud {
+    pub fn cut(&self, pose: &Pose2) -> Cloud {
         let h = 0.5 * self.box_m;
-        let (e, n) = (pose.easting, pose.northing);
+        let (e, n) = (pose.e, pose.n);
         let idx = self.points_in(e - h, n - h, e + h, n + h);
         let ground = self.ground_at(pose).unwrap_or(0.0);
-        let (s, c) = pose.heading_deg.to_radians().sin_cos();
+        let (s, c) = pose.theta.sin_cos();
         let mut out = Cloud::empty([0.0; 3]);
         out.crs = None;
         for i in idx {
@@ -140,7 +140,7 @@ mod tests {
         }
         pts.push([1030.0, 2015.0, 51.3]);
         let boxes = CloudBoxes::new(Cloud::from_world(&pts), 35.0);
-        let pose = Pose { easting: 1030.0, northing: 2030.0, heading_deg: 90.0 };
+        let pose = Pose2::from_deg(1030.0, 2030.0, 90.0);
         let c = boxes.cut(&pose);
         assert_eq!(c.len(), 35 * 35 + 1);
         assert!((boxes.ground_at(&pose).unwrap() - 50.0).abs() < 1e-6);

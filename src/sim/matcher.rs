@@ -2,7 +2,7 @@
 
 use crate::map::{Constellation, StemMap};
 use crate::matching::{Fix, Localizer, MatchParams, Mode, Prior, Status};
-use crate::sim::run::{LocalizeInput, PoseEstimate, PoseLocalizer, PriorPose};
+use crate::sim::run::{LocalizeInput, PoseEstimate, PoseLocalizer};
 
 /// Localizes every pose against one constellation map with a fixed mode.
 pub struct MatcherLocalizer {
@@ -18,20 +18,14 @@ impl MatcherLocalizer {
         Ok(MatcherLocalizer { localizer: Localizer::new(map, params)?, mode, last: None })
     }
     /// The full fix for `stems` (global mode without a prior).
-    pub fn fix(&self, stems: &StemMap, prior: Option<&PriorPose>) -> Fix {
-        let prior = prior.map(to_prior);
+    pub fn fix(&self, stems: &StemMap, prior: Option<&Prior>) -> Fix {
         let mode = if prior.is_none() { Mode::Global } else { self.mode };
-        self.localizer.localize_with(stems, prior.as_ref(), mode)
+        self.localizer.localize_with(stems, prior, mode)
     }
     /// The matcher's mode with a prior.
     pub fn mode(&self) -> Mode {
         self.mode
     }
-}
-
-/// The matcher's prior: position, heading and their sigmas.
-pub fn to_prior(p: &PriorPose) -> Prior {
-    Prior::new(p.easting, p.northing, Some(p.heading_deg)).with_sigma(Some(p.sigma_m), Some(p.heading_sigma_deg))
 }
 
 impl PoseLocalizer for MatcherLocalizer {
@@ -51,15 +45,15 @@ impl PoseLocalizer for MatcherLocalizer {
 
 /// The simulator's view of a fix.
 pub fn to_estimate(f: &Fix) -> PoseEstimate {
-    let status = f.status;
+    let (status, nan) = (f.status, f64::NAN);
     if status != Status::Fix {
         return PoseEstimate { n_matched: f.matched, ms: f.ms, ..PoseEstimate::without(status) };
     }
     PoseEstimate {
         status,
-        easting: f.easting,
-        northing: f.northing,
-        heading_deg: f.heading_deg,
+        easting: f.easting.unwrap_or(nan),
+        northing: f.northing.unwrap_or(nan),
+        heading_deg: f.heading_deg.unwrap_or(nan),
         n_matched: f.matched,
         ms: f.ms,
     }

@@ -19,10 +19,11 @@ use serde::{Deserialize, Serialize};
 use super::path::{generate_paths, write_paths, PathParams, RobotPath};
 use super::render::{render, RenderParams};
 use super::run::scan_to_cloud;
-use super::scan::{LocalPose, ScanParams, Scene};
+use super::scan::{ScanParams, Scene};
 use super::world::{World, WorldParams, WORLD_VERSION};
 use crate::error::{Error, Result};
 use crate::io::maps::write_atomic;
+use crate::matching::geom::Pose2;
 
 /// World description file inside a world folder (file names here are relative to the folder).
 pub const WORLD_JSON: &str = "world.json";
@@ -160,17 +161,17 @@ fn write_one_scan(
     sp: &ScanParams,
 ) -> Result<()> {
     let pose = path.poses[k];
-    let (x, y) = world.to_local(pose.easting, pose.northing);
+    let (x, y) = world.to_local(pose.e, pose.n);
     let key = crate::sim::noise::hash64(pi as u64, k as u64, 0x5CA, 0);
-    let pts = scene.scan(LocalPose { x, y, heading_rad: pose.heading_deg.to_radians() }, key, sp);
+    let pts = scene.scan(Pose2::new(x, y, pose.theta), key, sp);
     let stem = scan_stem(path, k);
     crate::io::cloud::write_cloud(&dir.join(format!("{stem}.laz")), &scan_to_cloud(&pts))?;
     let side = ScanSidecar {
         path: path.name.clone(),
         pose: k,
-        easting: pose.easting,
-        northing: pose.northing,
-        heading_deg: pose.heading_deg,
+        easting: pose.e,
+        northing: pose.n,
+        heading_deg: pose.heading_deg(),
         ground_elevation_m: pts.ground_m,
         sensor_z_m: pts.sensor_z_m,
         epsg: world.params.epsg,

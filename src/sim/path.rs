@@ -22,6 +22,7 @@ use super::world::World;
 use crate::error::{Error, Result};
 use crate::io::csv_table::CsvTable;
 use crate::io::maps::write_atomic;
+use crate::matching::geom::Pose2;
 
 /// Sideways nudge step when a pose collides with a stem, metres.
 const NUDGE_STEP_M: f64 = 0.25;
@@ -30,24 +31,13 @@ const MAX_NUDGE_M: f64 = 4.0;
 /// Header of a path CSV.
 pub const PATH_CSV_HEADER: &str = "path,pose,easting,northing,heading_deg";
 
-/// One pose in world coordinates.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Pose {
-    /// Easting, metres (world CRS).
-    pub easting: f64,
-    /// Northing, metres (world CRS).
-    pub northing: f64,
-    /// Robot x axis, counter-clockwise from east, degrees.
-    pub heading_deg: f64,
-}
-
 /// A named sequence of poses.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct RobotPath {
     /// Path name (`path01`, `path02`, ... for generated paths).
     pub name: String,
     /// Poses in travel order.
-    pub poses: Vec<Pose>,
+    pub poses: Vec<Pose2>,
 }
 
 /// Path generation parameters.
@@ -126,7 +116,7 @@ pub fn generate_paths(world: &World, p: &PathParams) -> Result<Vec<RobotPath>> {
                 .map(|(x, y, h)| {
                     let (x, y) = stems.clear(x, y, h, p.clearance_m);
                     let (e, n) = world.to_world(x, y);
-                    Pose { easting: e, northing: n, heading_deg: h.to_degrees() }
+                    Pose2::new(e, n, h)
                 })
                 .collect();
             RobotPath { name: format!("path{:02}", k + 1), poses }
@@ -243,24 +233,16 @@ pub fn wrap_deg(a: f64) -> f64 {
 }
 
 /// The true increment from pose `a` to pose `b`, in `a`'s robot frame.
-pub fn true_step(a: &Pose, b: &Pose) -> OdometryStep {
-    let (de, dn) = (b.easting - a.easting, b.northing - a.northing);
-    let (s, c) = a.heading_deg.to_radians().sin_cos();
-    OdometryStep {
-        dx_m: c * de + s * dn,
-        dy_m: -s * de + c * dn,
-        dheading_deg: wrap_deg(b.heading_deg - a.heading_deg),
-    }
+pub fn true_step(a: &Pose2, b: &Pose2) -> OdometryStep {
+    let [dx_m, dy_m] = a.inverse_apply([b.e, b.n]);
+    OdometryStep { dx_m, dy_m, dheading_deg: wrap_deg(b.heading_deg() - a.heading_deg()) }
 }
 
 /// Pose `a` moved by `step`.
-pub fn apply_step(a: &Pose, step: &OdometryStep) -> Pose {
-    let (s, c) = a.heading_deg.to_radians().sin_cos();
-    Pose {
-        easting: a.easting + c * step.dx_m - s * step.dy_m,
-        northing: a.northing + s * step.dx_m + c * step.dy_m,
-        heading_deg: wrap_deg(a.heading_deg + step.dheading_deg),
-    }
+pub fn apply_step(a: &Pose2, step: &OdometryStep) -> Pose2 {
+    let (s, c) = a.theta.sin_cos();
+    let (e, n) = (a.e + c * step.dx_m - s * step.dy_m, a.n + s * step.dx_m + c * step.dy_m);
+    Pose2::from_deg(e, n, wrap_deg(a.heading_deg() + step.dheading_deg))
 }
 
 /// Noisy odometry along a path: one step per pose (the first is zero).
@@ -284,8 +266,8 @@ pub fn odometry(path: &RobotPath, p: &OdometryParams, path_index: u64) -> Vec<Od
 }
 
 /// The dead-reckoned track: odometry integrated from the path's true first pose.
-pub fn dead_reckon(path: &RobotPath, steps: &[OdometryStep]) -> Vec<Pose> {
-    let mut out: Vec<Pose> = Vec::with_capacity(steps.len());
+pub fn dead_reckon(path: &RobotPath, steps: &[OdometryStep]) -> Vec<Pose2> {
+    let mut out: Vec<Pose2> = Vec::with_capacity(steps.len());
     for (k, s) in steps.iter().enumerate() {
         let p = if k == 0 { path.poses[0] } else { apply_step(&out[k - 1], s) };
         out.push(p);
@@ -298,7 +280,7 @@ pub fn write_paths(path: &std::path::Path, paths: &[RobotPath]) -> Result<()> {
     let mut s = format!("{PATH_CSV_HEADER}\n");
     for p in paths {
         for (i, q) in p.poses.iter().enumerate() {
-            s.push_str(&format!("{},{i},{:.3},{:.3},{:.3}\n", p.name, q.easting, q.northing, q.heading_deg));
+            s.push_str(&format!("{},{i},{:.3},{:.3},{:.3}\n", p.name, q.e, q.n, q.heading_deg()));
         }
     }
     write_atomic(path, s.as_bytes())
@@ -315,7 +297,7 @@ pub fn read_paths(file: &std::path::Path) -> Result<Vec<RobotPath>> {
     for r in 0..t.len() {
         let name = cp.map(|c| t.text(r, c).to_string()).unwrap_or_else(|| "path".into());
         let h = t.number_or(r, ch, f64::NAN)?;
-        let pose = Pose { easting: t.number(r, ce)?, northing: t.number(r, cn)?, heading_deg: h };
+        let pose = Pose2::from_deg(t.number(r, ce)?, t.number(r, cn)?, h);
         match paths.last_mut() {
             Some(p) if p.name == name => p.poses.push(pose),
             _ => paths.push(RobotPath { name, poses: vec![pose] }),
@@ -330,10 +312,10 @@ pub fn read_paths(file: &std::path::Path) -> Result<Vec<RobotPath>> {
     Ok(paths)
 }
 
-fn fill_headings(poses: &mut [Pose]) {
+fn fill_headings(poses: &mut [Pose2]) {
     let n = poses.len();
     for i in 0..n {
-        if poses[i].heading_deg.is_finite() {
+        if poses[i].theta.is_finite() {
             continue;
         }
         let (a, b) = if i + 1 < n {
@@ -343,8 +325,8 @@ fn fill_headings(poses: &mut [Pose]) {
         } else {
             (i, i)
         };
-        let (de, dn) = (poses[b].easting - poses[a].easting, poses[b].northing - poses[a].northing);
-        poses[i].heading_deg = if de == 0.0 && dn == 0.0 { 0.0 } else { dn.atan2(de).to_degrees() };
+        let (de, dn) = (poses[b].e - poses[a].e, poses[b].n - poses[a].n);
+        poses[i].theta = if de == 0.0 && dn == 0.0 { 0.0 } else { dn.atan2(de) };
     }
 }
 
@@ -365,7 +347,7 @@ mod tests {
     fn odometry_without_noise_reproduces_the_path() {
         let poses = sample_polygon(&[(0.0, 0.0), (10.0, 0.0), (5.0, 8.0)], 0.5, 0)
             .into_iter()
-            .map(|(x, y, h)| Pose { easting: x, northing: y, heading_deg: h.to_degrees() })
+            .map(|(x, y, h)| Pose2::new(x, y, h))
             .collect();
         let path = RobotPath { name: "a".into(), poses };
         let p = OdometryParams {
@@ -376,7 +358,7 @@ mod tests {
         };
         let dr = dead_reckon(&path, &odometry(&path, &p, 0));
         for (a, b) in dr.iter().zip(&path.poses) {
-            assert!((a.easting - b.easting).abs() < 1e-9 && (a.northing - b.northing).abs() < 1e-9);
+            assert!((a.e - b.e).abs() < 1e-9 && (a.n - b.n).abs() < 1e-9);
         }
     }
 
@@ -386,7 +368,7 @@ mod tests {
         let f = dir.path().join("p.csv");
         std::fs::write(&f, "easting,northing\n0,0\n0,1\n").unwrap();
         let p = read_paths(&f).unwrap();
-        assert!((p[0].poses[0].heading_deg - 90.0).abs() < 1e-9);
+        assert!((p[0].poses[0].heading_deg() - 90.0).abs() < 1e-9);
         std::fs::write(&f, "easting,northing\n0,x\n").unwrap();
         let e = read_paths(&f).unwrap_err().to_string();
         assert!(e.contains("p.csv") && e.contains("northing"), "{e}");

@@ -26,7 +26,7 @@ impl<'a> Replay<'a> {
         self.replaying.store(true, Ordering::Relaxed);
     }
     fn key(input: &ScanInput) -> (usize, u64, u64) {
-        (input.pose_index, input.true_pose.easting.to_bits(), input.true_pose.northing.to_bits())
+        (input.pose_index, input.true_pose.e.to_bits(), input.true_pose.n.to_bits())
     }
 }
 

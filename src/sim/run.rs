@@ -20,8 +20,8 @@ use serde::{Deserialize, Serialize};
 
 use super::index::{Bbox, GridIndex};
 use super::noise::{gauss, hash64, unit};
-use super::path::{dead_reckon, odometry, OdometryParams, OdometryStep, Pose, RobotPath};
-use super::scan::{LocalPose, ScanParams, ScanPoints, Scene};
+use super::path::{dead_reckon, odometry, OdometryParams, OdometryStep, RobotPath};
+use super::scan::{ScanParams, ScanPoints, Scene};
 use super::species::BREAST_HEIGHT_M;
 use super::world::World;
 use crate::error::Result;
@@ -34,7 +34,8 @@ const MIN_HEADING_SIGMA_DEG: f64 = 2.0;
 use crate::io::cloud::Cloud;
 use crate::lidar::StemStages;
 use crate::map::{Stem, StemMap};
-use crate::matching::Fix;
+use crate::matching::geom::Pose2;
+use crate::matching::{Fix, Prior};
 
 /// Cell of the stem index used by [`TruthStems`], metres.
 const STEM_CELL_M: f64 = 4.0;
@@ -48,7 +49,7 @@ pub struct ScanInput<'a> {
     /// Pose number along the path (seeds per-pose randomness).
     pub pose_index: usize,
     /// The true pose: for truth-based stand-ins only; real detectors must ignore it.
-    pub true_pose: Pose,
+    pub true_pose: Pose2,
 }
 
 /// Stage 2: scan -> stem map in the robot frame.
@@ -68,21 +69,6 @@ pub trait StemDetector: Sync {
     fn name(&self) -> String;
 }
 
-/// The prior a localizer may use: a pose guess with its uncertainty.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct PriorPose {
-    /// Prior easting, metres (world CRS).
-    pub easting: f64,
-    /// Prior northing, metres (world CRS).
-    pub northing: f64,
-    /// Prior heading, counter-clockwise from east, degrees.
-    pub heading_deg: f64,
-    /// 1-sigma position uncertainty relative to the map, metres.
-    pub sigma_m: f64,
-    /// 1-sigma heading uncertainty, degrees.
-    pub heading_sigma_deg: f64,
-}
-
 /// What a localizer gets for one pose.
 pub struct LocalizeInput<'a> {
     /// Pose number along the path.
@@ -90,7 +76,7 @@ pub struct LocalizeInput<'a> {
     /// Detected stems in the robot frame.
     pub stems: &'a StemMap,
     /// Dead-reckoned prior (`None` in global mode).
-    pub prior: Option<PriorPose>,
+    pub prior: Option<Prior>,
     /// Odometry since the previous pose (zero at the first pose).
     pub odometry: OdometryStep,
 }
@@ -198,12 +184,12 @@ pub enum ScanSource<'a> {
 
 impl ScanSource<'_> {
     /// The scan at a world pose, and the sensor height in its frame.
-    pub fn scan(&self, world: Option<&World>, pose: &Pose, key: u64, p: &ScanParams) -> Result<(Cloud, f64)> {
+    pub fn scan(&self, world: Option<&World>, pose: &Pose2, key: u64, p: &ScanParams) -> Result<(Cloud, f64)> {
         match self {
             ScanSource::RayCast(scene) => {
                 let w = world.unwrap_or(scene.world);
-                let (x, y) = w.to_local(pose.easting, pose.northing);
-                let lp = LocalPose { x, y, heading_rad: pose.heading_deg.to_radians() };
+                let (x, y) = w.to_local(pose.e, pose.n);
+                let lp = Pose2::new(x, y, pose.theta);
                 let pts = scene.scan(lp, key, p);
                 Ok((scan_to_cloud(&pts), pts.sensor_z_m))
             }
@@ -243,7 +229,7 @@ pub struct PoseDetail<'a> {
     /// The matcher's fix (matcher localizers).
     pub fix: Option<&'a Fix>,
     /// The prior the localizer got.
-    pub prior: Option<PriorPose>,
+    pub prior: Option<Prior>,
 }
 
 /// A sink called once per pose by [`run_path_observed`].
@@ -310,13 +296,7 @@ pub fn run_path_observed(
         let (sigma_m, heading_sigma_deg) = prior_sigma(travelled, p);
         let prior = (p.prior == PriorMode::Odometry).then(|| {
             let r = reckoned[k];
-            PriorPose {
-                easting: r.easting,
-                northing: r.northing,
-                heading_deg: r.heading_deg,
-                sigma_m,
-                heading_sigma_deg,
-            }
+            Prior::new(r.e, r.n, Some(r.heading_deg())).with_sigma(Some(sigma_m), Some(heading_sigma_deg))
         });
         let t1 = Instant::now();
         let est = localizer.localize(&LocalizeInput { pose_index: k, stems: &stems, prior, odometry: steps[k] });
@@ -325,9 +305,9 @@ pub fn run_path_observed(
         let result = PoseResult {
             path: path.name.clone(),
             pose: k,
-            true_e: truth.easting,
-            true_n: truth.northing,
-            true_heading_deg: truth.heading_deg,
+            true_e: truth.e,
+            true_n: truth.n,
+            true_heading_deg: truth.heading_deg(),
             est: has.then_some([est.easting, est.northing, est.heading_deg]),
             status: est.status,
             n_stems: stems.stems.len(),
@@ -459,15 +439,10 @@ impl StemDetector for TruthStems {
     }
     fn detect(&self, input: &ScanInput) -> StemMap {
         let p = &self.params;
-        let (ox, oy) = (input.true_pose.easting - self.origin.0, input.true_pose.northing - self.origin.1);
+        let (ox, oy) = (input.true_pose.e - self.origin.0, input.true_pose.n - self.origin.1);
         let near = self.index.in_box([ox - p.range_m, oy - p.range_m, ox + p.range_m, oy + p.range_m]);
-        let (s, c) = input.true_pose.heading_deg.to_radians().sin_cos();
-        let key = hash64(
-            p.seed,
-            input.true_pose.easting.to_bits(),
-            input.true_pose.northing.to_bits(),
-            input.pose_index as u64,
-        );
+        let (s, c) = input.true_pose.theta.sin_cos();
+        let key = hash64(p.seed, input.true_pose.e.to_bits(), input.true_pose.n.to_bits(), input.pose_index as u64);
         let mut out = StemMap::default();
         for &j in &near {
             let st = &self.stems[j as usize];
@@ -503,7 +478,7 @@ impl PoseLocalizer for OdometryOnly {
                 status: Status::Fix,
                 easting: p.easting,
                 northing: p.northing,
-                heading_deg: p.heading_deg,
+                heading_deg: p.heading_deg.unwrap_or(f64::NAN),
                 n_matched: 0,
                 ms: 0.0,
             },
@@ -515,7 +490,7 @@ impl PoseLocalizer for OdometryOnly {
 /// Cheating localizer for tests: the true pose plus Gaussian noise of known sigma;
 /// `too_few` below `min_stems` stems.
 pub struct Oracle {
-    truth: Vec<Pose>,
+    truth: Vec<Pose2>,
     /// Position noise 1 sigma per axis, metres.
     pub sigma_m: f64,
     /// Heading noise 1 sigma, degrees.
@@ -559,9 +534,9 @@ impl PoseLocalizer for Oracle {
         let (de, dn, dh) = self.noise(input.pose_index);
         PoseEstimate {
             status: Status::Fix,
-            easting: t.easting + de,
-            northing: t.northing + dn,
-            heading_deg: t.heading_deg + dh,
+            easting: t.e + de,
+            northing: t.n + dn,
+            heading_deg: t.heading_deg() + dh,
             n_matched: input.stems.stems.len(),
             ms: 0.0,
         }

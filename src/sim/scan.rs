@@ -22,6 +22,7 @@ use super::index::{Bbox, GridIndex};
 use super::noise::{gauss, hash64, unit};
 use super::terrain::TerrainGrid;
 use super::world::{Tree, World};
+use crate::matching::geom::Pose2;
 
 /// Cell size of the ray-casting index, metres.
 const RAY_CELL_M: f64 = 2.0;
@@ -171,17 +172,6 @@ impl ScanParams {
     }
 }
 
-/// A robot pose in local world metres; heading counter-clockwise from east, radians.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LocalPose {
-    /// Local x (east), metres.
-    pub x: f64,
-    /// Local y (north), metres.
-    pub y: f64,
-    /// Heading of the robot x axis, counter-clockwise from east, radians.
-    pub heading_rad: f64,
-}
-
 /// A simulated scan in the robot frame.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct ScanPoints {
@@ -239,12 +229,12 @@ impl<'a> Scene<'a> {
     }
 
     /// Scans from `pose` (pose number `pose_key` seeds the noise).
-    pub fn scan(&self, pose: LocalPose, pose_key: u64, p: &ScanParams) -> ScanPoints {
+    pub fn scan(&self, pose: Pose2, pose_key: u64, p: &ScanParams) -> ScanPoints {
         let elev: Vec<f64> = p.pattern.elevations_deg().iter().map(|e| e.to_radians()).collect();
         let step = p.az_step().to_radians();
         let n_cols = (std::f64::consts::TAU / step).round().max(1.0) as usize;
-        let ground = self.dem.height(pose.x, pose.y);
-        let o = [pose.x, pose.y, ground + p.mast_m];
+        let ground = self.dem.height(pose.e, pose.n);
+        let o = [pose.e, pose.n, ground + p.mast_m];
         let cols: Vec<Vec<ScanHit>> =
             (0..n_cols).into_par_iter().map(|c| self.scan_column(c, n_cols, &elev, o, pose, pose_key, p)).collect();
         let mut out = ScanPoints { ground_m: ground, sensor_z_m: p.mast_m, ..Default::default() };
@@ -264,7 +254,7 @@ impl<'a> Scene<'a> {
         n_cols: usize,
         elev: &[f64],
         o: [f64; 3],
-        pose: LocalPose,
+        pose: Pose2,
         pose_key: u64,
         p: &ScanParams,
     ) -> Vec<ScanHit> {
@@ -273,7 +263,7 @@ impl<'a> Scene<'a> {
         let mut pts = Vec::new();
         for (b, &e) in elev.iter().enumerate() {
             let dr = [e.cos() * az.cos(), e.cos() * az.sin(), e.sin()];
-            let (s, co) = pose.heading_rad.sin_cos();
+            let (s, co) = pose.theta.sin_cos();
             let d = [co * dr[0] - s * dr[1], s * dr[0] + co * dr[1], dr[2]];
             let key = hash64(p.seed, pose_key, (c * elev.len() + b) as u64, 0);
             let ray = Ray { o, d, key };

@@ -10,10 +10,10 @@
 //!    in a row, restart the filter at the latest fix.
 //! 4. Report the filtered pose: a track always has an estimate once started.
 
-use crate::matching::{Fix, Status};
+use crate::matching::{Fix, Prior, Status};
 use crate::sim::matcher::MatcherLocalizer;
 use crate::sim::path::RobotPath;
-use crate::sim::run::{LocalizeInput, PoseEstimate, PoseLocalizer, PriorPose};
+use crate::sim::run::{LocalizeInput, PoseEstimate, PoseLocalizer};
 use crate::tracking::{Filter, FixUse, Odometry, TimedFix, TrackParams};
 
 /// The matcher plus an online EKF.
@@ -39,37 +39,25 @@ impl TrackingLocalizer {
     }
 
     /// Step 1: the filter's prior for this pose, starting the filter if needed.
-    fn predict(&mut self, input: &LocalizeInput) -> Option<PriorPose> {
+    fn predict(&mut self, input: &LocalizeInput) -> Option<Prior> {
         match (&mut self.filter, input.prior) {
             (Some(f), _) => {
                 let o = input.odometry;
                 f.predict(&Odometry { t: 0.0, dx: o.dx_m, dy: o.dy_m, dheading_deg: o.dheading_deg }, &self.params);
             }
-            (None, Some(p)) => self.filter = Some(Filter::from_fix(&prior_as_fix(&p), &self.params)),
+            (None, Some(p)) => self.filter = Some(Filter::from_fix(&prior_as_fix(&p)?, &self.params)),
             (None, None) => return None,
         }
         let f = self.filter.as_ref()?;
         let pt = f.point(0.0, FixUse::None);
-        Some(PriorPose {
-            easting: pt.easting,
-            northing: pt.northing,
-            heading_deg: pt.heading_deg,
-            sigma_m: f.sigma_m(),
-            heading_sigma_deg: f.heading_sigma_deg(),
-        })
+        let prior = Prior::new(pt.easting, pt.northing, Some(pt.heading_deg));
+        Some(prior.with_sigma(Some(f.sigma_m()), Some(f.heading_sigma_deg())))
     }
 
     /// Step 3: feed a fix to the filter (or start it from a global fix).
     fn correct(&mut self, fix: &Fix) -> bool {
-        if fix.status != Status::Fix || !fix.covariance.iter().flatten().all(|v| v.is_finite()) {
+        let Some(tf) = TimedFix::of(fix, 0.0) else {
             return false;
-        }
-        let tf = TimedFix {
-            t: 0.0,
-            easting: fix.easting,
-            northing: fix.northing,
-            heading_deg: fix.heading_deg,
-            covariance: fix.covariance,
         };
         let restart = self.gated_in_row >= self.params.reset_after_gated.max(1);
         match &mut self.filter {
@@ -95,16 +83,18 @@ impl TrackingLocalizer {
     }
 }
 
-/// A prior pose as a fix with a diagonal covariance.
-fn prior_as_fix(p: &PriorPose) -> TimedFix {
-    let (s, h) = (p.sigma_m * p.sigma_m, p.heading_sigma_deg * p.heading_sigma_deg);
-    TimedFix {
+/// A prior pose as a fix with a diagonal covariance (`None` without a heading and both
+/// sigmas: the filter needs all three to start).
+fn prior_as_fix(p: &Prior) -> Option<TimedFix> {
+    let (heading_deg, sigma_m, heading_sigma_deg) = (p.heading_deg?, p.sigma_m?, p.heading_sigma_deg?);
+    let (s, h) = (sigma_m * sigma_m, heading_sigma_deg * heading_sigma_deg);
+    Some(TimedFix {
         t: 0.0,
         easting: p.easting,
         northing: p.northing,
-        heading_deg: p.heading_deg,
+        heading_deg,
         covariance: [[s, 0.0, 0.0], [0.0, s, 0.0], [0.0, 0.0, h]],
-    }
+    })
 }
 
 impl PoseLocalizer for TrackingLocalizer {

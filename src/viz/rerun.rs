@@ -259,19 +259,21 @@ impl Recorder {
     /// (`world/robot/fix/covariance`), the stems placed by the fix (`world/stems`) and the
     /// matched stem-tree pairs (`world/matching/pairs`). A fix without a pose clears them.
     pub fn log_fix(&mut self, map: &Constellation, stems: &StemMap, fix: &Fix) -> Result<()> {
-        if fix.status != Status::Fix || !fix.easting.is_finite() || !fix.northing.is_finite() {
+        let Some(pose) = fix.pose().filter(|p| fix.status == Status::Fix && p.e.is_finite() && p.n.is_finite()) else {
             for p in [path::ROBOT_FIX, path::WORLD_STEMS, path::PAIRS] {
                 log(&self.rec, p, &rerun::Clear::recursive())?;
             }
             return Ok(());
+        };
+        self.set_origin(pose.e, pose.n)?;
+        let rmse = fix.rmse_m.unwrap_or(f64::NAN);
+        let label = format!("fix: {} matched, rmse {rmse:.2} m, quality {:.2}", fix.matched, fix.quality);
+        self.log_pose_marker(path::ROBOT_FIX, [pose.e, pose.n, pose.heading_deg()], CYAN, &label)?;
+        if let Some(c) = fix.covariance {
+            let ell = self.ellipse(pose.e, pose.n, [[c[0][0], c[0][1]], [c[1][0], c[1][1]]]);
+            log(&self.rec, path::FIX_COV, &rerun::LineStrips2D::new([ell]).with_colors([CYAN]).with_draw_order(40.0))?;
         }
-        self.set_origin(fix.easting, fix.northing)?;
-        let label = format!("fix: {} matched, rmse {:.2} m, quality {:.2}", fix.matched, fix.rmse_m, fix.quality);
-        self.log_pose_marker(path::ROBOT_FIX, [fix.easting, fix.northing, fix.heading_deg], CYAN, &label)?;
-        let c = fix.covariance;
-        let ell = self.ellipse(fix.easting, fix.northing, [[c[0][0], c[0][1]], [c[1][0], c[1][1]]]);
-        log(&self.rec, path::FIX_COV, &rerun::LineStrips2D::new([ell]).with_colors([CYAN]).with_draw_order(40.0))?;
-        let world: Vec<[f64; 2]> = stems.stems.iter().map(|s| to_world(fix, s.x, s.y)).collect();
+        let world: Vec<[f64; 2]> = stems.stems.iter().map(|s| pose.apply([s.x, s.y])).collect();
         let pts = rerun::Points2D::new(world.iter().map(|w| self.xy(w[0], w[1])))
             .with_radii(stems.stems.iter().map(|s| (s.radius_m as f32).max(MIN_MAP_STEM_RADIUS_M)))
             .with_colors([ORANGE])
@@ -290,10 +292,10 @@ impl Recorder {
     /// Table 9 (`report/table9`), all static.
     pub fn log_simulation(&mut self, paths: &[RobotPath], results: &[PoseResult], summary: &Summary) -> Result<()> {
         if let Some(p) = paths.iter().flat_map(|p| p.poses.first()).next() {
-            self.set_origin(p.easting, p.northing)?;
+            self.set_origin(p.e, p.n)?;
         }
         let truth: Vec<Vec<[f32; 2]>> =
-            paths.iter().map(|p| p.poses.iter().map(|q| self.xy(q.easting, q.northing)).collect()).collect();
+            paths.iter().map(|p| p.poses.iter().map(|q| self.xy(q.e, q.n)).collect()).collect();
         let names: Vec<String> = paths.iter().map(|p| p.name.clone()).collect();
         let t = rerun::LineStrips2D::new(truth).with_colors([WHITE]).with_labels(names.clone()).with_draw_order(10.0);
         log_static(&self.rec, path::PATH_TRUE, &t)?;
@@ -482,12 +484,6 @@ fn log_scan(rec: &RecordingStream, xyz: &[[f32; 3]], height: &[f32]) -> Result<(
         .with_colors(height.iter().map(|&h| height_colour(h)))
         .with_radii([rerun::Radius::new_ui_points(1.0)]);
     log(rec, path::SCAN, &pts)
-}
-
-/// Stems placed in the world by a fix: `(x, y)` robot frame -> `(easting, northing)`.
-fn to_world(f: &Fix, x: f64, y: f64) -> [f64; 2] {
-    let (s, c) = f.heading_deg.to_radians().sin_cos();
-    [f.easting + c * x - s * y, f.northing + s * x + c * y]
 }
 
 /// A closed polygon approximating a circle.
