@@ -1,7 +1,7 @@
 //! The real matcher ([`crate::matching::Localizer`]) as a simulator localizer.
 
 use crate::map::{Constellation, StemMap};
-use crate::matching::{Fix, Localizer, MatchParams, Mode, Prior, Status};
+use crate::matching::{Fix, Localizer, MatchParams, Mode, Prior};
 use crate::sim::run::{LocalizeInput, PoseEstimate, PoseLocalizer};
 
 /// Localizes every pose against one constellation map with a fixed mode.
@@ -31,7 +31,7 @@ impl MatcherLocalizer {
 impl PoseLocalizer for MatcherLocalizer {
     fn localize(&mut self, input: &LocalizeInput) -> PoseEstimate {
         let fix = self.fix(input.stems, input.prior.as_ref());
-        let est = to_estimate(&fix);
+        let est = PoseEstimate::from(&fix);
         self.last = Some(fix);
         est
     }
@@ -40,21 +40,5 @@ impl PoseLocalizer for MatcherLocalizer {
     }
     fn name(&self) -> String {
         format!("{:?}", self.mode).to_lowercase()
-    }
-}
-
-/// The simulator's view of a fix.
-pub fn to_estimate(f: &Fix) -> PoseEstimate {
-    let (status, nan) = (f.status, f64::NAN);
-    if status != Status::Fix {
-        return PoseEstimate { n_matched: f.matched, ms: f.ms, ..PoseEstimate::without(status) };
-    }
-    PoseEstimate {
-        status,
-        easting: f.easting.unwrap_or(nan),
-        northing: f.northing.unwrap_or(nan),
-        heading_deg: f.heading_deg.unwrap_or(nan),
-        n_matched: f.matched,
-        ms: f.ms,
     }
 }

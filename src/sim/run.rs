@@ -81,17 +81,14 @@ pub struct LocalizeInput<'a> {
     pub odometry: OdometryStep,
 }
 
-/// A localizer's answer for one pose.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// A simulated localizer's answer for one pose: the matcher's [`Fix`] reduced to what the
+/// error tables score, or a tracking filter's pose, or dead reckoning.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PoseEstimate {
     /// Outcome of the localization.
     pub status: Status,
-    /// Estimated easting, metres (map frame; NaN without an estimate).
-    pub easting: f64,
-    /// Estimated northing, metres (map frame; NaN without an estimate).
-    pub northing: f64,
-    /// Estimated heading, counter-clockwise from east, degrees (NaN without an estimate).
-    pub heading_deg: f64,
+    /// The estimated pose in the map frame (`None` without an estimate).
+    pub pose: Option<Pose2>,
     /// Number of detected stems matched to map trees.
     pub n_matched: usize,
     /// The localizer's own time, ms (the loop records its measured time separately).
@@ -101,7 +98,19 @@ pub struct PoseEstimate {
 impl PoseEstimate {
     /// A status without an estimate.
     pub fn without(status: Status) -> PoseEstimate {
-        PoseEstimate { status, easting: f64::NAN, northing: f64::NAN, heading_deg: f64::NAN, n_matched: 0, ms: 0.0 }
+        PoseEstimate { status, pose: None, n_matched: 0, ms: 0.0 }
+    }
+    /// A pose estimate (status `fix`).
+    pub fn at(pose: Pose2, n_matched: usize, ms: f64) -> PoseEstimate {
+        PoseEstimate { status: Status::Fix, pose: Some(pose), n_matched, ms }
+    }
+}
+
+impl From<&Fix> for PoseEstimate {
+    /// The fix's pose when its status is `fix`.
+    fn from(f: &Fix) -> PoseEstimate {
+        let pose = f.pose().filter(|_| f.status == Status::Fix);
+        PoseEstimate { status: f.status, pose, n_matched: f.matched, ms: f.ms }
     }
 }
 
@@ -301,14 +310,14 @@ pub fn run_path_observed(
         let t1 = Instant::now();
         let est = localizer.localize(&LocalizeInput { pose_index: k, stems: &stems, prior, odometry: steps[k] });
         let loc_ms = t1.elapsed().as_secs_f64() * 1e3;
-        let has = est.status == Status::Fix && est.easting.is_finite() && est.northing.is_finite();
+        let est_pose = est.pose.filter(|p| est.status == Status::Fix && p.e.is_finite() && p.n.is_finite());
         let result = PoseResult {
             path: path.name.clone(),
             pose: k,
             true_e: truth.e,
             true_n: truth.n,
             true_heading_deg: truth.heading_deg(),
-            est: has.then_some([est.easting, est.northing, est.heading_deg]),
+            est: est_pose.map(|p| [p.e, p.n, p.heading_deg()]),
             status: est.status,
             n_stems: stems.stems.len(),
             n_matched: est.n_matched,
@@ -474,14 +483,9 @@ impl PoseLocalizer for OdometryOnly {
     }
     fn localize(&mut self, input: &LocalizeInput) -> PoseEstimate {
         match input.prior {
-            Some(p) => PoseEstimate {
-                status: Status::Fix,
-                easting: p.easting,
-                northing: p.northing,
-                heading_deg: p.heading_deg.unwrap_or(f64::NAN),
-                n_matched: 0,
-                ms: 0.0,
-            },
+            Some(p) => {
+                PoseEstimate::at(Pose2::from_deg(p.easting, p.northing, p.heading_deg.unwrap_or(f64::NAN)), 0, 0.0)
+            }
             None => PoseEstimate::without(Status::NoFix),
         }
     }
@@ -532,13 +536,6 @@ impl PoseLocalizer for Oracle {
             return PoseEstimate::without(Status::NoFix);
         };
         let (de, dn, dh) = self.noise(input.pose_index);
-        PoseEstimate {
-            status: Status::Fix,
-            easting: t.e + de,
-            northing: t.n + dn,
-            heading_deg: t.heading_deg() + dh,
-            n_matched: input.stems.stems.len(),
-            ms: 0.0,
-        }
+        PoseEstimate::at(Pose2::from_deg(t.e + de, t.n + dn, t.heading_deg() + dh), input.stems.stems.len(), 0.0)
     }
 }

@@ -10,7 +10,8 @@
 //!    in a row, restart the filter at the latest fix.
 //! 4. Report the filtered pose: a track always has an estimate once started.
 
-use crate::matching::{Fix, Prior, Status};
+use crate::matching::geom::Pose2;
+use crate::matching::{Fix, Prior};
 use crate::sim::matcher::MatcherLocalizer;
 use crate::sim::path::RobotPath;
 use crate::sim::run::{LocalizeInput, PoseEstimate, PoseLocalizer};
@@ -109,14 +110,7 @@ impl PoseLocalizer for TrackingLocalizer {
             return PoseEstimate { n_matched: matched, ms, ..PoseEstimate::without(status) };
         };
         let pt = f.point(0.0, FixUse::None);
-        PoseEstimate {
-            status: Status::Fix,
-            easting: pt.easting,
-            northing: pt.northing,
-            heading_deg: pt.heading_deg,
-            n_matched: if used { matched } else { 0 },
-            ms,
-        }
+        PoseEstimate::at(Pose2::from_deg(pt.easting, pt.northing, pt.heading_deg), if used { matched } else { 0 }, ms)
     }
     fn last_fix(&self) -> Option<&Fix> {
         self.last.as_ref()
