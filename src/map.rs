@@ -20,7 +20,7 @@ pub struct MapTree {
     /// Tree height in metres when the source is a canopy height model.
     pub height_m: Option<f64>,
     /// Stem radius at breast height, metres, when the map knows it (a tree inventory's DBH,
-    /// the stems of a mapping run); matching uses it as evidence ([`crate::matching::radius`]).
+    /// the stems of a mapping run); matching uses it as evidence (`crate::matching::radius`).
     #[serde(default)]
     pub stem_radius_m: Option<f64>,
 }

@@ -3,7 +3,7 @@
 //!
 //! Inputs: the loaded (or computed) map and stems when both exist, else one pose of the
 //! demo/world path against the map of the world's orthophoto: the submap of the truth-stem
-//! detector's stems over the last 25 m of the path ([`crate::run::submap`]), as the run
+//! detector's stems over the last 25 m of the path (`crate::run::submap`), as the run
 //! pipeline matches it.
 //! In thesis mode the outcome also holds the start grid, stepped through by [`MatchSteps`].
 

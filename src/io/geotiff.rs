@@ -2,7 +2,7 @@
 //!
 //! 1. Open with the `tiff` crate; strips or tiles; uncompressed, LZW, Deflate, PackBits;
 //!    8/16-bit integer or 32/64-bit float samples; chunky or planar bands.
-//! 2. Read the georeference ([`crate::io::geokeys`]) and `GDAL_NODATA` (tag 42113).
+//! 2. Read the georeference (`crate::io::geokeys`) and `GDAL_NODATA` (tag 42113).
 //! 3. Decode only the chunks a window needs, into one `f32` grid per band, so a big image can
 //!    be processed tile by tile in bounded memory.
 

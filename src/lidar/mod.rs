@@ -20,7 +20,7 @@ pub mod dtm;
 pub mod features;
 pub mod grid;
 pub mod ground;
-pub mod lm;
+pub(crate) mod lm;
 pub mod pmf;
 mod prefilter;
 pub mod reject;

@@ -20,11 +20,11 @@
 //!    least squares on their inliers ([`super::verify::refine`]); the winner has the most
 //!    inliers, ties broken by the smaller RMSE. The order of the stems, and the prior
 //!    inside the box, do not matter. The winner's final fit down-weights the chance pairs
-//!    inside the gate ([`super::polish`]).
+//!    inside the gate (`super::polish`).
 //! 5. The winner is accepted when it has enough inliers and the binomial false-alarm
 //!    probability (given 2 pairs, over the distinct poses of the region,
 //!    [`effective_hypotheses`], joined with the stem radii's evidence when both sides carry
-//!    radii, [`super::radius`]) is below the threshold.
+//!    radii, `super::radius`) is below the threshold.
 
 use std::f64::consts::TAU;
 
@@ -66,7 +66,7 @@ pub struct ConsensusParams {
     /// Smallest half width of a sigma-sized heading window, degrees (default 5).
     pub min_heading_dev_deg: f64,
     /// EM rounds of the final fit that down-weights chance pairs in the gate
-    /// ([`super::polish`]); 0 keeps plain least squares (default 10).
+    /// (`super::polish`); 0 keeps plain least squares (default 10).
     pub polish_rounds: usize,
     /// The search uses the stems nearest the robot, at most this many (default 30, as
     /// TreeLoc++; 0 = all): its cost grows with the square of the stem count, and a few dozen

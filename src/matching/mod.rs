@@ -7,13 +7,13 @@
 //!    prior whose search box reaches no map tree -> `no_fix`.
 //! 3. Match in one of three modes:
 //!    - [`Mode::Thesis`]: grid of ICP starts over the box, best by mean error E, then the
-//!      outlier loop of Table 6 ([`search`], [`robust`]). The thesis always answers;
+//!      outlier loop of Table 6 (`search`, `robust`). The thesis always answers;
 //!      here the estimate passes the density test of step 4 (`thesis.max_false_alarm` 1
 //!      gives the thesis's rule).
 //!    - [`Mode::Consensus`] (default with a prior): the pose in the box that puts the most
 //!      stems within the gate of a tree, exhaustively, then least squares ([`consensus`]).
 //!    - [`Mode::Global`] (default without a prior): quads of the scan looked up in the
-//!      pattern index, votes, verification ([`constellation`]).
+//!      pattern index, votes, verification (`constellation`).
 //! 4. Accept a solution (of any mode) only if its inliers are unlikely to be chance on
 //!    this map at this place: a binomial false-alarm test on a density model, then (global
 //!    mode) the same test on an empirical null of rotated copies of the scan refined at the
@@ -34,14 +34,14 @@
 
 pub mod cells;
 pub mod consensus;
-pub mod constellation;
+pub(crate) mod constellation;
 pub mod geom;
-pub mod icp;
+pub(crate) mod icp;
 pub mod kd;
-pub mod polish;
-pub mod radius;
-pub mod robust;
-pub mod search;
+pub(crate) mod polish;
+pub(crate) mod radius;
+pub(crate) mod robust;
+pub(crate) mod search;
 pub mod synth;
 pub mod trace;
 pub mod verify;
@@ -59,7 +59,8 @@ pub use constellation::{GlobalIndex, GlobalParams, IndexParams};
 use geom::{pose_covariance, Pose2, DEG};
 pub use icp::IcpParams;
 use kd::TreeIndex;
-use radius::{MapRadii, RadiusParams};
+use radius::MapRadii;
+pub use radius::RadiusParams;
 pub use search::ThesisParams;
 use verify::{
     chance_probability, false_alarm_with, pair_points, widen, Hypothesis, NullCache, Selection, REFINE_FREEDOM,
@@ -114,7 +115,7 @@ pub struct MatchParams {
     pub consensus: ConsensusParams,
     /// Global-mode settings.
     pub global: GlobalParams,
-    /// Stem radii as evidence, in every mode ([`radius`]).
+    /// Stem radii as evidence, in every mode (`radius`).
     pub stem_radius: RadiusParams,
 }
 

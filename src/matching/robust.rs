@@ -21,8 +21,6 @@ pub struct Robust {
     pub result: IcpResult,
     /// Indices of the kept stems.
     pub kept: Vec<usize>,
-    /// Rounds that removed a stem.
-    pub removed: usize,
 }
 
 /// Runs the loop; see the module docs.
@@ -35,7 +33,6 @@ pub fn outlier_loop(
 ) -> Robust {
     let mut kept: Vec<usize> = (0..stems.len()).collect();
     let mut cur = start;
-    let mut removed = 0;
     // One set of ICP buffers for every trial.
     let (mut cache, mut pts) = (IcpCache::default(), Vec::with_capacity(stems.len()));
     for _ in 0..p.outlier_max_iterations {
@@ -58,7 +55,6 @@ pub fn outlier_loop(
         let Some((trial, r)) = improved else { break };
         kept = trial;
         cur = r;
-        removed += 1;
     }
-    Robust { result: cur, kept, removed }
+    Robust { result: cur, kept }
 }

@@ -12,7 +12,9 @@ use serde::{Deserialize, Serialize};
 use super::geom::Pose2;
 use std::cell::RefCell;
 
-use super::icp::{icp_cached, icp_run, IcpCache, IcpParams, IcpResult};
+#[cfg(test)]
+use super::icp::icp_cached;
+use super::icp::{icp_run, IcpCache, IcpParams, IcpResult};
 use super::kd::TreeIndex;
 
 /// Slack against floating-point error in the grid counts.
@@ -106,6 +108,7 @@ pub fn grid_starts(centre: [f64; 2], prior_heading_deg: Option<f64>, box_m: f64,
 }
 
 /// ICP from every start; the best (lowest E) and the number of ICP iterations done.
+#[cfg(test)]
 pub fn best_of_starts(
     index: &TreeIndex,
     stems: &[[f64; 2]],

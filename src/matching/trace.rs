@@ -1,13 +1,13 @@
 //! Thesis mode step by step (for the inspection tool): the grid of ICP starts with the final
 //! error E of each, and, on demand for one start, every ICP iterate.
 //!
-//! 1. [`StartGrid::new`] lays the grid of [`search::grid_starts`] around the prior, as
-//!    [`super::Localizer`] does in thesis mode, and runs [`icp::icp`] from every start, keeping
+//! 1. [`StartGrid::new`] lays the grid of `search::grid_starts` around the prior, as
+//!    [`super::Localizer`] does in thesis mode, and runs `icp::icp` from every start, keeping
 //!    only the final E and pose of each (bounded memory: no iterates are stored).
-//! 2. [`trace_icp`] re-runs ICP from one start with the same steps as [`icp::icp_cached`]
+//! 2. [`trace_icp`] re-runs ICP from one start with the same steps as `icp::icp_cached`
 //!    (pair, select, rigid fit, the same stopping rules) and returns every iterate: the pose,
 //!    the nearest tree of each stem, the pairs used by the next fit, and E. Its last iterate is
-//!    the result of [`icp::icp`] from that start.
+//!    the result of `icp::icp` from that start.
 //! 3. [`StartGrid::order`] lists the starts in grid order or by final E (best first).
 
 use crate::map::{Constellation, StemMap};
@@ -143,7 +143,7 @@ fn iterate(pose: Pose2, nearest: Vec<u32>, dist: Vec<f64>, p: &IcpParams) -> Ite
     Iterate { pose, nearest, dist, used, mean_error }
 }
 
-/// ICP from `start` with every iterate kept; the steps and stopping rules of [`icp::icp`].
+/// ICP from `start` with every iterate kept; the steps and stopping rules of `icp::icp`.
 pub fn trace_icp(index: &TreeIndex, stems: &[[f64; 2]], start: Pose2, p: &IcpParams) -> Vec<Iterate> {
     let mut pose = start;
     let (mut nn, mut d) = icp::pair(index, stems, &pose);

@@ -10,7 +10,7 @@
 //!    (`given` pairs are inliers by construction of the hypothesis), times the number of
 //!    hypotheses tried (a Bonferroni bound) — the star trackers' acceptance test. When the
 //!    stems and the trees carry radii, the tail is first joined with the chance that the
-//!    pairs' girths agree as well as they do ([`super::radius`]). Global mode
+//!    pairs' girths agree as well as they do (`super::radius`). Global mode
 //!    multiplies the hypotheses by [`REFINE_FREEDOM`]: a refined pose has been moved to
 //!    collect inliers, so its tail is optimistic by about that factor.
 //! 4. [`null_inliers`]: the empirical null of *this* map at *this* place. The disc-average
@@ -350,7 +350,7 @@ pub fn false_alarm(n: usize, k: usize, given: usize, p0: f64, hypotheses: usize)
 }
 
 /// [`false_alarm`] with the per-pose tail joined to the log p-value of independent evidence
-/// (the stem radii, [`super::radius`]) by Fisher's method.
+/// (the stem radii, `super::radius`) by Fisher's method.
 pub fn false_alarm_with(n: usize, k: usize, given: usize, p0: f64, hypotheses: usize, ln_other: Option<f64>) -> f64 {
     let g = given.min(k);
     let tail = ln_binomial_tail(n.saturating_sub(g), k - g, p0);

@@ -2,7 +2,7 @@
 //! constellation map S.
 //!
 //! RGB source ([`run_rgb`]):
-//! 0. area-averaged to the working resolution ([`resample`]; the thesis preset keeps the
+//! 0. area-averaged to the working resolution (`resample`; the thesis preset keeps the
 //!    native one), so every later stage, and every grid in [`CrownStages`], is at
 //!    [`work_georef`]'s resolution;
 //! 1. green index `g - r/2 - b/2 > t` ([`green`]);
@@ -11,29 +11,29 @@
 //! 4. binary image, 5. removal of objects below the noise area ([`binary`]);
 //! 6. exact Euclidean distance transform ([`distance`]);
 //! 7. marker-controlled watershed ([`watershed`]) of the grey-weighted distance transform
-//!    ([`gwdt`]; the thesis floods the EDT itself);
+//!    (`gwdt`; the thesis floods the EDT itself);
 //! 8. crown classifier (diameter, eccentricity), 9. centroids in world coordinates ([`classify`]).
 //!
-//! CHM source (`run_chm`, see [`chm`]): treetops as local maxima in a window that grows with
+//! CHM source (`run_chm`, see `chm`): treetops as local maxima in a window that grows with
 //! height, watershed of the inverted CHM from those tops, then the same classifier.
 //!
 //! Big images are processed in overlapping tiles by [`tiles::run_tiled`].
 
 pub mod binary;
 pub mod blur;
-pub mod chm;
+pub(crate) mod chm;
 pub mod classify;
 pub mod distance;
-pub mod dynamic;
-pub mod entry;
+pub(crate) mod dynamic;
+pub(crate) mod entry;
 pub mod green;
-pub mod gwdt;
+pub(crate) mod gwdt;
 pub mod merge;
 pub mod render;
-pub mod resample;
+pub(crate) mod resample;
 pub mod resume;
 pub mod tiles;
-pub mod timing;
+pub(crate) mod timing;
 pub mod watershed;
 
 use serde::{Deserialize, Serialize};

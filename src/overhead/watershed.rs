@@ -1,5 +1,5 @@
 //! Stage 7: marker-controlled watershed of the relief: the grey-weighted distance transform
-//! ([`gwdt`], default) or the distance transform itself (thesis).
+//! (`gwdt`, default) or the distance transform itself (thesis).
 //!
 //! 1. Markers: local maxima of the relief, taken greedily from the highest down, each at
 //!    least `min_separation_m` (and `disc_factor` times its own distance to the background)
@@ -49,7 +49,7 @@ pub struct WatershedParams {
     /// Blur of the grey image for the brightness term, metres. Default 0.6 m.
     pub brightness_sigma_m: f64,
     /// Exponent gamma of the grey weight `(grey / mean)^gamma` of the grey-weighted distance
-    /// transform ([`gwdt`]) that replaces the EDT as the flooded relief, so the
+    /// transform (`gwdt`) that replaces the EDT as the flooded relief, so the
     /// shaded seam between touching sunlit crowns becomes a saddle. 0 floods the EDT (thesis).
     /// Default 2.5: on OSBS_029, F1 >= 0.80 for every gamma in 2-3.5 at sigma 0.5 m, and the
     /// RGB crowns of the 0.5 m kootenay ortho agree about twice as often with its CHM's

@@ -122,6 +122,7 @@ impl Calibration {
     }
 
     /// Segments measured so far.
+    #[cfg(test)]
     pub fn segments(&self) -> usize {
         self.segments
     }

@@ -11,15 +11,17 @@
 //! 3. [`merge::merge_frames`] builds a tree map from the frames of one traversal (each
 //!    frame's stems moved by its pose, repeated detections of one tree merged).
 //! 4. [`odometry`]: the motion between frames, with a seeded drift model for evaluation.
-//! 5. [`submap`]: the stems of the last metres of travel, carried into the current frame.
-//! 6. [`calibration`]: the odometry's scale and heading drift, learnt from the fixes;
+//! 5. `submap`: the stems of the last metres of travel, carried into the current frame.
+//! 6. `calibration`: the odometry's scale and heading drift, learnt from the fixes;
 //!    [`pipeline`]: frames -> submap -> fix -> filter, with loss detection and global
 //!    re-localization; [`report`]: track.csv and summary.json; [`picture`]: the tracks on the
 //!    orthophoto and their errors; [`playback`]: a localized run frame by frame, from the
 //!    pipeline or read back from track.csv and submaps.csv.
 //! 7. [`simulated`]: runs ray-cast through a synthetic world; [`demo`]: the demo run.
 
-pub mod calibration;
+pub(crate) mod calibration;
+pub use calibration::CalibrationParams;
+pub use submap::SubmapParams;
 pub mod demo;
 pub mod merge;
 pub mod odometry;
@@ -29,7 +31,7 @@ pub mod playback;
 pub mod report;
 pub mod simulated;
 pub mod stem_folder;
-pub mod submap;
+pub(crate) mod submap;
 pub mod treeloc;
 
 use crate::map::StemMap;

@@ -1,11 +1,11 @@
 //! Localizing a run, frame by frame, as a robot does it live:
 //!
 //! 0. **Calibrate**: the frame's odometry loses the scale and heading drift learnt from the
-//!    fixes so far ([`super::calibration`]).
+//!    fixes so far (`super::calibration`).
 //! 1. **Predict**: the filter (an EKF over easting, northing, heading,
 //!    [`crate::tracking::Filter`]) moves by the frame's odometry.
 //! 2. **Submap**: the frame's stems join those of the last metres of travel, carried into
-//!    the current frame by odometry ([`super::submap`]); the matcher sees the submap.
+//!    the current frame by odometry (`super::submap`); the matcher sees the submap.
 //! 3. **Fix**: with a running filter, the matcher searches around the filter's pose (the
 //!    prior, with the filter's sigma: consensus in a box of a few sigmas); without one (at the
 //!    start without a prior, or lost), the global mode searches the whole map.
@@ -60,7 +60,7 @@ pub struct RunParams {
     /// The stem submap (step 2).
     pub submap: SubmapParams,
     /// The odometry's scale and heading drift, learnt from the fixes and taken out of the
-    /// odometry before steps 1 and 2 ([`super::calibration`]).
+    /// odometry before steps 1 and 2 (`super::calibration`).
     pub calibration: CalibrationParams,
     /// Consecutive fixes of a submap share most of its stems, and so most of their errors. A
     /// fix's covariance is multiplied by `fix_overlap_weight` x (the travel its submap spans
@@ -200,7 +200,7 @@ pub struct FrameResult {
     /// The frame's true pose, when known.
     pub truth: Option<Pose2>,
     /// The odometry calibration applied at this frame: true distance per odometry metre, and
-    /// the odometry's heading excess in degrees per metre ([`super::calibration`]).
+    /// the odometry's heading excess in degrees per metre (`super::calibration`).
     pub odometry_calibration: (f64, f64),
 }
 

@@ -47,7 +47,7 @@ pub struct Summary {
     /// The run's duration over the processing time (> 1: faster than real time).
     pub realtime_factor: Option<f64>,
     /// The odometry's scale learnt from the fixes by the last frame: true distance per
-    /// odometry metre (1 until learnt; [`super::calibration`]).
+    /// odometry metre (1 until learnt; `super::calibration`).
     pub odometry_scale: Option<f64>,
     /// The odometry's heading excess learnt by the last frame, degrees per metre.
     pub odometry_heading_drift_deg_per_m: Option<f64>,

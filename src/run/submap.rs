@@ -107,6 +107,7 @@ impl Submap {
     }
 
     /// Frames kept.
+    #[cfg(test)]
     pub fn frames(&self) -> usize {
         self.frames.len()
     }
@@ -119,6 +120,7 @@ impl Submap {
     }
 
     /// The merged stems in the current frame.
+    #[cfg(test)]
     pub fn merged(&self) -> Vec<SubmapStem> {
         self.merged_since(f64::INFINITY)
     }

@@ -7,24 +7,23 @@
 //! 4. [`scan`]: ray-cast LiDAR scans (VLP-16, OS1-64, panoramic) in the robot frame.
 //! 5. [`run`]: the per-pose loop: scan -> stems -> localization, against the
 //!    [`run::StemDetector`] and [`run::PoseLocalizer`] traits.
-//!    [`lidar_stems::LidarStems`] is the stem pipeline as a detector.
+//!    `lidar_stems::LidarStems` is the stem pipeline as a detector.
 //! 6. [`output`]: the files `canopus synth` writes.
 //! 7. [`setup`]: a simulation from its inputs: detector, map, localizer, every path.
 
 pub mod cloudbox;
 pub mod index;
-pub mod lidar_stems;
+pub(crate) mod lidar_stems;
 pub mod matcher;
 pub mod noise;
 pub mod output;
 pub mod path;
 pub mod render;
-pub mod replay;
 pub mod run;
 pub mod scan;
 pub mod setup;
 pub mod species;
-pub mod surface;
+pub(crate) mod surface;
 pub mod terrain;
 pub mod tracker;
 pub mod warp;

@@ -1,7 +1,7 @@
 //! The overhead images: an RGB orthophoto and a canopy height model on one UTM grid.
 //!
 //! 1. Rasterise the true top surface (crowns, shrubs, terrain) and its sun shadows
-//!    ([`super::surface`]).
+//!    (`super::surface`).
 //! 2. Colour each cell: crowns in species greens with a foliage texture (value noise at
 //!    0.5 m and 0.2 m) and per-tree tone, shaded by the sun (Lambert plus ambient); shrubs
 //!    olive; the ground a mix of brown soil, grey litter and yellowish dry grass. Shadows

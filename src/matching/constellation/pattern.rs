@@ -9,7 +9,9 @@
 //! 3. Two quads match when every key entry agrees within the side tolerance; the vertex
 //!    correspondence is then the permutation with the smallest rigid-fit residual.
 
-use crate::matching::geom::{fit_rmse, rigid_fit, rigid_fit_cs, rms_residual, Pose2, Rigid};
+#[cfg(test)]
+use crate::matching::geom::{fit_rmse, rigid_fit, Pose2};
+use crate::matching::geom::{rigid_fit_cs, rms_residual, Rigid};
 
 /// Entries per key.
 pub const KEY_LEN: usize = 6;
@@ -137,6 +139,7 @@ impl Prepared {
 
 /// The rigid transform taking the scan quad onto the map quad under the best vertex
 /// permutation (all 24 tried), with its RMS residual.
+#[cfg(test)]
 pub fn align(scan: [[f64; 2]; 4], map: [[f64; 2]; 4]) -> Option<(Pose2, f64)> {
     let mut best: Option<(Pose2, f64)> = None;
     for p in PERMS {

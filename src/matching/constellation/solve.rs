@@ -147,10 +147,6 @@ pub struct Outcome {
     /// Pattern matches that passed the alignment test (the multiplicity of the false-alarm
     /// test: conservative, every one of them could have been the winner).
     pub hypotheses: usize,
-    /// Candidates verified by inliers.
-    pub verified: usize,
-    /// Scan quads looked up.
-    pub scan_quads: usize,
 }
 
 type Cell = (i64, i64, i64);
@@ -269,7 +265,6 @@ struct Search<'a> {
     starts: Vec<Pose2>,
     hypotheses: usize,
     looked: usize,
-    verified: usize,
     done: bool,
     /// Stem fits spent on refinements so far.
     work: usize,
@@ -292,7 +287,6 @@ impl<'a> Search<'a> {
             starts: Vec::new(),
             hypotheses: 0,
             looked: 0,
-            verified: 0,
             done: false,
             work: 0,
             rescuing: false,
@@ -376,7 +370,6 @@ impl<'a> Search<'a> {
         }
         self.starts.push(pose);
         let mut h = refine(trees, stems, pose, self.p.gate_m);
-        self.verified += 1;
         self.work += stems.len();
         let ok = good(&mut h, self.hypotheses);
         self.refined.push((if ok { usize::MAX } else { h.inliers.len() }, h.pose));
@@ -448,12 +441,7 @@ impl<'a> Search<'a> {
         // With an accepted solution, only its closest rivals matter (for the runner-up).
         let max_refine = if self.done { p.max_verify.min(DONE_RIVALS + 1) } else { p.max_verify };
         let selection = select_best(trees, stems, candidates, p.gate_m, max_refine, |_| true);
-        Outcome {
-            verified: selection.refined + self.verified,
-            hypotheses: self.hypotheses,
-            selection,
-            scan_quads: self.looked,
-        }
+        Outcome { hypotheses: self.hypotheses, selection }
     }
 }
 
