@@ -11,6 +11,7 @@ fn shipped_crown_presets_load() {
         if p.file_name().unwrap().to_str().unwrap().starts_with("crowns") {
             let c: CrownParams = canopus::params::load(Some(&p)).unwrap();
             assert_ne!(c, CrownParams::default(), "{} equals the defaults", p.display());
+            c.validate().unwrap_or_else(|e| panic!("{}: {e}", p.display()));
             n += 1;
         }
     }
@@ -75,4 +76,24 @@ fn the_cli_reads_its_section_of_a_combined_preset() {
         common::canopus().args(["crowns"]).arg(&tif).arg("-o").arg(&b).arg("--params").arg(&bad).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("bad.json") && err.contains("gren"), "{err}");
+}
+
+/// The crown pipeline checks its parameters itself: a negative blur from a preset stops
+/// `canopus crowns` with the field named, before the image is read.
+#[test]
+fn crowns_refuses_out_of_range_parameters_with_the_field_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("neg.json");
+    std::fs::write(&bad, r#"{"crowns": {"blur": {"sigma_m": -0.5}}}"#).unwrap();
+    let out = dir.path().join("out.csv");
+    let tif = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/plot_ortho.tif");
+    let run = common::canopus().args(["crowns"]).arg(&tif).arg("-o").arg(&out).arg("--params").arg(&bad).output();
+    let run = run.unwrap();
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(!run.status.success() && err.contains("blur.sigma_m"), "{err}");
+    assert!(!out.exists());
+    let p = CrownParams { blur: canopus::overhead::blur::BlurParams { sigma_m: f64::NAN }, ..CrownParams::default() };
+    let r = canopus::read_raster(&tif).unwrap();
+    let e = canopus::crowns(canopus::Overhead::Raster(&r), &p, &Default::default()).unwrap_err();
+    assert!(e.to_string().contains("blur.sigma_m"), "{e}");
 }

@@ -19,7 +19,7 @@
 //! with GPS time), plus one decode chunk (1 M records, at most 67 MB).
 
 use std::fs::File;
-use std::io::{BufRead, BufReader, BufWriter, Cursor, Read, Seek, Write};
+use std::io::{BufRead, BufReader, BufWriter, Cursor, Read, Seek, SeekFrom, Write};
 use std::path::Path;
 
 use crate::error::{Error, Result};
@@ -266,14 +266,19 @@ fn read_las(path: &Path, input: impl CloudInput, opts: &ReadOptions) -> Result<C
     result.unwrap_or_else(|_| Err(Error::format(path, "the LAS/LAZ decoder failed (corrupt or truncated point data)")))
 }
 
-fn read_las_inner(path: &Path, file: impl CloudInput, opts: &ReadOptions) -> Result<Cloud> {
+fn read_las_inner(path: &Path, mut file: impl CloudInput, opts: &ReadOptions) -> Result<Cloud> {
+    let file_len =
+        file.seek(SeekFrom::End(0)).and_then(|n| file.rewind().map(|_| n)).map_err(|e| Error::io(path, e))?;
     let mut reader = las::Reader::new(file)
         .map_err(|e| las_err(path, "cannot read the LAS/LAZ header (truncated or corrupt file?)", e))?;
     let header = reader.header().clone();
     let total = header.number_of_points();
+    check_point_count(path, &header, file_len)?;
     let mut cloud = Cloud::empty(las_origin(&header));
     cloud.crs = las_crs(&header);
-    reserve(&mut cloud, total as usize, opts.gps_time && header.point_format().has_gps_time);
+    // A LAZ file's size does not bound its point count: reserve a first part and grow.
+    let first = if header.point_format().is_compressed { total.min(READ_CHUNK_POINTS * 64) } else { total };
+    reserve(&mut cloud, first as usize, opts.gps_time && header.point_format().has_gps_time);
     let mut chunk = las::PointDataBuilder::new().for_header(&header).build();
     let mut read = 0u64;
     while read < total {
@@ -291,6 +296,40 @@ fn read_las_inner(path: &Path, file: impl CloudInput, opts: &ReadOptions) -> Res
         read += got;
     }
     Ok(cloud)
+}
+
+/// The most memory the columns of one cloud may take, bytes (16 GiB): a header declaring
+/// more points is refused before any is read.
+pub const MAX_CLOUD_BYTES: u64 = 16 << 30;
+/// Memory per point of a [`Cloud`] with GPS time: position (12), class, return number and
+/// count (3), time (8).
+const BYTES_PER_POINT: u64 = 23;
+
+/// Refuses a header whose point count exceeds [`MAX_CLOUD_BYTES`] or, uncompressed, what the
+/// file's `file_len` bytes can hold.
+fn check_point_count(path: &Path, header: &las::Header, file_len: u64) -> Result<()> {
+    let total = header.number_of_points();
+    let bytes = total.saturating_mul(BYTES_PER_POINT);
+    if bytes > MAX_CLOUD_BYTES {
+        let gib = bytes as f64 / (1u64 << 30) as f64;
+        return Err(Error::format(
+            path,
+            format!(
+                "the header declares {total} points ({gib:.1} GiB in memory), more than the {} GiB one cloud may take",
+                MAX_CLOUD_BYTES >> 30
+            ),
+        ));
+    }
+    let room = file_len / u64::from(header.point_format().len().max(1));
+    if !header.point_format().is_compressed && total > room {
+        return Err(Error::format(
+            path,
+            format!(
+                "truncated: the header declares {total} points but the file's {file_len} bytes hold at most {room}"
+            ),
+        ));
+    }
+    Ok(())
 }
 
 fn reserve(c: &mut Cloud, n: usize, gps: bool) {

@@ -10,12 +10,13 @@ use std::fs::File;
 use std::io::{BufReader, Cursor, Read, Seek};
 use std::path::{Path, PathBuf};
 
-use tiff::decoder::{Decoder, DecodingResult, Limits};
+use tiff::decoder::{Decoder, DecodingResult};
 use tiff::tags::{PlanarConfiguration, Tag};
 
 use crate::error::{Error, Result};
 use crate::geo::GeoRef;
 use crate::io::geokeys::{self, GeoTags};
+use crate::io::tiff_limits::{self, Declared};
 use crate::raster::Grid;
 
 /// The numeric type of the samples in the file.
@@ -143,19 +144,25 @@ impl GeoTiff {
     /// Opens `path` and reads its header and georeference.
     pub fn open(path: &Path) -> Result<GeoTiff> {
         let file = File::open(path).map_err(|e| Error::io(path, e))?;
-        GeoTiff::from_input(path, Box::new(BufReader::new(file)))
+        let len = file.metadata().map_err(|e| Error::io(path, e))?.len();
+        GeoTiff::from_input(path, Box::new(BufReader::new(file)), len)
     }
 
     /// Reads a GeoTIFF held in memory (a file dropped on the web page); `name` stands for its
     /// path in errors and in [`Raster::path`].
     pub fn from_bytes(name: &Path, bytes: Vec<u8>) -> Result<GeoTiff> {
-        GeoTiff::from_input(name, Box::new(Cursor::new(bytes)))
+        let len = bytes.len() as u64;
+        GeoTiff::from_input(name, Box::new(Cursor::new(bytes)), len)
     }
 
-    fn from_input(path: &Path, input: Box<dyn TiffInput>) -> Result<GeoTiff> {
-        let mut dec = Decoder::new(input).map_err(|e| tiff_err(path, e))?.with_limits(Limits::unlimited());
+    fn from_input(path: &Path, input: Box<dyn TiffInput>, file_len: u64) -> Result<GeoTiff> {
+        let limits = tiff_limits::decoder_limits();
+        let mut dec = Decoder::new(input).map_err(|e| tiff_err(path, e))?.with_limits(limits);
         let (w, h) = dec.dimensions().map_err(|e| tiff_err(path, e))?;
         let (kind, samples) = sample_layout(path, &mut dec)?;
+        let bits = dec.colortype().map(|c| c.bit_depth() as usize).unwrap_or(8);
+        let declared = Declared { size: (w.into(), h.into()), samples: samples as u64, bits: bits as u64 };
+        tiff_limits::check_declared(path, &mut dec, &declared, file_len)?;
         let tags = read_geotags(path, &mut dec)?;
         let crs = geokeys::crs(path, &tags)?;
         let transform = geokeys::transform(path, &tags)?;
@@ -166,7 +173,6 @@ impl GeoTiff {
         let (cw, ch) = dec.chunk_dimensions();
         let tiled = matches!(dec.get_chunk_type(), tiff::decoder::ChunkType::Tile);
         let compression = dec.find_tag_unsigned::<u16>(Tag::Compression).ok().flatten();
-        let bits = dec.colortype().map(|c| c.bit_depth() as usize).unwrap_or(8);
         Ok(GeoTiff {
             path: path.to_path_buf(),
             decoder: dec,
@@ -198,6 +204,7 @@ impl GeoTiff {
         if w == 0 || h == 0 {
             return Err(Error::format(&self.path, "empty window or empty image"));
         }
+        tiff_limits::check_window(&self.path, w, h, self.samples)?;
         let mut bands = vec![Grid::filled(w, h, 0.0f32); self.samples];
         for chunk in self.chunks_overlapping(x0, y0, w, h) {
             self.copy_chunk(chunk, (x0, y0), (w, h), &mut bands, 1)?;
@@ -225,6 +232,7 @@ impl GeoTiff {
         }
         let k = k.max(1);
         let (ow, oh) = (w.div_ceil(k), h.div_ceil(k));
+        tiff_limits::check_window(&self.path, ow, oh, self.samples)?;
         let mut bands = vec![Grid::filled(ow, oh, 0.0f32); self.samples];
         for chunk in self.chunks_overlapping(x0, y0, w, h) {
             self.copy_chunk(chunk, (x0, y0), (w, h), &mut bands, k)?;

@@ -11,3 +11,4 @@ pub(crate) mod gpkg;
 pub(crate) mod lzw_tiles;
 pub mod maps;
 pub mod png;
+pub mod tiff_limits;

@@ -34,6 +34,7 @@ pub(crate) mod resample;
 pub mod resume;
 pub mod tiles;
 pub(crate) mod timing;
+mod validate;
 pub mod watershed;
 
 use serde::{Deserialize, Serialize};
@@ -141,6 +142,7 @@ pub fn resolve_source_of(bands: usize, kind: SampleKind, s: Source) -> Source {
 
 /// Runs the pipeline on a decoded raster with the source chosen by `p.source`.
 pub fn run(r: &Raster, p: &CrownParams) -> Result<CrownStages> {
+    p.validate()?;
     check_raster(r)?;
     match resolve_source(r, p.source) {
         Source::Chm => chm::run_chm(r, p),

@@ -55,6 +55,7 @@ pub fn first_changed(old: &CrownParams, new: &CrownParams) -> Option<Stage> {
 
 /// Recomputes the stages from `from` on, reusing `prev` (computed on the same raster) before it.
 pub fn resume(r: &Raster, p: &CrownParams, prev: &CrownStages, from: Stage) -> Result<CrownStages> {
+    p.validate()?;
     if resolve_source(r, p.source) == Source::Chm || !same_shape(r, prev) {
         return run(r, p);
     }

@@ -55,6 +55,7 @@ pub struct CrownMap {
 /// the number of threads, and peak memory grows with it (one window per thread).
 pub fn run_tiled(path: &Path, p: &CrownParams, tile_px: usize, progress: bool) -> Result<CrownMap> {
     let t0 = Instant::now();
+    p.validate()?;
     let tif = GeoTiff::open(path)?;
     let (w, h, px) = (tif.width, tif.height, tif.georef.pixel_m);
     // Cores and overlaps in whole working-resolution blocks, so that every tile averages the
