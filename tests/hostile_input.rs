@@ -6,6 +6,9 @@ mod common;
 
 use std::path::Path;
 
+/// One IFD entry: tag, type, count, and its value or the bytes it points to.
+type Entry = (u16, u16, u32, Result<u32, Vec<u8>>);
+
 /// A little-endian TIFF of one IFD georeferenced in EPSG:32617 whose single strip (or
 /// 256 px tile) is one byte long, whatever `w x h` it declares.
 fn tiny_tiff(w: u32, h: u32, tiled: bool, compression: u16) -> Vec<u8> {
@@ -14,7 +17,7 @@ fn tiny_tiff(w: u32, h: u32, tiled: bool, compression: u16) -> Vec<u8> {
     let keys: [u16; 16] = [1, 1, 0, 3, 1024, 0, 1, 1, 1025, 0, 1, 1, 3072, 0, 1, 32617];
     let geokeys: Vec<u8> = keys.iter().flat_map(|v| v.to_le_bytes()).collect();
     // (tag, type, count, value or blob); type 3 = SHORT, 4 = LONG, 12 = DOUBLE.
-    let mut tags: Vec<(u16, u16, u32, Result<u32, Vec<u8>>)> = vec![
+    let mut tags: Vec<Entry> = vec![
         (256, 4, 1, Ok(w)),
         (257, 4, 1, Ok(h)),
         (258, 3, 1, Ok(8)),

@@ -14,6 +14,7 @@ mod ground;
 mod gui;
 mod index;
 mod localize;
+mod overwrite;
 mod params;
 mod rerun_args;
 mod run;
@@ -73,6 +74,7 @@ pub enum Command {
 
 /// Runs the chosen subcommand.
 pub fn run(cli: Cli) -> Result<()> {
+    overwrite::refuse_overwriting_inputs(&cli.command)?;
     match cli.command {
         Command::Chm(a) => chm::run(a),
         Command::Crowns(a) => crowns::run(a),
