@@ -269,6 +269,7 @@ fn read_las(path: &Path, input: impl CloudInput, opts: &ReadOptions) -> Result<C
 fn read_las_inner(path: &Path, mut file: impl CloudInput, opts: &ReadOptions) -> Result<Cloud> {
     let file_len =
         file.seek(SeekFrom::End(0)).and_then(|n| file.rewind().map(|_| n)).map_err(|e| Error::io(path, e))?;
+    check_laz_chunk_table(path, &mut file, file_len)?;
     let mut reader = las::Reader::new(file)
         .map_err(|e| las_err(path, "cannot read the LAS/LAZ header (truncated or corrupt file?)", e))?;
     let header = reader.header().clone();
@@ -330,6 +331,75 @@ fn check_point_count(path: &Path, header: &las::Header, file_len: u64) -> Result
         ));
     }
     Ok(())
+}
+
+/// Refuses a LAZ chunk table that declares more chunks than the point data has bytes (each
+/// chunk holds at least one): the `laz` decoder reserves the declared count before reading.
+/// Leaves `r` at the start of the file.
+fn check_laz_chunk_table(path: &Path, r: &mut impl CloudInput, file_len: u64) -> Result<()> {
+    let io = |e| Error::io(path, e);
+    let mut head = [0u8; 107];
+    if read_up_to(r, &mut head).map_err(io)? < head.len() || head[104] & 0x80 == 0 {
+        return r.rewind().map_err(io);
+    }
+    let data_start = u64::from(u32::from_le_bytes([head[96], head[97], head[98], head[99]]));
+    check_first_layers(path, r, &head, data_start, file_len)?;
+    let at_start = i64_at(r, SeekFrom::Start(data_start)).map_err(io)?;
+    let table = match at_start.filter(|&o| o > data_start as i64) {
+        Some(o) => Some(o),
+        None if file_len >= 8 => i64_at(r, SeekFrom::End(-8)).map_err(io)?.filter(|&o| o > data_start as i64),
+        None => None,
+    };
+    if let Some(table) = table.map(|t| t as u64) {
+        let mut counts = [0u8; 8];
+        r.seek(SeekFrom::Start(table.min(file_len))).map_err(io)?;
+        let got = read_up_to(r, &mut counts).map_err(io)?;
+        let chunks = u64::from(u32::from_le_bytes([counts[4], counts[5], counts[6], counts[7]]));
+        if got < 8 || chunks > table - data_start {
+            let bytes = table.saturating_sub(data_start);
+            return Err(Error::format(
+                path,
+                format!("corrupt LAZ chunk table: {chunks} chunks declared in {bytes} bytes of point data"),
+            ));
+        }
+    }
+    r.rewind().map_err(io)
+}
+
+/// Point formats 6 to 10 compress each field of a chunk in its own layer, and the `laz`
+/// decoder reserves each layer's declared size: the first chunk's nine base layers must fit
+/// in the file. (A chunk starts after the chunk-table offset with one raw point, its point
+/// count and the layer sizes.)
+fn check_first_layers(
+    path: &Path,
+    r: &mut impl CloudInput,
+    head: &[u8; 107],
+    data_start: u64,
+    file_len: u64,
+) -> Result<()> {
+    const BASE_LAYERS: usize = 9;
+    if head[104] & 0x3f < 6 {
+        return Ok(());
+    }
+    let record = u64::from(u16::from_le_bytes([head[105], head[106]]));
+    let mut sizes = [0u8; 4 * (1 + BASE_LAYERS)];
+    r.seek(SeekFrom::Start(data_start.saturating_add(8 + record))).map_err(|e| Error::io(path, e))?;
+    let got = read_up_to(r, &mut sizes).map_err(|e| Error::io(path, e))?;
+    let layer = |k: usize| u64::from(u32::from_le_bytes(sizes[4 * k..4 * k + 4].try_into().unwrap_or([0; 4])));
+    if let Some(big) = (1..=BASE_LAYERS).filter(|&k| 4 * k + 4 <= got).map(layer).find(|&n| n > file_len) {
+        return Err(Error::format(
+            path,
+            format!("corrupt LAZ chunk: a layer of {big} bytes declared in a file of {file_len}"),
+        ));
+    }
+    Ok(())
+}
+
+/// The little-endian i64 at `from`, if the file has 8 bytes there.
+fn i64_at(r: &mut impl CloudInput, from: SeekFrom) -> std::io::Result<Option<i64>> {
+    let mut word = [0u8; 8];
+    r.seek(from)?;
+    Ok((read_up_to(r, &mut word)? == 8).then(|| i64::from_le_bytes(word)))
 }
 
 fn reserve(c: &mut Cloud, n: usize, gps: bool) {
