@@ -126,8 +126,8 @@ fn work_folder() -> tempfile::TempDir {
     run_ok(&["index", "@/map.csv", "-o", "@/map.idx"], d);
     let idx = std::fs::read(d.join("map.idx")).unwrap();
     put("cut.idx", &idx[..idx.len() / 2]);
-    put("huge.tif", &huge_tiff());
-    put("huge.las", &huge_las());
+    put("huge.tif", &common::hostile::tiny_tiff(1_000_000, 1_000_000, false, 1));
+    put("huge.las", &common::hostile::tiny_las(4_000_000_000, 0));
     dir
 }
 
@@ -150,40 +150,6 @@ fn rewrite_tiff_tags(d: &Path, tif: &[u8]) {
     let mut lambert = tif.to_vec();
     lambert[at + 2 * (4 * k + 3)..at + 2 * (4 * k + 3) + 2].copy_from_slice(&2154u16.to_le_bytes());
     std::fs::write(d.join("epsg2154.tif"), lambert).unwrap();
-}
-
-/// A 1-byte strip declared as 10^6 x 10^6 px (EPSG:32617).
-fn huge_tiff() -> Vec<u8> {
-    let mut e: Vec<(u16, u16, u32, u32)> =
-        vec![(256, 4, 1, 1_000_000), (257, 4, 1, 1_000_000), (258, 3, 1, 8), (259, 3, 1, 1), (262, 3, 1, 1)];
-    e.extend([(273, 4, 1, 0), (277, 3, 1, 1), (278, 4, 1, 1_000_000), (279, 4, 1, 1)]);
-    let mut b = b"II*\0\x08\0\0\0".to_vec();
-    b.extend((e.len() as u16).to_le_bytes());
-    let data_at = 8 + 2 + 12 * e.len() as u32 + 4;
-    for (tag, ty, count, v) in e {
-        let v = if tag == 273 { data_at } else { v };
-        b.extend(tag.to_le_bytes());
-        b.extend(ty.to_le_bytes());
-        b.extend(count.to_le_bytes());
-        b.extend(v.to_le_bytes());
-    }
-    b.extend([0, 0, 0, 0, 0]);
-    b
-}
-
-/// A LAS 1.2 header declaring 4e9 points and holding none.
-fn huge_las() -> Vec<u8> {
-    let mut h = vec![0u8; 227];
-    h[..4].copy_from_slice(b"LASF");
-    (h[24], h[25]) = (1, 2);
-    h[94..96].copy_from_slice(&227u16.to_le_bytes());
-    h[96..100].copy_from_slice(&227u32.to_le_bytes());
-    h[105..107].copy_from_slice(&20u16.to_le_bytes());
-    h[107..111].copy_from_slice(&4_000_000_000u32.to_le_bytes());
-    for i in 0..3 {
-        h[131 + 8 * i..139 + 8 * i].copy_from_slice(&0.001f64.to_le_bytes());
-    }
-    h
 }
 
 fn args_in(args: &[&str], d: &Path) -> Vec<String> {

@@ -1,6 +1,8 @@
 //! Shared helpers for integration tests.
 #![allow(dead_code)]
 
+pub mod hostile;
+
 use std::path::PathBuf;
 
 /// The real-data folder `../shared/data` beside the crate, or `None` (with a printed notice)
