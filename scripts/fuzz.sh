@@ -5,7 +5,9 @@
 #
 #   scripts/fuzz.sh TARGET SECONDS      targets: geotiff cloud maps index presets
 #
-# FUZZ_SEED=N fixes libFuzzer's random seed (CI's smoke uses 1, so it replays one sequence).
+# FUZZ_SEED=N fixes libFuzzer's random seed (CI's smoke uses 1, so it replays one sequence);
+# FUZZ_RUNS=0 only runs the seeds (CI's check of the cloud target, whose long runs also report
+# the `laz` decoder's panics on corrupt input, which the reader turns into errors).
 #
 # Needs cargo-fuzz (`cargo install cargo-fuzz`) and a nightly toolchain, or stable with
 # RUSTC_BOOTSTRAP=1 (libFuzzer's -Z flags); the sanitizer is off so no sanitizer runtime is needed.
@@ -21,7 +23,7 @@ mkdir -p "fuzz/artifacts/$target"
 log=$(mktemp)
 set +e
 (cd fuzz && cargo "${toolchain[@]}" fuzz run --sanitizer none -O "$target" "corpus/$target" -- \
-  -max_total_time="$secs" -seed="${FUZZ_SEED:-0}" -timeout=1 -rss_limit_mb=2048 -max_len=65536 -print_final_stats=1) >"$log" 2>&1
+  -max_total_time="$secs" -seed="${FUZZ_SEED:-0}" ${FUZZ_RUNS:+-runs=$FUZZ_RUNS} -timeout=1 -rss_limit_mb=2048 -max_len=65536 -print_final_stats=1) >"$log" 2>&1
 rc=$?
 set -e
 runs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo 0)

@@ -48,3 +48,10 @@ fn a_laz_layer_declaring_gigabytes_is_refused() {
     let e = read_with("cloud", &path).unwrap_err();
     assert!(e.contains("corrupt LAZ chunk: a layer of 3123263698 bytes"), "{e}");
 }
+
+#[test]
+fn a_laz_with_long_records_is_decoded_in_bounded_chunks() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/fuzz/cloud-laz-record-length.laz");
+    let e = read_with("cloud", &path).unwrap_err();
+    assert!(e.contains("point data unreadable after 0 of 2621474 points"), "{e}");
+}

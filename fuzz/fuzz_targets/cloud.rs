@@ -1,5 +1,6 @@
 //! Point cloud readers: LAS/LAZ and PLY by content, text clouds by extension (chosen by the
-//! first byte so the same input also reaches the text parser).
+//! first byte so the same input also reaches the text parser). libFuzzer's panic hook reports
+//! a panic inside the `laz` decoder too, which the reader turns into an error on real input.
 #![no_main]
 use libfuzzer_sys::fuzz_target;
 

@@ -27,6 +27,9 @@ use crate::geo::Crs;
 
 /// Points decoded per LAS read call (bounds the transient memory of a read).
 pub const READ_CHUNK_POINTS: u64 = 1 << 20;
+/// The most bytes of raw point records decoded at once (fewer points per chunk when the
+/// records are long).
+const READ_BUFFER_BYTES: u64 = 64 << 20;
 /// LAS scale written for coordinates (0.1 mm).
 const WRITE_SCALE_FINE: f64 = 1e-4;
 /// Coarser LAS scale used when the cloud spans more than [`FINE_SCALE_SPAN_M`].
@@ -278,12 +281,15 @@ fn read_las_inner(path: &Path, mut file: impl CloudInput, opts: &ReadOptions) ->
     let mut cloud = Cloud::empty(las_origin(&header));
     cloud.crs = las_crs(&header);
     // A LAZ file's size does not bound its point count: reserve a first part and grow.
-    let first = if header.point_format().is_compressed { total.min(READ_CHUNK_POINTS * 64) } else { total };
+    let first = if header.point_format().is_compressed { total.min(READ_CHUNK_POINTS * 16) } else { total };
     reserve(&mut cloud, first as usize, opts.gps_time && header.point_format().has_gps_time);
     let mut chunk = las::PointDataBuilder::new().for_header(&header).build();
     let mut read = 0u64;
+    // The decoder holds a chunk's raw records: at most READ_BUFFER_BYTES of them, whatever
+    // record length the header declares.
+    let per_read = READ_CHUNK_POINTS.min((READ_BUFFER_BYTES / u64::from(header.point_format().len().max(1))).max(1));
     while read < total {
-        let want = (total - read).min(READ_CHUNK_POINTS);
+        let want = (total - read).min(per_read);
         let got = reader
             .fill_points(want, &mut chunk)
             .map_err(|e| las_err(path, &format!("point data unreadable after {read} of {total} points"), e))?;
