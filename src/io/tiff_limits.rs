@@ -30,9 +30,11 @@ const COMPRESSION_NONE: u16 = 1;
 
 /// The `tiff` decoder's limits: chunks and tag values below the caps above.
 pub fn decoder_limits() -> Limits {
+    // On 32-bit targets (the web build) the cap is the whole address space.
+    let read = usize::try_from(MAX_READ_BYTES).unwrap_or(usize::MAX);
     let mut l = Limits::unlimited();
-    l.decoding_buffer_size = MAX_READ_BYTES as usize;
-    l.intermediate_buffer_size = MAX_READ_BYTES as usize;
+    l.decoding_buffer_size = read;
+    l.intermediate_buffer_size = read;
     l.ifd_value_size = MAX_TAG_BYTES;
     l
 }
