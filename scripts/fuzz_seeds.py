@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Writes small seed inputs for the fuzz targets into fuzz/corpus/<target>/ (ignored by git):
 GeoTIFF crops of the committed fixture in every layout the reader supports, small LAS/LAZ,
-PLY and text clouds, maps in CSV and GeoJSON, stem CSVs, an index and the presets.
+PLY and text clouds, maps in CSV and GeoJSON, stem CSVs, an index, hand labels and the presets.
 
     python3 scripts/fuzz_seeds.py [CANOPUS_BINARY]   (needs numpy, tifffile, laspy[lazrs]; the binary,
     by default target/release or target/debug, writes the index seed)
@@ -74,6 +74,13 @@ def index(canopus):
                    capture_output=True)
 
 
+def labels():
+    d = folder("labels")
+    (d / "mixed.csv").write_text("kind,x,y,radius_m\nstem,404210.125,3285150.500,0.150\ncrown,404215.000,3285160.250,1.500\n")
+    (d / "blank_lines.csv").write_text("kind,x,y,radius_m\n\nstem, -1.5e3 ,2,0.2\n\n")
+    (d / "header_only.csv").write_text("kind,x,y,radius_m\n")
+
+
 def presets():
     d = folder("presets")
     for p in (ROOT / "presets").glob("*.json"):
@@ -88,6 +95,7 @@ if __name__ == "__main__":
     clouds()
     maps()
     index(canopus)
+    labels()
     presets()
     for t in sorted(CORPUS.iterdir()):
         print(t.name, len(list(t.iterdir())), "seeds")

@@ -55,3 +55,32 @@ fn a_laz_with_long_records_is_decoded_in_bounded_chunks() {
     let e = read_with("cloud", &path).unwrap_err();
     assert!(e.contains("point data unreadable after 0 of 2621474 points"), "{e}");
 }
+
+#[test]
+fn a_laz_whose_gps_times_switch_sequence_without_end_is_an_error_not_a_stack_overflow() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/fuzz/cloud-laz-gps-switches.laz");
+    let e = read_with("cloud", &path).unwrap_err();
+    assert!(e.contains("repeated sequence switches"), "{e}");
+}
+
+#[test]
+fn a_laz_whose_laszip_record_lists_no_items_is_an_error() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/fuzz/cloud-laz-no-items.laz");
+    let e = read_with("cloud", &path).unwrap_err();
+    assert!(e.contains("the LAS/LAZ decoder failed"), "{e}");
+}
+
+#[test]
+fn a_las_whose_extended_vlr_declares_more_than_the_file_is_refused() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/fuzz/cloud-las-evlr-length.laz");
+    let e = read_with("cloud", &path).unwrap_err();
+    assert!(e.contains("corrupt LAS header: an extended VLR of"), "{e}");
+}
+
+#[test]
+fn a_laz_chunk_declaring_a_huge_extra_bytes_layer_is_read_without_allocating_it() {
+    // Before the fix the decoder zeroed the declared 4 GiB, then failed to fill it.
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/fuzz/cloud-laz-extra-layer-size.laz");
+    let e = read_with("cloud", &path).unwrap_err();
+    assert!(e.contains("a compressed layer is shorter than its declared size"), "{e}");
+}

@@ -1,34 +1,11 @@
-//! Hand labels (ground-truth stems and crowns): editing with undo/redo, CSV + GeoJSON files.
+//! Hand labels (ground-truth stems and crowns) in the GUI: editing with undo/redo.
 //!
 //! 1. Edits go through [`Labels::edit`], which snapshots the list for undo; [`selected_ui`]
 //!    edits the selected label's radius in place (one undo step per drag or typed value).
-//! 2. [`save`] writes `X.csv` and `X.geojson` atomically (temp file + rename).
-//! 3. [`load`] reads the CSV back. Coordinates are map (world) coordinates for crowns and the
-//!    cloud's absolute coordinates (world when the cloud is georeferenced) for stems.
+//! 2. The files are [`crate::io::labels`]: [`save`] writes `X.csv` and `X.geojson` atomically,
+//!    [`load`] reads the CSV back.
 
-use std::path::{Path, PathBuf};
-
-use serde::{Deserialize, Serialize};
-
-use crate::io::maps::write_atomic;
-use crate::{Error, Result};
-
-/// What a label marks.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum LabelKind {
-    Stem,
-    Crown,
-}
-
-/// One hand label.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Label {
-    pub kind: LabelKind,
-    pub x: f64,
-    pub y: f64,
-    pub radius_m: f64,
-}
+pub use crate::io::labels::{csv_text, geojson_text, load, parse, save, Label, LabelKind};
 
 /// Default radius of a new stem label (m).
 pub const STEM_RADIUS_M: f64 = 0.15;
@@ -156,76 +133,4 @@ pub fn selected_ui(ui: &mut egui::Ui, labels: &mut Labels) {
             labels.delete(i);
         }
     });
-}
-
-/// The GeoJSON file written next to a label CSV.
-pub fn geojson_path(csv: &Path) -> PathBuf {
-    csv.with_extension("geojson")
-}
-
-/// Writes `csv` and its GeoJSON sibling atomically; `epsg` names the CRS when known.
-pub fn save(csv: &Path, labels: &[Label], epsg: Option<u32>) -> Result<()> {
-    write_atomic(csv, csv_text(labels).as_bytes())?;
-    write_atomic(&geojson_path(csv), geojson_text(labels, epsg).as_bytes())
-}
-
-pub fn csv_text(labels: &[Label]) -> String {
-    let mut s = String::from("kind,x,y,radius_m\n");
-    for l in labels {
-        let kind = if l.kind == LabelKind::Stem { "stem" } else { "crown" };
-        s.push_str(&format!("{kind},{:.3},{:.3},{:.3}\n", l.x, l.y, l.radius_m));
-    }
-    s
-}
-
-pub fn geojson_text(labels: &[Label], epsg: Option<u32>) -> String {
-    let features: Vec<serde_json::Value> = labels
-        .iter()
-        .map(|l| {
-            serde_json::json!({
-                "type": "Feature",
-                "geometry": { "type": "Point", "coordinates": [l.x, l.y] },
-                "properties": { "kind": l.kind, "radius_m": l.radius_m },
-            })
-        })
-        .collect();
-    let mut fc = serde_json::json!({ "type": "FeatureCollection", "features": features });
-    if let Some(e) = epsg {
-        fc["crs"] =
-            serde_json::json!({ "type": "name", "properties": { "name": format!("urn:ogc:def:crs:EPSG::{e}") } });
-    }
-    serde_json::to_string_pretty(&fc).unwrap_or_default()
-}
-
-/// Reads a label CSV written by [`save`].
-pub fn load(csv: &Path) -> Result<Vec<Label>> {
-    let text = std::fs::read_to_string(csv).map_err(|e| Error::io(csv, e))?;
-    parse(csv, &text)
-}
-
-/// Parses label CSV text (`csv` names it in errors); also used for files dropped in a browser.
-pub fn parse(csv: &Path, text: &str) -> Result<Vec<Label>> {
-    let mut lines = text.lines();
-    match lines.next() {
-        Some(h) if h.trim() == "kind,x,y,radius_m" => {}
-        _ => return Err(Error::format(csv, "expected the header 'kind,x,y,radius_m'")),
-    }
-    lines.enumerate().filter(|(_, l)| !l.trim().is_empty()).map(|(i, l)| parse_row(csv, i + 2, l)).collect()
-}
-
-fn parse_row(csv: &Path, line: usize, row: &str) -> Result<Label> {
-    let f: Vec<&str> = row.split(',').map(str::trim).collect();
-    let bad = |what: &str| Error::format(csv, format!("line {line}: {what}"));
-    if f.len() != 4 {
-        return Err(bad("expected 4 fields kind,x,y,radius_m"));
-    }
-    let kind = match f[0] {
-        "stem" => LabelKind::Stem,
-        "crown" => LabelKind::Crown,
-        k => return Err(bad(&format!("kind '{k}' is not stem or crown"))),
-    };
-    let num = |s: &str, name: &str| {
-        s.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| bad(&format!("{name} '{s}' is not a number")))
-    };
-    Ok(Label { kind, x: num(f[1], "x")?, y: num(f[2], "y")?, radius_m: num(f[3], "radius_m")? })
 }

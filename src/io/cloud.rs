@@ -272,6 +272,7 @@ fn read_las(path: &Path, input: impl CloudInput, opts: &ReadOptions) -> Result<C
 fn read_las_inner(path: &Path, mut file: impl CloudInput, opts: &ReadOptions) -> Result<Cloud> {
     let file_len =
         file.seek(SeekFrom::End(0)).and_then(|n| file.rewind().map(|_| n)).map_err(|e| Error::io(path, e))?;
+    check_first_evlr(path, &mut file, file_len)?;
     check_laz_chunk_table(path, &mut file, file_len)?;
     let mut reader = las::Reader::new(file)
         .map_err(|e| las_err(path, "cannot read the LAS/LAZ header (truncated or corrupt file?)", e))?;
@@ -337,6 +338,29 @@ fn check_point_count(path: &Path, header: &las::Header, file_len: u64) -> Result
         ));
     }
     Ok(())
+}
+
+/// Refuses a LAS 1.4 header whose first extended VLR declares more bytes than the file holds:
+/// the `las` reader allocates the declared length (a u64) before reading it. Leaves `r` at the
+/// start of the file.
+fn check_first_evlr(path: &Path, r: &mut impl CloudInput, file_len: u64) -> Result<()> {
+    let io = |e| Error::io(path, e);
+    let mut head = [0u8; 247];
+    let got = read_up_to(r, &mut head).map_err(io)?;
+    let u64_at = |i: usize| u64::from_le_bytes(head[i..i + 8].try_into().unwrap_or([0; 8]));
+    let (start, count) = (u64_at(235), u32::from_le_bytes([head[243], head[244], head[245], head[246]]));
+    if got == head.len() && &head[..4] == b"LASF" && head[25] >= 4 && start > 0 && count > 0 {
+        if let Some(declared) = i64_at(r, SeekFrom::Start(start.saturating_add(20))).map_err(io)? {
+            let declared = declared as u64;
+            if start.saturating_add(60).saturating_add(declared) > file_len {
+                return Err(Error::format(
+                    path,
+                    format!("corrupt LAS header: an extended VLR of {declared} bytes declared at byte {start} of a file of {file_len}"),
+                ));
+            }
+        }
+    }
+    r.rewind().map_err(io)
 }
 
 /// Refuses a LAZ chunk table that declares more chunks than the point data has bytes (each

@@ -1,4 +1,4 @@
-//! File formats: GeoTIFF rasters, map tables (CSV, GeoJSON, GeoPackage), point clouds.
+//! File formats: GeoTIFF rasters, map tables (CSV, GeoJSON, GeoPackage), point clouds, hand labels.
 
 pub mod cloud;
 pub(crate) mod csv_table;
@@ -8,6 +8,7 @@ pub mod geotiff;
 pub mod geotiff_write;
 #[cfg(all(feature = "gpkg", not(target_arch = "wasm32")))]
 pub(crate) mod gpkg;
+pub mod labels;
 pub(crate) mod lzw_tiles;
 pub mod maps;
 pub mod png;
