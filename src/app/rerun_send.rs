@@ -22,7 +22,9 @@ pub fn send_to_viewer(data: &Data) -> Result<Vec<&'static str>> {
 /// Records everything into the `.rrd` file `path`; returns what was written.
 pub fn save_recording(data: &Data, path: &Path) -> Result<Vec<&'static str>> {
     let mut rec = Recorder::save(path)?;
-    log_all(&mut rec, data)
+    let sent = log_all(&mut rec, data)?;
+    rec.finish()?;
+    Ok(sent)
 }
 
 /// Puts the outcome of a send in the status bar: what was sent, or the error.

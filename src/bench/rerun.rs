@@ -57,10 +57,7 @@ pub fn run(a: BenchRerunArgs) -> Result<()> {
         on.push(timed(|| {
             let mut rec = Recorder::save(&rrd)?;
             simulate_observed(&s, &l, &p, Some(&mut rec))?;
-            rec.flush()?;
-            // With the SDK the recorder closes its sink when dropped; without it there is nothing to drop.
-            #[allow(clippy::drop_non_drop)]
-            drop(rec);
+            rec.finish()?;
             let bytes = std::fs::metadata(&rrd).map_err(|e| Error::io(&rrd, e))?.len();
             Ok(bytes as f64 / 1e6)
         })?);

@@ -37,13 +37,10 @@ impl RerunArgs {
     }
 }
 
-/// Flushes the recorder and says where the recording went.
+/// Finishes the recording (the `.rrd` appears only now, complete) and says where it went.
 pub fn finish(rec: Option<Recorder>, a: &RerunArgs) -> Result<()> {
     let Some(rec) = rec else { return Ok(()) };
-    rec.flush()?;
-    // With the SDK the recorder closes its sink when dropped; without it there is nothing to drop.
-    #[allow(clippy::drop_non_drop)]
-    drop(rec);
+    rec.finish()?;
     if let Some(f) = &a.rrd {
         eprintln!("rerun: wrote {}", f.display());
     }

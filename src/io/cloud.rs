@@ -705,8 +705,8 @@ fn read_ply(path: &Path, mut r: impl BufRead) -> Result<Cloud> {
 pub fn write_cloud(path: &Path, cloud: &Cloud) -> Result<()> {
     cloud.validate()?;
     match extension(path).as_str() {
-        "las" | "laz" => write_las(path, cloud),
-        "xyz" | "txt" => write_text(path, cloud),
+        "las" | "laz" => crate::io::maps::write_via_temp(path, |tmp| write_las(path, tmp, cloud)),
+        "xyz" | "txt" => crate::io::maps::write_via_temp(path, |tmp| write_text(path, tmp, cloud)),
         other => {
             Err(Error::format(path, format!("unknown point cloud format '.{other}' (write .las, .laz, .xyz or .txt)")))
         }
@@ -714,7 +714,7 @@ pub fn write_cloud(path: &Path, cloud: &Cloud) -> Result<()> {
 }
 
 /// The LAS header for a cloud: LAS 1.2 PF0/1 when the attributes fit, else LAS 1.4 PF6.
-fn las_header(cloud: &Cloud) -> Result<las::Header> {
+fn las_header(cloud: &Cloud, compressed: bool) -> Result<las::Header> {
     let extended = cloud.return_number.iter().chain(&cloud.number_of_returns).any(|&r| r > LEGACY_MAX_RETURN)
         || cloud.classification.iter().any(|&k| k > LEGACY_MAX_CLASS);
     let gps = cloud.gps_time.is_some();
@@ -725,6 +725,7 @@ fn las_header(cloud: &Cloud) -> Result<las::Header> {
     };
     let mut b = las::Builder::from(las::Version::new(version.0, version.1));
     b.point_format = las::point::Format::new(fmt).map_err(|e| Error::Invalid(e.to_string()))?;
+    b.point_format.is_compressed = compressed;
     b.generating_software = "canopus".into();
     let span = cloud.xyz.iter().flat_map(|p| p.iter()).fold(0.0f64, |m, &v| m.max((v as f64).abs()));
     let scale = if span < FINE_SCALE_SPAN_M { WRITE_SCALE_FINE } else { WRITE_SCALE_COARSE };
@@ -753,10 +754,12 @@ fn geokey_vlr(crs: Crs) -> las::Vlr {
     }
 }
 
-fn write_las(path: &Path, cloud: &Cloud) -> Result<()> {
-    let header = las_header(cloud)?;
+/// Writes the LAS/LAZ file `tmp`; errors name `path`, the file it becomes.
+fn write_las(path: &Path, tmp: &Path, cloud: &Cloud) -> Result<()> {
+    let header = las_header(cloud, extension(path) == "laz")?;
     let werr = |e: las::Error| Error::format(path, format!("writing LAS: {e}"));
-    let mut w = las::Writer::from_path(path, header).map_err(|e| match e {
+    let file = File::create(tmp).map_err(|e| Error::io(path, e))?;
+    let mut w = las::Writer::new(BufWriter::new(file), header).map_err(|e| match e {
         las::Error::Io(io) => Error::io(path, io),
         other => werr(other),
     })?;
@@ -792,14 +795,16 @@ fn write_points<W: 'static + std::io::Write + std::io::Seek + Send + Sync>(
     Ok(())
 }
 
-fn write_text(path: &Path, cloud: &Cloud) -> Result<()> {
-    let f = File::create(path).map_err(|e| Error::io(path, e))?;
+/// Writes the text cloud `tmp`; errors name `path`, the file it becomes.
+fn write_text(path: &Path, tmp: &Path, cloud: &Cloud) -> Result<()> {
+    let f = File::create(tmp).map_err(|e| Error::io(path, e))?;
     let mut w = BufWriter::new(f);
     for i in 0..cloud.len() {
         let p = cloud.world(i);
         writeln!(w, "{:.4} {:.4} {:.4}", p[0], p[1], p[2]).map_err(|e| Error::io(path, e))?;
     }
-    w.flush().map_err(|e| Error::io(path, e))
+    let f = w.into_inner().map_err(|e| Error::io(path, e.into_error()))?;
+    f.sync_all().map_err(|e| Error::io(path, e))
 }
 
 #[cfg(test)]
@@ -839,7 +844,11 @@ mod tests {
             assert_eq!(r.crs, c.crs);
             let b = crate::lidar::grid::bbox(&r.xyz).unwrap();
             assert_eq!(r.xy_bounds, Some([b.0, b.1, b.2, b.3]), "{name}: the bounds kept while decoding");
+            let format_byte = std::fs::read(&p).unwrap()[104];
+            assert_eq!(format_byte & 0x80 != 0, name.ends_with(".laz"), "{name}: compressed by its extension");
         }
+        let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(left.len(), 2, "only the two clouds, no temporary files: {left:?}");
     }
 
     #[test]

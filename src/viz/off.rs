@@ -48,6 +48,9 @@ impl Recorder {
     pub fn flush(&self) -> Result<()> {
         match self.never {}
     }
+    pub fn finish(self) -> Result<()> {
+        match self.never {}
+    }
     pub fn log_params(&self, _name: &str, _params: &impl Serialize) -> Result<()> {
         match self.never {}
     }

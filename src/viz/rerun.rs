@@ -22,7 +22,7 @@
 //! the first coordinate logged rounded down to 100 m, logged in `params/origin`. `robot/**` is
 //! the scan's frame (x forward, y left, z up, metres; origin-relative for real clouds).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use rerun::blueprint::{
     Blueprint, ContainerLike, Horizontal, Spatial2DView, Spatial3DView, Tabs, TextDocumentView, TimeSeriesView,
@@ -105,6 +105,9 @@ pub struct Recorder {
     origin: Option<[f64; 2]>,
     map: Option<Constellation>,
     pose_tick: i64,
+    /// The `.rrd` being written: its temporary path and the path [`Recorder::finish`] renames
+    /// it to, so a killed run leaves the previous recording intact.
+    file: Option<(PathBuf, PathBuf)>,
 }
 
 impl Recorder {
@@ -125,32 +128,50 @@ impl Recorder {
         Ok(Recorder::new(rec))
     }
 
-    /// Records into the `.rrd` file `path` (open it with `rerun FILE.rrd`).
+    /// Records into the `.rrd` file `path` (open it with `rerun FILE.rrd`). The recording
+    /// goes to a temporary file beside `path`; [`Recorder::finish`] renames it into place.
     pub fn save(path: &Path) -> Result<Recorder> {
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-        }
-        let rec = builder().save(path).map_err(|e| Error::format(path, format!("cannot record: {e}")))?;
-        Ok(Recorder::new(rec))
+        let tmp = rrd_temp(path)?;
+        let rec = builder().save(&tmp).map_err(|e| Error::format(path, format!("cannot record: {e}")))?;
+        Ok(Recorder::new(rec).writing(tmp, path))
     }
 
     /// Both a viewer ([`Recorder::spawn`]) and a file ([`Recorder::save`]) at once.
     pub fn spawn_and_save(path: &Path) -> Result<Recorder> {
         rerun::spawn(&rerun::SpawnOptions::default()).map_err(|e| viewer_error(&e))?;
-        let file = rerun::sink::FileSink::new(path).map_err(|e| Error::format(path, format!("cannot record: {e}")))?;
+        let tmp = rrd_temp(path)?;
+        let file = rerun::sink::FileSink::new(&tmp).map_err(|e| Error::format(path, format!("cannot record: {e}")))?;
         let rec = builder()
             .set_sinks((rerun::sink::GrpcSink::default(), file))
             .map_err(|e| Error::format(path, format!("cannot record: {e}")))?;
-        Ok(Recorder::new(rec))
+        Ok(Recorder::new(rec).writing(tmp, path))
     }
 
     fn new(rec: RecordingStream) -> Recorder {
-        Recorder { rec, origin: None, map: None, pose_tick: 0 }
+        Recorder { rec, origin: None, map: None, pose_tick: 0, file: None }
+    }
+
+    fn writing(mut self, tmp: PathBuf, path: &Path) -> Recorder {
+        self.file = Some((tmp, path.to_path_buf()));
+        self
     }
 
     /// Waits until everything logged so far reached the viewer or the file.
     pub fn flush(&self) -> Result<()> {
         self.rec.flush_blocking().map_err(|e| Error::Invalid(format!("rerun: flush failed: {e}")))
+    }
+
+    /// Flushes, closes the sinks and, when recording to a file, renames the finished
+    /// recording into place. A recorder dropped without `finish` leaves no `.rrd` behind and
+    /// the previous one (if any) as it was.
+    pub fn finish(mut self) -> Result<()> {
+        self.flush()?;
+        let file = self.file.take();
+        drop(self);
+        match file {
+            Some((tmp, path)) => std::fs::rename(&tmp, &path).map_err(|e| Error::io(&path, e)),
+            None => Ok(()),
+        }
     }
 
     /// Logs any serialisable params as a JSON text document `params/<name>` (static).
@@ -456,6 +477,22 @@ impl PoseObserver for Recorder {
 }
 
 /// The recording builder with the default blueprint.
+/// The temporary `.rrd` beside `path` (its folder created when missing).
+fn rrd_temp(path: &Path) -> Result<PathBuf> {
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("recording.rrd");
+    Ok(dir.join(format!(".{name}.tmp{}", std::process::id())))
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        if let Some((tmp, _)) = self.file.take() {
+            let _ = std::fs::remove_file(tmp);
+        }
+    }
+}
+
 fn builder() -> RecordingStreamBuilder {
     RecordingStreamBuilder::new(RECORDING_ID_APP).with_blueprint(blueprint())
 }
