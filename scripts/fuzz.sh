@@ -6,8 +6,7 @@
 #   scripts/fuzz.sh TARGET SECONDS      targets: geotiff cloud maps index labels presets
 #
 # FUZZ_SEED=N fixes libFuzzer's random seed (CI's smoke uses 1, so it replays one sequence);
-# FUZZ_RUNS=0 only runs the seeds (CI's check of the cloud target, whose long runs also report
-# the `laz` decoder's panics on corrupt input, which the reader turns into errors).
+# FUZZ_RUNS=0 only runs the seeds.
 #
 # Needs cargo-fuzz (`cargo install cargo-fuzz`) and a nightly toolchain, or stable with
 # RUSTC_BOOTSTRAP=1 (libFuzzer's -Z flags); the sanitizer is off so no sanitizer runtime is needed.

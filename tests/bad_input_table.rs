@@ -1,6 +1,7 @@
 //! The bad-input table: each row runs one command on a bad or degenerate input made from the
 //! committed fixture, and checks its exit code, a phrase of its message (stderr, or stdout
-//! for an answer), and that it wrote no output. The same table is in the README.
+//! for an answer), and that it wrote no output. The same table is in the README ("Bad input"),
+//! and a test checks it holds every row.
 
 mod common;
 
@@ -191,4 +192,14 @@ fn every_bad_input_gets_its_exit_code_and_message_and_writes_nothing() {
         assert_eq!(&std::fs::read(d.join(name)).unwrap(), bytes, "{name} was changed");
     }
     assert!(failed.is_empty(), "{} of {} rows failed:\n{}", failed.len(), CASES.len(), failed.join("\n"));
+}
+
+#[test]
+fn the_readme_shows_every_row_of_the_table() {
+    let readme = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md")).unwrap();
+    for c in CASES {
+        let args = c.args.replace('@', "DIR").replace('|', "\\|");
+        let row = format!("| {} | `canopus {}` | {} | {} |", c.name, args, c.code, c.says);
+        assert!(readme.contains(&row), "README.md lacks the row of '{}': {row}", c.name);
+    }
 }

@@ -63,14 +63,14 @@ fn write(writer: &str, path: &Path, v: u64) {
         "map_csv" | "map_geojson" | "map_gpkg" => canopus::write_constellation(path, &map(v)),
         "stems" => {
             let stems = points(v, 60_000).iter().map(|p| Stem::at(p[0] - 500_000.0, p[1] - 5_000_000.0)).collect();
-            canopus::write_stems(path, &StemMap { stems, ..StemMap::default() })
+            canopus::write_stems(path, &StemMap { stems })
         }
         "index" => {
             let trees = points(v, 4_000 + 500 * v as usize);
             GlobalIndex::build(&trees, 32633, &IndexParams::default()).save(path)
         }
         "labels" => {
-            let kind = |i: usize| if i % 3 == 0 { LabelKind::Crown } else { LabelKind::Stem };
+            let kind = |i: usize| if i.is_multiple_of(3) { LabelKind::Crown } else { LabelKind::Stem };
             let l: Vec<Label> = points(v, 50_000 + 1_000 * v as usize)
                 .iter()
                 .enumerate()
@@ -97,7 +97,7 @@ fn track(v: u64) -> Vec<TrackPoint> {
         northing: q[1],
         heading_deg: (i % 360) as f64,
         covariance: c,
-        fix: if i % 5 == 0 { FixUse::Used } else { FixUse::None },
+        fix: if i.is_multiple_of(5) { FixUse::Used } else { FixUse::None },
     };
     points(v, 40_000).iter().enumerate().map(p).collect()
 }

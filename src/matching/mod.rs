@@ -103,8 +103,14 @@ pub struct MatchParams {
     pub mode: Mode,
     /// Side of the square search box centred on the prior, metres (default 35).
     pub search_box_m: f64,
-    /// Fewer finite stems than this -> `too_few` (default 4).
+    /// Fewer finite stems than this -> `too_few` (default 4). Stems closer together than
+    /// [`SAME_STEM_M`] count once; a map with fewer distinct trees gives `no_fix`.
     pub min_stems: usize,
+    /// Narrowest spread of the stems across their main line, metres (default 0.5): the
+    /// standard deviation along the minor principal axis of the distinct stems. A narrower
+    /// scan (stems in one row, or all within a metre) gives `no_fix` in every mode: it
+    /// fixes a pose at best along the row's pattern, and a plantation's rows repeat.
+    pub min_spread_m: f64,
     /// Floor of the per-axis residual sigma used for the covariance, metres (default 0.05).
     pub min_sigma_m: f64,
     /// ICP settings (thesis mode).
@@ -125,6 +131,7 @@ impl Default for MatchParams {
             mode: Mode::Consensus,
             search_box_m: 35.0,
             min_stems: 4,
+            min_spread_m: 0.5,
             min_sigma_m: 0.05,
             icp: IcpParams::default(),
             thesis: ThesisParams::default(),
@@ -157,6 +164,9 @@ impl MatchParams {
             if !(v.is_finite() && v > 0.0) {
                 return Err(Error::param(None, format!("matching.{name} must be > 0, got {v}")));
             }
+        }
+        if !(self.min_spread_m.is_finite() && self.min_spread_m >= 0.0) {
+            return Err(Error::param(None, format!("matching.min_spread_m must be >= 0, got {}", self.min_spread_m)));
         }
         if self.global.index.max_side_m / self.global.index.quantum_m > 255.0 {
             return Err(Error::param(None, "matching.global.index: max_side_m / quantum_m must be <= 255"));
@@ -395,7 +405,31 @@ pub(crate) fn finite_stems(stems: &StemMap) -> (Vec<[f64; 2]>, Vec<usize>) {
     finite.map(|(i, s)| ([s.x, s.y], i)).unzip()
 }
 
+/// How a scan's stems spread: the count of distinct stems and their spread across the main
+/// line.
+struct Spread {
+    distinct: usize,
+    /// Standard deviation along the minor principal axis of the distinct stems, m.
+    minor_sd_m: f64,
+}
+
 impl Scan {
+    /// The distinct stems (apart by at least [`SAME_STEM_M`]) and their minor principal
+    /// spread.
+    fn spread(&self) -> Spread {
+        let kept = distinct_up_to(&self.pts, SAME_STEM_M, usize::MAX);
+        let n = kept.len().max(1) as f64;
+        let (mx, my) = (kept.iter().map(|p| p[0]).sum::<f64>() / n, kept.iter().map(|p| p[1]).sum::<f64>() / n);
+        let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
+        for p in &kept {
+            let (dx, dy) = (p[0] - mx, p[1] - my);
+            (sxx, syy, sxy) = (sxx + dx * dx / n, syy + dy * dy / n, sxy + dx * dy / n);
+        }
+        // The smaller eigenvalue of the 2x2 covariance.
+        let minor = 0.5 * (sxx + syy) - (0.25 * (sxx - syy).powi(2) + sxy * sxy).sqrt();
+        Spread { distinct: kept.len(), minor_sd_m: minor.max(0.0).sqrt() }
+    }
+
     fn new(stems: &StemMap) -> Scan {
         let (pts, ids) = finite_stems(stems);
         let ln_radius = ids.iter().map(|&i| radius::ln_radius(Some(stems.stems[i].radius_m))).collect();
@@ -433,6 +467,25 @@ pub struct Localizer {
     global: OnceLock<GlobalIndex>,
     /// The trees' stem radii, when the map carries enough of them.
     radii: Option<MapRadii>,
+    /// Distinct trees of the map (apart by at least [`SAME_STEM_M`]), counted up to 64.
+    distinct_trees: usize,
+}
+
+/// Two stems, or two trees, closer than this (m) are one seen twice.
+pub const SAME_STEM_M: f64 = 0.25;
+
+/// The points at least `apart` from every earlier kept one, at most `cap` of them.
+fn distinct_up_to(pts: &[[f64; 2]], apart: f64, cap: usize) -> Vec<[f64; 2]> {
+    let mut kept: Vec<[f64; 2]> = Vec::new();
+    for p in pts {
+        if kept.len() == cap {
+            break;
+        }
+        if !kept.iter().any(|q| (p[0] - q[0]).hypot(p[1] - q[1]) < apart) {
+            kept.push(*p);
+        }
+    }
+    kept
 }
 
 /// A gate wider than this fraction of the map's median tree spacing cannot tell a tree from
@@ -464,6 +517,7 @@ impl Localizer {
     pub fn new(map: &Constellation, params: &MatchParams) -> Result<Localizer> {
         params.validate()?;
         let (pts, tree_ids) = finite_trees(map);
+        let distinct_trees = distinct_up_to(&pts, SAME_STEM_M, 64).len();
         let trees = TreeIndex::new(pts);
         let radii = MapRadii::new(tree_ids.iter().map(|&i| map.trees[i].stem_radius_m), &params.stem_radius);
         Ok(Localizer {
@@ -473,6 +527,7 @@ impl Localizer {
             params: params.clone(),
             global: OnceLock::new(),
             radii,
+            distinct_trees,
         })
     }
 
@@ -486,7 +541,8 @@ impl Localizer {
         let radii = MapRadii::new(index.radii.iter().map(|&r| Some(f64::from(r))), &params.stem_radius);
         let _ = global.set(index);
         let trees = TreeIndex::new(pts.clone());
-        Ok(Localizer { tree_ids: (0..pts.len()).collect(), trees, epsg, params: params.clone(), global, radii })
+        let (tree_ids, distinct_trees) = ((0..pts.len()).collect(), distinct_up_to(&pts, SAME_STEM_M, 64).len());
+        Ok(Localizer { tree_ids, trees, epsg, params: params.clone(), global, radii, distinct_trees })
     }
 
     /// The parameters in use.
@@ -556,11 +612,18 @@ impl Localizer {
 
     fn dispatch(&self, scan: &Scan, prior: Option<&Prior>, mode: Mode, max_false_alarm: Option<f64>) -> Fix {
         let n = scan.pts.len();
-        if n < self.params.min_stems.max(1) {
+        let spread = scan.spread();
+        if n < self.params.min_stems.max(1) || spread.distinct < self.params.min_stems {
             return Fix::refused(Status::TooFew, mode, n, "too few stems");
+        }
+        if spread.minor_sd_m < self.params.min_spread_m {
+            return Fix::refused(Status::NoFix, mode, n, "degenerate stems: in one row or one spot");
         }
         if self.trees.is_empty() {
             return Fix::refused(Status::NoFix, mode, n, "empty map");
+        }
+        if self.distinct_trees < self.params.min_stems {
+            return Fix::refused(Status::NoFix, mode, n, "fewer distinct map trees than min_stems");
         }
         if mode == Mode::Global {
             return self.global_fix(scan);
