@@ -19,6 +19,13 @@ fn read_with(target: &str, path: &Path) -> Result<(), String> {
     r.map_err(|e| e.to_string())
 }
 
+/// The kept cloud input `file` is an error that says `says`.
+fn assert_cloud_error(file: &str, says: &str) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/fuzz").join(file);
+    let e = read_with("cloud", &path).unwrap_err();
+    assert!(e.contains(says), "{file}: {e}");
+}
+
 #[test]
 fn every_kept_crash_input_returns_with_its_file_named() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/fuzz");
@@ -37,50 +44,36 @@ fn every_kept_crash_input_returns_with_its_file_named() {
 
 #[test]
 fn a_laz_chunk_table_declaring_billions_of_chunks_is_refused() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/fuzz/cloud-laz-chunk-count.laz");
-    let e = read_with("cloud", &path).unwrap_err();
-    assert!(e.contains("corrupt LAZ chunk table") && e.contains("3928802138 chunks"), "{e}");
+    assert_cloud_error("cloud-laz-chunk-count.laz", "corrupt LAZ chunk table: 3928802138 chunks");
 }
 
 #[test]
 fn a_laz_layer_declaring_gigabytes_is_refused() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/fuzz/cloud-laz-layer-size.laz");
-    let e = read_with("cloud", &path).unwrap_err();
-    assert!(e.contains("corrupt LAZ chunk: a layer of 3123263698 bytes"), "{e}");
+    assert_cloud_error("cloud-laz-layer-size.laz", "corrupt LAZ chunk: a layer of 3123263698 bytes");
 }
 
 #[test]
 fn a_laz_with_long_records_is_decoded_in_bounded_chunks() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/fuzz/cloud-laz-record-length.laz");
-    let e = read_with("cloud", &path).unwrap_err();
-    assert!(e.contains("point data unreadable after 0 of 2621474 points"), "{e}");
+    assert_cloud_error("cloud-laz-record-length.laz", "point data unreadable after 0 of 2621474 points");
 }
 
 #[test]
 fn a_laz_whose_gps_times_switch_sequence_without_end_is_an_error_not_a_stack_overflow() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/fuzz/cloud-laz-gps-switches.laz");
-    let e = read_with("cloud", &path).unwrap_err();
-    assert!(e.contains("repeated sequence switches"), "{e}");
+    assert_cloud_error("cloud-laz-gps-switches.laz", "repeated sequence switches");
 }
 
 #[test]
 fn a_laz_whose_laszip_record_lists_no_items_is_an_error() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/fuzz/cloud-laz-no-items.laz");
-    let e = read_with("cloud", &path).unwrap_err();
-    assert!(e.contains("the LAS/LAZ decoder failed"), "{e}");
+    assert_cloud_error("cloud-laz-no-items.laz", "the LAS/LAZ decoder failed");
 }
 
 #[test]
 fn a_las_whose_extended_vlr_declares_more_than_the_file_is_refused() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/fuzz/cloud-las-evlr-length.laz");
-    let e = read_with("cloud", &path).unwrap_err();
-    assert!(e.contains("corrupt LAS header: an extended VLR of"), "{e}");
+    assert_cloud_error("cloud-las-evlr-length.laz", "corrupt LAS header: an extended VLR of");
 }
 
 #[test]
 fn a_laz_chunk_declaring_a_huge_extra_bytes_layer_is_read_without_allocating_it() {
     // Before the fix the decoder zeroed the declared 4 GiB, then failed to fill it.
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/fuzz/cloud-laz-extra-layer-size.laz");
-    let e = read_with("cloud", &path).unwrap_err();
-    assert!(e.contains("a compressed layer is shorter than its declared size"), "{e}");
+    assert_cloud_error("cloud-laz-extra-layer-size.laz", "a compressed layer is shorter than its declared size");
 }

@@ -2,8 +2,8 @@
 //! `X.geojson` sibling, both written atomically (temp file + rename).
 //!
 //! Coordinates are map (world) coordinates for crowns and the cloud's absolute coordinates
-//! (world when the cloud is georeferenced) for stems. The GUI edits these labels; `eval` and
-//! the tuners read them.
+//! (world when the cloud is georeferenced) for stems. The GUI edits these labels and scores
+//! its stages against them.
 
 use std::path::{Path, PathBuf};
 

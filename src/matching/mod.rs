@@ -1032,10 +1032,11 @@ mod tests {
         let line = StemMap { stems: (0..8).map(|k| Stem::at(k as f64 * 2.0, 0.0)).collect() };
         let dup = StemMap { stems: vec![Stem::at(3.0, 4.0); 10] };
         let prior = Prior::new(400_030.0, 3_000_030.0, Some(0.0));
-        for stems in [&line, &dup] {
+        // A row of stems is degenerate (no fix); ten copies of one stem are one stem (too few).
+        for (stems, want) in [(&line, Status::NoFix), (&dup, Status::TooFew)] {
             for mode in [Mode::Thesis, Mode::Consensus, Mode::Global] {
                 let f = loc.localize_with(stems, Some(&prior), mode);
-                assert!(matches!(f.status, Status::Fix | Status::NoFix), "{mode:?}");
+                assert_eq!(f.status, want, "{mode:?}: {f}");
                 assert!(f.to_json().contains("\"status\""));
             }
         }

@@ -476,7 +476,6 @@ impl PoseObserver for Recorder {
     }
 }
 
-/// The recording builder with the default blueprint.
 /// The temporary `.rrd` beside `path` (its folder created when missing).
 fn rrd_temp(path: &Path) -> Result<PathBuf> {
     let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
@@ -493,6 +492,7 @@ impl Drop for Recorder {
     }
 }
 
+/// The recording builder with the default blueprint.
 fn builder() -> RecordingStreamBuilder {
     RecordingStreamBuilder::new(RECORDING_ID_APP).with_blueprint(blueprint())
 }
