@@ -61,6 +61,8 @@ pub mod matching;
 pub mod overhead;
 pub mod params;
 pub mod raster;
+#[cfg(all(feature = "ros2", not(target_arch = "wasm32")))]
+pub mod ros2;
 pub mod run;
 pub mod sim;
 pub mod tracking;

@@ -4,9 +4,12 @@ use std::path::PathBuf;
 
 use clap::Args;
 
+use canopus::matching::Localizer;
 use canopus::matching::{MatchParams, Prior};
+use canopus::ros2::bag::{read_bag, BagParams, BagRun, BagTopics};
+use canopus::ros2::bag_out::{write_run_bag, OutputFrame};
 use canopus::run::odometry::{dead_reckon, drifted, DriftParams};
-use canopus::run::pipeline::{localize_run, RunParams};
+use canopus::run::pipeline::{localize_run, FrameResult, RunParams};
 use canopus::run::{merge, report, simulated, stem_folder, treeloc};
 use canopus::{Error, Result};
 
@@ -27,8 +30,29 @@ pub struct RunArgs {
     /// TreeLoc++); `odometry.csv` + `stems/*.csv` [+ `truth.csv`] (stem maps with their
     /// odometry); a `canopus synth` world folder with `scans/` (its first path's scans, stems
     /// by the stem pipeline).
+    #[arg(long, required_unless_present = "bag", conflicts_with = "bag")]
+    pub run: Option<PathBuf>,
+    /// A ROS 2 bag (MCAP) instead of a run folder: its PointCloud2 frames (raw points through
+    /// the stem pipeline, or stem detections when the cloud has a `radius` field), odometry,
+    /// TF mount and ground truth (README "On the robot"). Also writes OUT/canopus.mcap.
     #[arg(long)]
-    pub run: PathBuf,
+    pub bag: Option<PathBuf>,
+    /// The bag's PointCloud2 topic (default: its only one).
+    #[arg(long, requires = "bag")]
+    pub cloud_topic: Option<String>,
+    /// The bag's odometry topic (default: its nav_msgs/Odometry topic not named *truth*).
+    #[arg(long, requires = "bag")]
+    pub odom_topic: Option<String>,
+    /// The bag's ground-truth topic (default: its nav_msgs/Odometry topic named *truth*).
+    #[arg(long, requires = "bag")]
+    pub truth_topic: Option<String>,
+    /// The frame id of the output bag's headers.
+    #[arg(long, default_value = "map", requires = "bag")]
+    pub frame_id: String,
+    /// Odometry CSV `t,dx,dy,dheading_deg` (one row per frame, the motion into it in the
+    /// previous frame's robot frame), instead of the run's own or the drift model's.
+    #[arg(long)]
+    pub odometry: Option<PathBuf>,
     /// Frames to localize, A..B (default: all).
     #[arg(long)]
     pub frames: Option<String>,
@@ -68,6 +92,9 @@ pub struct RunArgs {
     pub output: PathBuf,
 }
 
+/// The output bag's name in the output folder.
+pub const OUTPUT_BAG: &str = "canopus.mcap";
+
 /// Parses `A..B` within `0..n`.
 fn range(s: &str, n: usize, what: &str) -> Result<std::ops::Range<usize>> {
     let bad = || Error::param(None, format!("--{what} '{s}': expected A..B with A < B <= {n}"));
@@ -98,6 +125,37 @@ fn read_any_run(dir: &std::path::Path) -> Result<(canopus::run::Run, Option<Vec<
     Ok((treeloc::read_run(dir)?, None))
 }
 
+/// The run of `--run` or `--bag`, its odometry, and the bag's own parts.
+fn read_input(a: &RunArgs) -> Result<(canopus::run::Run, Option<Vec<canopus::tracking::Odometry>>, Option<BagRun>)> {
+    let (run, odom, bag) = match (&a.run, &a.bag) {
+        (Some(dir), _) => {
+            let (run, odom) = read_any_run(dir)?;
+            (run, odom, None)
+        }
+        (None, Some(path)) => {
+            let topics =
+                BagTopics { cloud: a.cloud_topic.clone(), odom: a.odom_topic.clone(), truth: a.truth_topic.clone() };
+            let mut b = read_bag(path, &BagParams { topics, ..BagParams::default() })?;
+            let (run, odom) = (std::mem::take(&mut b.run), b.odometry.take());
+            (run, odom, Some(b))
+        }
+        (None, None) => return Err(Error::param(None, "give --run DIR or --bag FILE")),
+    };
+    let odom = match &a.odometry {
+        Some(f) => Some(read_odometry_for(f, run.frames.len())?),
+        None => odom,
+    };
+    Ok((run, odom, bag))
+}
+
+fn read_odometry_for(path: &std::path::Path, frames: usize) -> Result<Vec<canopus::tracking::Odometry>> {
+    let o = canopus::tracking::read_odometry(path)?;
+    if o.len() != frames {
+        return Err(Error::format(path, format!("{} odometry rows for {frames} frames", o.len())));
+    }
+    Ok(o)
+}
+
 /// Runs the command.
 pub fn run(a: RunArgs) -> Result<()> {
     let all: RunFileParams = canopus::params::load(a.params.as_deref())?;
@@ -107,10 +165,13 @@ pub fn run(a: RunArgs) -> Result<()> {
     }
     p.validate()?;
     rp.validate()?;
-    let (run, given_odom) = read_any_run(&a.run)?;
+    let t_read = std::time::Instant::now();
+    let (run, given_odom, bag) = read_input(&a)?;
+    let read_s = t_read.elapsed().as_secs_f64();
+    let input = a.run.as_ref().or(a.bag.as_ref()).expect("clap requires one");
     let n = run.frames.len();
     if n == 0 {
-        return Err(Error::format(&a.run, "the run has no frames"));
+        return Err(Error::format(input, "the run has no frames"));
     }
     let map_frames = a.map_frames.as_deref().map(|r| range(r, n, "map-frames")).transpose()?;
     let loc = match (&a.map, &map_frames) {
@@ -128,7 +189,7 @@ pub fn run(a: RunArgs) -> Result<()> {
         Some(o) => o,
         None => {
             let truth = truth.as_ref().ok_or_else(|| {
-                Error::format(&a.run, "odometry comes from the true trajectory, and a frame has no pose")
+                Error::format(input, "odometry comes from the true trajectory, and a frame has no pose")
             })?;
             let times: Vec<f64> = run.frames.iter().map(|f| f.time).collect();
             drifted(
@@ -167,6 +228,9 @@ pub fn run(a: RunArgs) -> Result<()> {
         s.realtime_factor.map_or("-".into(), |r| format!("{r:.0}")),
         a.output.display()
     );
+    if let Some(b) = &bag {
+        report_bag(&a, b, &out, &loc, read_s + secs)?;
+    }
     if let Some(c) = &s.covered {
         eprintln!(
             "covered by the map: {} frames, {} fixed; RMSE {} m (max {}); {} fixes > 3 m off",
@@ -177,5 +241,32 @@ pub fn run(a: RunArgs) -> Result<()> {
             c.fixes_over_3m
         );
     }
+    match bag.and_then(|b| b.damage) {
+        Some(d) => Err(Error::Invalid(format!("{d} (the {n} frames before it were localized)"))),
+        None => Ok(()),
+    }
+}
+
+/// Writes OUT/canopus.mcap and prints the bag's throughput.
+fn report_bag(a: &RunArgs, b: &BagRun, out: &[FrameResult], loc: &Localizer, secs: f64) -> Result<()> {
+    let frame = OutputFrame { frame_id: a.frame_id.clone(), epsg: loc.epsg() };
+    let path = a.output.join(OUTPUT_BAG);
+    let w = write_run_bag(&path, out, &b.stamps, loc, &frame)?;
+    let span_s = match (b.stamps.first(), b.stamps.last()) {
+        (Some(f), Some(l)) => (l - f) as f64 * 1e-9,
+        _ => 0.0,
+    };
+    let n = b.stamps.len();
+    eprintln!(
+        "bag: {n} frames of {} ({} points, {:.0} points/s, {:.1} ms per frame, {:.0}x the bag's {span_s:.0} s) -> {} ({} fixes, {} poses)",
+        b.topics.cloud,
+        b.points,
+        b.points as f64 / secs,
+        1e3 * secs / n as f64,
+        span_s / secs,
+        path.display(),
+        w.fixes,
+        w.poses
+    );
     Ok(())
 }

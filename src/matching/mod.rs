@@ -576,6 +576,18 @@ impl Localizer {
         self.trees.len()
     }
 
+    /// The EPSG code of the map's CRS, when it has one.
+    pub fn epsg(&self) -> Option<u32> {
+        (self.epsg != 0).then_some(self.epsg)
+    }
+
+    /// Easting and northing of the map's tree `index` (the index a fix's `inliers` give);
+    /// none for a tree the matcher does not use (non-finite coordinates) or out of range.
+    pub fn tree_position(&self, index: usize) -> Option<[f64; 2]> {
+        let k = self.tree_ids.binary_search(&index).ok()?;
+        self.trees.points().get(k).copied()
+    }
+
     /// The global index, built on first use.
     pub fn global_index(&self) -> &GlobalIndex {
         self.global.get_or_init(|| GlobalIndex::build(self.trees.points(), self.epsg, &self.params.global.index))

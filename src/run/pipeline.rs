@@ -26,7 +26,7 @@ use serde::{Deserialize, Serialize};
 
 use super::calibration::{Calibration, CalibrationParams};
 use super::submap::{Submap, SubmapParams};
-use super::Run;
+use super::{Frame, Run};
 use crate::error::{Error, Result};
 use crate::map::StemMap;
 use crate::matching::geom::Pose2;
@@ -267,8 +267,12 @@ impl<'a> RunState<'a> {
 
     /// Steps 1-5 of the module docs for one frame with its odometry from the previous frame.
     pub fn step(&mut self, frame: usize, run: &Run, odom: &Odometry) -> FrameResult {
+        self.step_frame(frame, &run.frames[frame], odom)
+    }
+
+    /// [`RunState::step`] on a frame given by itself (a live source), numbered `frame`.
+    pub fn step_frame(&mut self, frame: usize, f: &Frame, odom: &Odometry) -> FrameResult {
         let t0 = web_time::Instant::now();
-        let f = &run.frames[frame];
         let odom = self.calibration.correct(odom);
         if let Some(filter) = self.filter.as_mut() {
             filter.predict(&odom, &self.p.track);
