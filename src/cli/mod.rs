@@ -18,6 +18,7 @@ mod overwrite;
 mod params;
 mod rerun_args;
 mod run;
+mod serve;
 mod simulate;
 mod stems;
 mod synth;
@@ -59,6 +60,8 @@ pub enum Command {
     Track(track::TrackArgs),
     /// Localize a run (frames of stems + odometry) frame by frame: track.csv, summary.json.
     Run(run::RunArgs),
+    /// Live mode: JSON frames on stdin or a loopback TCP port, one JSON fix per frame back.
+    Serve(serve::ServeArgs),
     /// Generate a synthetic forest world: truth, orthophoto, CHM, path, LiDAR scans.
     Synth(synth::SynthArgs),
     /// Drive a simulated robot along paths: stems + localization per pose, Table 9.
@@ -87,6 +90,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Index(a) => index::run(a),
         Command::Track(a) => track::run(a),
         Command::Run(a) => run::run(a),
+        Command::Serve(a) => serve::run(a),
         Command::Synth(a) => synth::run(a),
         Command::Simulate(a) => simulate::run(a),
         Command::Doe(a) => doe::run(a),

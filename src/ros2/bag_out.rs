@@ -92,7 +92,7 @@ pub fn write_run_bag(
     w.write_metadata(&mcap::records::Metadata { name: "canopus".into(), metadata: meta }).map_err(&err)?;
     w.finish().map_err(&err)?;
     let bytes = w.into_inner().into_inner();
-    crate::io::maps::write_via_temp(path, |tmp| std::fs::write(tmp, &bytes).map_err(|e| Error::io(tmp, e)))?;
+    crate::io::maps::write_atomic(path, &bytes)?;
     Ok(n)
 }
 

@@ -23,6 +23,7 @@ pub(crate) mod calibration;
 pub use calibration::CalibrationParams;
 pub use submap::SubmapParams;
 pub mod demo;
+pub mod live;
 pub mod merge;
 pub mod odometry;
 pub mod picture;
