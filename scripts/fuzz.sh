@@ -3,7 +3,7 @@
 # scripts/fuzz_seeds.py, and prints the figures of the fuzz table: corpus size, time run,
 # executions, crashes. A crashing input is kept in fuzz/artifacts/TARGET/.
 #
-#   scripts/fuzz.sh TARGET SECONDS      targets: geotiff cloud maps index labels presets
+#   scripts/fuzz.sh TARGET SECONDS      targets: geotiff cloud maps index labels presets bag
 #
 # FUZZ_SEED=N fixes libFuzzer's random seed (CI's smoke uses 1, so it replays one sequence);
 # FUZZ_RUNS=0 only runs the seeds.

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Writes small seed inputs for the fuzz targets into fuzz/corpus/<target>/ (ignored by git):
 GeoTIFF crops of the committed fixture in every layout the reader supports, small LAS/LAZ,
-PLY and text clouds, maps in CSV and GeoJSON, stem CSVs, an index, hand labels and the presets.
+PLY and text clouds, maps in CSV and GeoJSON, stem CSVs, an index, hand labels, the presets and small ROS 2 bags.
 
     python3 scripts/fuzz_seeds.py [CANOPUS_BINARY]   (needs numpy, tifffile, laspy[lazrs]; the binary,
     by default target/release or target/debug, writes the index seed)
@@ -10,6 +10,8 @@ import json
 import pathlib
 import shutil
 import subprocess
+import sys
+import tempfile
 
 import laspy
 import numpy as np
@@ -81,6 +83,22 @@ def labels():
     (d / "header_only.csv").write_text("kind,x,y,radius_m\n")
 
 
+def bags():
+    """Small ROS 2 bags by scripts/make_bag.py: Wild-Places tree clouds of a few frames (when
+    ../shared/data is there)."""
+    d = folder("bag")
+    v04 = ROOT.parent / "shared" / "data" / "WildPlaces" / "V04"
+    if not v04.is_dir():
+        print("NOTICE: no Wild-Places data; the bag target starts from no seeds")
+        return
+    for frames in ("0..3", "800..802"):
+        out = d / f"v04_{frames.replace('..', '_')}.mcap"
+        with tempfile.TemporaryDirectory() as tmp:
+            subprocess.run([sys.executable, str(ROOT / "scripts" / "make_bag.py"), "wildplaces", str(v04), str(out),
+                            "--odometry-csv", str(pathlib.Path(tmp) / "odom.csv"), "--frames", frames],
+                           check=True, capture_output=True)
+
+
 def presets():
     d = folder("presets")
     for p in (ROOT / "presets").glob("*.json"):
@@ -88,7 +106,6 @@ def presets():
 
 
 if __name__ == "__main__":
-    import sys
     built = [ROOT / "target" / d / "canopus" for d in ("release", "debug")]
     canopus = sys.argv[1] if len(sys.argv) > 1 else str(next((b for b in built if b.exists()), built[0]))
     geotiffs()
@@ -97,5 +114,6 @@ if __name__ == "__main__":
     index(canopus)
     labels()
     presets()
+    bags()
     for t in sorted(CORPUS.iterdir()):
         print(t.name, len(list(t.iterdir())), "seeds")

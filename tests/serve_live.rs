@@ -49,8 +49,8 @@ fn streamed_wildplaces_frames_get_the_run_answers_and_bad_lines_get_errors() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 
     let mut input = String::new();
-    for k in 200..500 {
-        input.push_str(&frame_line(run.frames[k].time, (k > 200).then(|| &odom[k]), &run.frames[k].stems));
+    for (k, (f, o)) in run.frames.iter().zip(&odom).enumerate().take(500).skip(200) {
+        input.push_str(&frame_line(f.time, (k > 200).then_some(o), &f.stems));
         input.push('\n');
         if k % 50 == 0 {
             input.push_str("{\"t\": \"soon\"}\n");

@@ -36,6 +36,8 @@ pub struct Cli {
 }
 
 /// All subcommands.
+// One is parsed per process: the size of the largest variant does not matter.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Canopy height model GeoTIFF of an airborne or drone point cloud.

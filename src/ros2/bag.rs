@@ -61,11 +61,19 @@ pub struct BagParams {
     pub stems: StemParams,
     /// Largest gap between a cloud's stamp and the odometry around it, seconds (default 0.5).
     pub max_odometry_gap_s: f64,
+    /// Points (and stems) farther than this from the base, horizontally or vertically, are
+    /// dropped, metres (default 200: beyond any forest LiDAR's useful range).
+    pub max_range_m: f64,
 }
 
 impl Default for BagParams {
     fn default() -> Self {
-        BagParams { topics: BagTopics::default(), stems: StemParams::default(), max_odometry_gap_s: 0.5 }
+        BagParams {
+            topics: BagTopics::default(),
+            stems: StemParams::default(),
+            max_odometry_gap_s: 0.5,
+            max_range_m: 200.0,
+        }
     }
 }
 
@@ -111,27 +119,164 @@ struct Contents {
     damage: Option<Error>,
 }
 
+/// A chunk may declare at most this many uncompressed bytes per compressed byte, plus
+/// [`CHUNK_SLACK_BYTES`]: a corrupt size is refused before anything is allocated for it.
+pub const MAX_CHUNK_RATIO: u64 = 1000;
+/// See [`MAX_CHUNK_RATIO`].
+pub const CHUNK_SLACK_BYTES: u64 = 64 << 20;
+
+const MAGIC: &[u8] = b"\x89MCAP0\r\n";
+const OP_FOOTER: u8 = 0x02;
+const OP_SCHEMA: u8 = 0x03;
+const OP_CHANNEL: u8 = 0x04;
+const OP_MESSAGE: u8 = 0x05;
+const OP_CHUNK: u8 = 0x06;
+
+/// Why a record stream stops: the message, the byte where it stops.
+type Damage = (String, usize);
+
+/// The records of `bytes` from `at` on: `(opcode, body, offset)`, each length checked against
+/// the bytes there; stops at the footer.
+fn walk(bytes: &[u8], mut at: usize) -> impl Iterator<Item = std::result::Result<(u8, &[u8], usize), Damage>> + '_ {
+    std::iter::from_fn(move || {
+        if at >= bytes.len() {
+            return None;
+        }
+        let Some(len) = bytes.get(at + 1..at + 9).map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes"))) else {
+            at = usize::MAX;
+            return Some(Err(("the file ends inside a record's header".into(), bytes.len())));
+        };
+        let (op, body) = (bytes[at], at + 9);
+        let end = usize::try_from(len).ok().and_then(|l| body.checked_add(l)).filter(|&e| e <= bytes.len());
+        let Some(end) = end else {
+            let rec = at;
+            at = usize::MAX;
+            return Some(Err((
+                format!("the record at byte {rec} declares {len} bytes, past the end of the data"),
+                rec,
+            )));
+        };
+        let rec = at;
+        at = if op == OP_FOOTER { usize::MAX } else { end };
+        Some(Ok((op, &bytes[body..end], rec)))
+    })
+}
+
+/// The decompressed records of a chunk's body, its CRC checked.
+fn chunk_records(body: &[u8], at: usize) -> std::result::Result<Vec<u8>, Damage> {
+    let damaged = |why: String| (format!("the chunk at byte {at}: {why}"), at);
+    let (header, start) = binread_header(body).ok_or_else(|| damaged("its header does not parse".into()))?;
+    let data = &body[start..start + header.compressed_size as usize];
+    let (declared, compressed) = (header.uncompressed_size, data.len() as u64);
+    if declared > compressed.saturating_mul(MAX_CHUNK_RATIO).saturating_add(CHUNK_SLACK_BYTES) {
+        return Err(damaged(format!("declares {declared} bytes from {compressed} compressed")));
+    }
+    let out = match header.compression.as_str() {
+        "" => data.to_vec(),
+        "zstd" => zstd::bulk::decompress(data, declared as usize).map_err(|e| damaged(format!("zstd: {e}")))?,
+        "lz4" => lz4_decompress(data, declared).map_err(|e| damaged(format!("lz4: {e}")))?,
+        other => return Err(damaged(format!("unknown compression '{other}'"))),
+    };
+    if out.len() as u64 != declared {
+        return Err(damaged(format!("holds {} bytes, its header says {declared}", out.len())));
+    }
+    let crc = crc32fast::hash(&out);
+    if header.uncompressed_crc != 0 && crc != header.uncompressed_crc {
+        return Err(damaged(format!("CRC failed (expected {:08X}, got {crc:08X})", header.uncompressed_crc)));
+    }
+    Ok(out)
+}
+
+/// A chunk's header and where its compressed records start, when they fit in the body.
+fn binread_header(body: &[u8]) -> Option<(mcap::records::ChunkHeader, usize)> {
+    use binrw::BinReaderExt;
+    let mut c = std::io::Cursor::new(body);
+    let h: mcap::records::ChunkHeader = c.read_le().ok()?;
+    let start = c.position() as usize;
+    (h.compressed_size <= (body.len() - start) as u64).then_some((h, start))
+}
+
+fn lz4_decompress(data: &[u8], declared: u64) -> std::io::Result<Vec<u8>> {
+    use std::io::Read;
+    let mut out = Vec::new();
+    lz4::Decoder::new(data)?.take(declared + 1).read_to_end(&mut out)?;
+    Ok(out)
+}
+
+/// What one record adds to the channels and messages.
+fn take_record(
+    op: u8,
+    body: &[u8],
+    c: &mut Contents,
+    schemas: &mut HashMap<u16, String>,
+    ids: &mut HashMap<u16, String>,
+) -> std::result::Result<(), String> {
+    use mcap::records::Record;
+    if !matches!(op, OP_SCHEMA | OP_CHANNEL | OP_MESSAGE) {
+        return Ok(()); // the rest (indexes, statistics, attachments, metadata) is not read
+    }
+    match mcap::read::parse_record(op, body).map_err(|e| format!("a record does not parse: {e}"))? {
+        Record::Schema { header, .. } => {
+            schemas.insert(header.id, header.name);
+        }
+        Record::Channel(ch) => {
+            c.channels.insert(ch.topic.clone(), schemas.get(&ch.schema_id).cloned().unwrap_or_default());
+            ids.insert(ch.id, ch.topic);
+        }
+        Record::Message { header, data } => {
+            let topic = ids
+                .get(&header.channel_id)
+                .ok_or_else(|| format!("a message names channel {}, which no record declared", header.channel_id))?;
+            c.messages.push(Msg { topic: topic.clone(), log_time: header.log_time, data: data.into_owned() });
+        }
+        _ => {}
+    }
+    Ok(())
+}
+
 fn read_contents(path: &Path, bytes: &[u8]) -> Result<Contents> {
-    let options = mcap::read::Options::IgnoreEndMagic.into();
-    let stream = mcap::MessageStream::new_with_options(bytes, options)
-        .map_err(|e| Error::format(path, format!("not an MCAP file: {e}")))?;
-    let (mut channels, mut messages, mut damage) = (BTreeMap::new(), Vec::new(), None);
-    for m in stream {
-        match m {
-            Ok(m) => {
-                let schema = m.channel.schema.as_ref().map_or(String::new(), |s| s.name.clone());
-                channels.entry(m.channel.topic.clone()).or_insert(schema);
-                messages.push(Msg { topic: m.channel.topic.clone(), log_time: m.log_time, data: m.data.into_owned() });
-            }
-            Err(e) => {
-                let at = format!("after {} messages", messages.len());
-                damage = Some(Error::format(path, format!("damaged {at}: {e}")));
+    if !bytes.starts_with(MAGIC) {
+        return Err(Error::format(path, "not an MCAP file (no MCAP magic at its start)"));
+    }
+    let mut c = Contents { channels: BTreeMap::new(), messages: Vec::new(), damage: None };
+    let (mut schemas, mut ids) = (HashMap::new(), HashMap::new());
+    let mut stop = None;
+    'file: for rec in walk(bytes, MAGIC.len()) {
+        let (op, body, at) = match rec {
+            Ok(r) => r,
+            Err(d) => {
+                stop = Some(d);
                 break;
+            }
+        };
+        if op != OP_CHUNK {
+            if let Err(why) = take_record(op, body, &mut c, &mut schemas, &mut ids) {
+                stop = Some((why, at));
+                break;
+            }
+            continue;
+        }
+        let inner = match chunk_records(body, at) {
+            Ok(inner) => inner,
+            Err(d) => {
+                stop = Some(d);
+                break;
+            }
+        };
+        for r in walk(&inner, 0) {
+            let step =
+                r.map_err(|(why, _)| why).and_then(|(op, b, _)| take_record(op, b, &mut c, &mut schemas, &mut ids));
+            if let Err(why) = step {
+                stop = Some((format!("inside the chunk at byte {at}: {why}"), at));
+                break 'file;
             }
         }
     }
-    messages.sort_by_key(|m| m.log_time);
-    Ok(Contents { channels, messages, damage })
+    if let Some((why, _)) = stop {
+        c.damage = Some(Error::format(path, format!("damaged after {} messages: {why}", c.messages.len())));
+    }
+    c.messages.sort_by_key(|m| m.log_time);
+    Ok(c)
 }
 
 fn of_type<'a>(c: &'a Contents, ty: &str) -> Vec<&'a str> {
@@ -276,6 +421,7 @@ fn apply(p: &Pose3, x: [f64; 3]) -> [f64; 3] {
 /// One cloud to turn into stems: its payload, the transform into the base, the levelling.
 struct CloudJob<'a> {
     stamp: StampNs,
+    max_range_m: f64,
     payload: &'a [u8],
     mount: Pose3,
     level: Pose3,
@@ -286,8 +432,12 @@ struct CloudJob<'a> {
 /// [`BagRun::damage`].
 pub fn read_bag(path: &Path, p: &BagParams) -> Result<BagRun> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let contents = read_contents(path, &bytes)?;
-    drop(bytes);
+    read_bag_bytes(path, &bytes, p)
+}
+
+/// [`read_bag`] on the bytes of a bag; `path` names it in errors.
+pub fn read_bag_bytes(path: &Path, bytes: &[u8], p: &BagParams) -> Result<BagRun> {
+    let contents = read_contents(path, bytes)?;
     let topics = choose_topics(path, &contents, &p.topics)?;
     let odom = topics.odom.as_ref().map(|t| odometry_of(path, &contents, t)).transpose()?;
     let truth = topics.truth.as_ref().map(|t| odometry_of(path, &contents, t)).transpose()?;
@@ -297,7 +447,7 @@ pub fn read_bag(path: &Path, p: &BagParams) -> Result<BagRun> {
     let mut damage = contents.damage;
     let mut jobs = Vec::new();
     for m in contents.messages.iter().filter(|m| m.topic == topics.cloud) {
-        match cloud_job(m, odom.as_deref(), &tree, &base, gap) {
+        match cloud_job(m, odom.as_deref(), &tree, &base, gap, p.max_range_m) {
             Ok(j) => jobs.push(j),
             Err(why) => {
                 let e = Error::format(path, format!("{} message at {} ns: {why}", m.topic, m.log_time));
@@ -306,9 +456,9 @@ pub fn read_bag(path: &Path, p: &BagParams) -> Result<BagRun> {
             }
         }
     }
+    jobs.sort_by_key(|j| j.stamp);
     if jobs.is_empty() {
-        let why = damage.map_or_else(|| "no cloud could be read".to_string(), |d| d.to_string());
-        return Err(Error::format(path, format!("{}: no frame before the damage ({why})", topics.cloud)));
+        return Err(no_frame(path, &topics.cloud, damage));
     }
     let detector = LidarStems::new(&p.stems)?;
     let stems: Vec<std::result::Result<(StemMap, usize), String>> =
@@ -317,6 +467,9 @@ pub fn read_bag(path: &Path, p: &BagParams) -> Result<BagRun> {
     if let Some(Err(why)) = stems.get(good) {
         let e = Error::format(path, format!("{} message at {} ns: {why}", topics.cloud, jobs[good].stamp));
         damage = Some(e);
+    }
+    if good == 0 {
+        return Err(no_frame(path, &topics.cloud, damage));
     }
     let mut frames = Vec::with_capacity(good);
     let mut points = 0;
@@ -331,12 +484,18 @@ pub fn read_bag(path: &Path, p: &BagParams) -> Result<BagRun> {
     Ok(BagRun { run: Run { frames }, odometry, stamps, topics, points, damage })
 }
 
+fn no_frame(path: &Path, topic: &str, damage: Option<Error>) -> Error {
+    let why = damage.map_or_else(|| "the topic has no message".to_string(), |d| d.to_string());
+    Error::format(path, format!("{topic}: no frame before the damage ({why})"))
+}
+
 fn cloud_job<'a>(
     m: &'a Msg,
     odom: Option<&[OdometryMsg]>,
     tree: &TfTree,
     base: &str,
     gap: u64,
+    max_range_m: f64,
 ) -> std::result::Result<CloudJob<'a>, String> {
     let header = msgs::point_cloud2(&m.data).map_err(|e| e.0)?.header;
     let mount = mount(tree, &header.frame_id, base, header.stamp).ok_or_else(|| {
@@ -347,7 +506,7 @@ fn cloud_job<'a>(
             .ok_or_else(|| "no odometry within the allowed gap of its stamp".to_string())?,
         None => Pose3 { time: header.stamp as f64 * 1e-9, t: [0.0; 3], r: IDENTITY },
     };
-    Ok(CloudJob { stamp: header.stamp, payload: &m.data, mount, level })
+    Ok(CloudJob { stamp: header.stamp, max_range_m, payload: &m.data, mount, level })
 }
 
 const IDENTITY: [[f64; 3]; 3] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
@@ -385,7 +544,10 @@ fn levelled_points(c: &PointCloud2, j: &CloudJob) -> std::result::Result<Vec<[f6
         Ok(c.column(name).map_err(|e| e.0)?.expect("found"))
     };
     let (x, y, z) = (col("x")?, col("y")?, col("z")?);
-    let to_level = |p: [f64; 3]| j.level.level(apply(&j.mount, p));
+    let to_level = |p: [f64; 3]| match j.level.level(apply(&j.mount, p)) {
+        q if q[0].hypot(q[1]) <= j.max_range_m && q[2].abs() <= j.max_range_m => q,
+        _ => [f64::NAN; 3], // beyond the sensor's range: dropped as non-finite points are
+    };
     Ok((0..x.len()).map(|i| to_level([x[i], y[i], z[i]])).collect())
 }
 
@@ -414,4 +576,52 @@ fn floor_origin_cloud(pts: &[[f64; 3]]) -> Cloud {
         cloud.push_world(*p, 0, 1, 1);
     }
     cloud
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A bag of one odometry channel and `n` messages, in one chunk.
+    fn odometry_bag(n: u64) -> Vec<u8> {
+        let mut w = mcap::Writer::new(std::io::Cursor::new(Vec::new())).unwrap();
+        let schema = w.add_schema(ODOMETRY, "ros2msg", b"").unwrap();
+        let ch = w.add_channel(schema, "/odom", "cdr", &BTreeMap::new()).unwrap();
+        for k in 0..n {
+            let h = mcap::records::MessageHeader { channel_id: ch, sequence: k as u32, log_time: k, publish_time: k };
+            w.write_to_known_channel(&h, &[0, 1, 0, 0]).unwrap();
+        }
+        w.finish().unwrap();
+        w.into_inner().into_inner()
+    }
+
+    #[test]
+    fn a_chunk_declaring_an_impossible_size_is_damage_not_an_allocation() {
+        let mut bytes = odometry_bag(3);
+        let path = Path::new("bag.mcap");
+        let contents = read_contents(path, &bytes).unwrap();
+        assert_eq!((contents.messages.len(), contents.damage.is_none()), (3, true));
+        let chunk = (8..bytes.len()).find(|&i| bytes[i] == OP_CHUNK && bytes[i + 9..i + 17] == [0; 8]).unwrap();
+        bytes[chunk + 9 + 16..chunk + 9 + 24].copy_from_slice(&(1u64 << 62).to_le_bytes());
+        let contents = read_contents(path, &bytes).unwrap();
+        let e = contents.damage.unwrap().to_string();
+        assert!(e.contains("bag.mcap") && e.contains(&format!("declares {}", 1u64 << 62)), "{e}");
+        assert!(contents.messages.is_empty());
+        let e = read_bag_bytes(path, &bytes, &BagParams::default()).unwrap_err().to_string();
+        assert!(e.contains("no sensor_msgs/msg/PointCloud2 topic"), "{e}");
+    }
+
+    #[test]
+    fn a_cut_bag_keeps_the_messages_before_the_cut() {
+        let bytes = odometry_bag(200);
+        let path = Path::new("cut.mcap");
+        let all = read_contents(path, &bytes).unwrap().messages.len();
+        assert_eq!(all, 200);
+        for cut in [9, 20, bytes.len() / 2, bytes.len() - 30] {
+            let c = read_contents(path, &bytes[..cut]).unwrap();
+            assert!(c.messages.len() <= all, "{cut}");
+            let e = c.damage.map(|d| d.to_string()).unwrap_or_default();
+            assert!(cut >= bytes.len() - 30 || e.contains("past the end") || e.contains("ends inside"), "{cut}: {e}");
+        }
+    }
 }

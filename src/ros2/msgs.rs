@@ -161,13 +161,16 @@ impl PointCloud2<'_> {
         if self.is_bigendian {
             return Err(CdrError("big-endian point data; canopus reads little-endian clouds".into()));
         }
+        if self.point_step == 0 && !self.is_empty() {
+            return Err(CdrError(format!("{} points of 0 bytes", self.len())));
+        }
         let row = (self.width as usize).checked_mul(self.point_step as usize);
         let rows_fit = row.is_some_and(|row| row <= self.row_step as usize || self.height <= 1);
         let need = (self.height as usize)
             .saturating_sub(1)
             .saturating_mul(self.row_step as usize)
             .saturating_add(row.unwrap_or(usize::MAX));
-        if !rows_fit || (self.len() > 0 && need > self.data.len()) {
+        if !rows_fit || (!self.is_empty() && need > self.data.len()) {
             return Err(CdrError(format!(
                 "{} x {} points of {} bytes (rows of {}) do not fit in {} bytes of data",
                 self.height,
