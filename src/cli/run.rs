@@ -258,12 +258,13 @@ fn report_bag(a: &RunArgs, b: &BagRun, out: &[FrameResult], loc: &Localizer, sec
     };
     let n = b.stamps.len();
     eprintln!(
-        "bag: {n} frames of {} ({} points, {:.0} points/s, {:.1} ms per frame, {:.0}x the bag's {span_s:.0} s) -> {} ({} fixes, {} poses)",
+        "bag: {n} frames of {} ({} points, {:.0} points/s, {:.1} ms per frame, {:.0}x the bag's {span_s:.0} s; {} clouds without odometry left out) -> {} ({} fixes, {} poses)",
         b.topics.cloud,
         b.points,
         b.points as f64 / secs,
         1e3 * secs / n as f64,
         span_s / secs,
+        b.skipped,
         path.display(),
         w.fixes,
         w.poses

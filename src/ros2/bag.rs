@@ -101,6 +101,9 @@ pub struct BagRun {
     pub topics: ChosenTopics,
     /// Points in the clouds read.
     pub points: usize,
+    /// Clouds left out because no odometry lies within `max_odometry_gap_s` of their stamp
+    /// (before the odometry starts, after it ends, or in a gap of it).
+    pub skipped: usize,
     /// What stopped the reading early: the frames before it are in `run`.
     pub damage: Option<Error>,
 }
@@ -446,9 +449,11 @@ pub fn read_bag_bytes(path: &Path, bytes: &[u8], p: &BagParams) -> Result<BagRun
     let gap = (p.max_odometry_gap_s * 1e9) as u64;
     let mut damage = contents.damage;
     let mut jobs = Vec::new();
+    let mut skipped = 0;
     for m in contents.messages.iter().filter(|m| m.topic == topics.cloud) {
         match cloud_job(m, odom.as_deref(), &tree, &base, gap, p.max_range_m) {
-            Ok(j) => jobs.push(j),
+            Ok(Some(j)) => jobs.push(j),
+            Ok(None) => skipped += 1,
             Err(why) => {
                 let e = Error::format(path, format!("{} message at {} ns: {why}", m.topic, m.log_time));
                 damage = Some(e);
@@ -457,6 +462,10 @@ pub fn read_bag_bytes(path: &Path, bytes: &[u8], p: &BagParams) -> Result<BagRun
         }
     }
     jobs.sort_by_key(|j| j.stamp);
+    if jobs.is_empty() && skipped > 0 {
+        let why = format!("none of its {skipped} clouds has odometry within {} s of its stamp", p.max_odometry_gap_s);
+        return Err(Error::format(path, format!("{}: {why}", topics.cloud)));
+    }
     if jobs.is_empty() {
         return Err(no_frame(path, &topics.cloud, damage));
     }
@@ -481,7 +490,7 @@ pub fn read_bag_bytes(path: &Path, bytes: &[u8], p: &BagParams) -> Result<BagRun
     }
     let stamps: Vec<StampNs> = jobs[..good].iter().map(|j| j.stamp).collect();
     let odometry = odom.map(|_| odometry_rows(&jobs[..good]));
-    Ok(BagRun { run: Run { frames }, odometry, stamps, topics, points, damage })
+    Ok(BagRun { run: Run { frames }, odometry, stamps, topics, points, skipped, damage })
 }
 
 fn no_frame(path: &Path, topic: &str, damage: Option<Error>) -> Error {
@@ -496,17 +505,17 @@ fn cloud_job<'a>(
     base: &str,
     gap: u64,
     max_range_m: f64,
-) -> std::result::Result<CloudJob<'a>, String> {
+) -> std::result::Result<Option<CloudJob<'a>>, String> {
     let header = msgs::point_cloud2(&m.data).map_err(|e| e.0)?.header;
     let mount = mount(tree, &header.frame_id, base, header.stamp).ok_or_else(|| {
         format!("no transform from {base} to the cloud's frame '{}' in the TF topics", header.frame_id)
     })?;
-    let level = match odom {
-        Some(o) => pose_at(o, header.stamp, gap)
-            .ok_or_else(|| "no odometry within the allowed gap of its stamp".to_string())?,
+    let level = match odom.map(|o| pose_at(o, header.stamp, gap)) {
+        Some(Some(pose)) => pose,
+        Some(None) => return Ok(None),
         None => Pose3 { time: header.stamp as f64 * 1e-9, t: [0.0; 3], r: IDENTITY },
     };
-    Ok(CloudJob { stamp: header.stamp, max_range_m, payload: &m.data, mount, level })
+    Ok(Some(CloudJob { stamp: header.stamp, max_range_m, payload: &m.data, mount, level }))
 }
 
 const IDENTITY: [[f64; 3]; 3] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
@@ -609,6 +618,67 @@ mod tests {
         assert!(contents.messages.is_empty());
         let e = read_bag_bytes(path, &bytes, &BagParams::default()).unwrap_err().to_string();
         assert!(e.contains("no sensor_msgs/msg/PointCloud2 topic"), "{e}");
+    }
+
+    fn stem_cloud(stamp: u64, stems: &[[f32; 4]]) -> Vec<u8> {
+        let mut w = super::super::cdr::Writer::default();
+        w.i32((stamp / 1_000_000_000) as i32);
+        w.u32((stamp % 1_000_000_000) as u32);
+        w.string("base_link");
+        w.u32(1);
+        w.u32(stems.len() as u32);
+        w.u32(4);
+        for (k, name) in ["x", "y", "z", "radius"].iter().enumerate() {
+            w.string(name);
+            w.u32(4 * k as u32);
+            w.u8(7);
+            w.u32(1);
+        }
+        w.u8(0);
+        w.u32(16);
+        w.u32(16 * stems.len() as u32);
+        w.u32(16 * stems.len() as u32);
+        stems.iter().flatten().flat_map(|v| v.to_le_bytes()).for_each(|b| w.u8(b));
+        w.u8(1);
+        w.finish()
+    }
+
+    fn odometry_msg(stamp: u64, x: f64) -> Vec<u8> {
+        let mut w = super::super::cdr::Writer::default();
+        w.i32((stamp / 1_000_000_000) as i32);
+        w.u32((stamp % 1_000_000_000) as u32);
+        w.string("odom");
+        w.string("base_link");
+        w.f64s(&[x, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+        w.f64s(&[0.0; 36 + 6 + 36]);
+        w.finish()
+    }
+
+    #[test]
+    fn clouds_without_odometry_around_them_are_skipped_not_damage() {
+        let mut w = mcap::Writer::new(std::io::Cursor::new(Vec::new())).unwrap();
+        let (cs, os) =
+            (w.add_schema(POINT_CLOUD2, "ros2msg", b"").unwrap(), w.add_schema(ODOMETRY, "ros2msg", b"").unwrap());
+        let cloud = w.add_channel(cs, "/trees", "cdr", &BTreeMap::new()).unwrap();
+        let odom = w.add_channel(os, "/odom", "cdr", &BTreeMap::new()).unwrap();
+        let s = 1_000_000_000u64;
+        let mut put = |ch: u16, t: u64, data: Vec<u8>| {
+            let h = mcap::records::MessageHeader { channel_id: ch, sequence: 0, log_time: t, publish_time: t };
+            w.write_to_known_channel(&h, &data).unwrap();
+        };
+        put(cloud, 10 * s, stem_cloud(10 * s, &[[3.0, 1.0, 0.0, 0.2]]));
+        for k in 0..4 {
+            put(odom, 12 * s + k * s / 2, odometry_msg(12 * s + k * s / 2, k as f64));
+        }
+        put(cloud, 13 * s, stem_cloud(13 * s, &[[3.0, 1.0, 0.0, 0.2], [5.0, -2.0, 0.0, 0.1]]));
+        put(cloud, 20 * s, stem_cloud(20 * s, &[]));
+        w.finish().unwrap();
+        let bytes = w.into_inner().into_inner();
+        let b = read_bag_bytes(Path::new("late_odometry.mcap"), &bytes, &BagParams::default()).unwrap();
+        assert_eq!((b.run.frames.len(), b.skipped, b.damage.is_none()), (1, 2, true));
+        assert_eq!(b.stamps, vec![13 * s]);
+        assert_eq!(b.run.frames[0].stems.stems.len(), 2);
+        assert_eq!(b.run.frames[0].stems.stems[1].radius_m, 0.1f32 as f64);
     }
 
     #[test]
