@@ -740,7 +740,7 @@ fn las_header(cloud: &Cloud, compressed: bool) -> Result<las::Header> {
 /// A GeoKey directory VLR declaring the EPSG code of `crs`.
 fn geokey_vlr(crs: Crs) -> las::Vlr {
     let (model, key) = match crs {
-        Crs::Utm { .. } => (1u16, KEY_PROJECTED_CRS),
+        Crs::Utm { .. } | Crs::Projected { .. } => (1u16, KEY_PROJECTED_CRS),
         Crs::Geographic { .. } => (2u16, KEY_GEODETIC_CRS),
     };
     let keys: [[u16; 4]; 4] =

@@ -86,7 +86,7 @@ fn read_feature(f: &Value, crs: &mut Option<Crs>) -> std::result::Result<MapTree
                 c.get(1).and_then(Value::as_f64).ok_or("bad latitude")?,
             );
             let z = *crs.get_or_insert_with(|| Crs::utm_for_lon_lat(lon, lat));
-            z.from_lon_lat(lon, lat)
+            z.from_lon_lat(lon, lat).map_err(|e| e.to_string())?
         }
     };
     if !e.is_finite() || !n.is_finite() {

@@ -138,7 +138,7 @@ fn shift_half_pixel(t: GeoTransform) -> GeoTransform {
 pub fn directory_for(crs: &Crs) -> Vec<u16> {
     let code = crs.epsg() as u16;
     let (model, key_id) = match crs {
-        Crs::Utm { .. } => (MODEL_PROJECTED, KEY_PROJECTED_CS_TYPE),
+        Crs::Utm { .. } | Crs::Projected { .. } => (MODEL_PROJECTED, KEY_PROJECTED_CS_TYPE),
         Crs::Geographic { .. } => (MODEL_GEOGRAPHIC, KEY_GEOGRAPHIC_TYPE),
     };
     vec![
