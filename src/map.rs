@@ -43,7 +43,7 @@ impl MapTree {
 /// The constellation map S: overhead trees in one metric CRS.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Constellation {
-    /// The CRS of `easting`/`northing` (UTM), if known.
+    /// The metric CRS of `easting`/`northing`, if known.
     pub crs: Option<Crs>,
     /// The trees of the map.
     pub trees: Vec<MapTree>,
@@ -78,4 +78,29 @@ impl Stem {
 pub struct StemMap {
     /// The detected stems.
     pub stems: Vec<Stem>,
+}
+
+impl Constellation {
+    /// The map with every tree moved into `to` (datums shifted by their EPSG definitions);
+    /// sizes stay in ground metres. An error names the first tree that cannot be moved, or
+    /// a map without a CRS.
+    pub fn reprojected(&self, to: Crs) -> crate::Result<Constellation> {
+        let from =
+            self.crs.ok_or_else(|| crate::Error::Invalid("the map has no CRS, so it cannot be reprojected".into()))?;
+        if !to.is_projected() {
+            return Err(crate::Error::Invalid(format!("EPSG:{} is geographic; maps need a metric CRS", to.epsg())));
+        }
+        let trees = self
+            .trees
+            .iter()
+            .enumerate()
+            .map(|(i, t)| {
+                let (easting, northing) = from
+                    .transform_to(&to, t.easting, t.northing)
+                    .map_err(|e| crate::Error::Invalid(format!("tree {i} ({}, {}): {e}", t.easting, t.northing)))?;
+                Ok(MapTree { easting, northing, ..*t })
+            })
+            .collect::<crate::Result<Vec<_>>>()?;
+        Ok(Constellation { crs: Some(to), trees })
+    }
 }

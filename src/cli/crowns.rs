@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
 
+use canopus::geo::Crs;
 use canopus::io::maps::write_constellation;
 use canopus::overhead::{tiles, CrownParams, Source, Verdict};
 use canopus::{params, Result};
@@ -21,6 +22,9 @@ pub struct CrownsArgs {
     /// JSON of `CrownParams` (any subset of fields; see `canopus params crowns`), or a combined preset such as presets/basic.json (its `crowns` section).
     #[arg(long)]
     pub params: Option<PathBuf>,
+    /// Write the map in this CRS (an EPSG code of a metric CRS) instead of the image's own.
+    #[arg(long, value_name = "EPSG")]
+    pub to_epsg: Option<u32>,
     /// Overhead source; overrides the preset's `source`.
     #[arg(long, value_enum)]
     pub source: Option<SourceArg>,
@@ -74,7 +78,11 @@ pub fn run(a: CrownsArgs) -> Result<()> {
         .num_threads(a.threads)
         .build()
         .map_err(|e| canopus::Error::Invalid(format!("--threads {}: {e}", a.threads)))?;
-    let out = pool.install(|| tiles::run_tiled(&a.image, &p, a.tile_px, true))?;
+    let to = a.to_epsg.map(Crs::from_epsg).transpose()?;
+    let mut out = pool.install(|| tiles::run_tiled(&a.image, &p, a.tile_px, true))?;
+    if let Some(to) = to {
+        out.constellation = out.constellation.reprojected(to)?;
+    }
     write_constellation(&a.output, &out.constellation)?;
     print_summary(&a, &out);
     if a.stats {

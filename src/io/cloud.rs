@@ -10,7 +10,8 @@
 //!    minimum, or of the first point): at 1 km from the origin an `f32` still resolves 0.06 mm.
 //! 4. Points with a NaN/inf coordinate are dropped and counted in [`Cloud::dropped_non_finite`].
 //! 5. The CRS is read from a GeoKey directory VLR or an EPSG `AUTHORITY` in a WKT VLR; a code
-//!    that [`Crs::from_epsg`] does not handle is kept as `None` (the points still load).
+//!    outside the EPSG table is kept as `None` (the points still load); a CRS in feet is an
+//!    error (the points would be read as metres).
 //! 6. [`write_cloud`] writes `.las`/`.laz` (by extension; classification, return numbers and GPS
 //!    time kept, CRS as a GeoKey VLR) and `.xyz`/`.txt` text.
 //!
@@ -280,7 +281,7 @@ fn read_las_inner(path: &Path, mut file: impl CloudInput, opts: &ReadOptions) ->
     let total = header.number_of_points();
     check_point_count(path, &header, file_len)?;
     let mut cloud = Cloud::empty(las_origin(&header));
-    cloud.crs = las_crs(&header);
+    cloud.crs = las_crs(path, &header)?;
     // A LAZ file's size does not bound its point count: reserve a first part and grow.
     let first = if header.point_format().is_compressed { total.min(READ_CHUNK_POINTS * 16) } else { total };
     reserve(&mut cloud, first as usize, opts.gps_time && header.point_format().has_gps_time);
@@ -507,16 +508,21 @@ fn append_chunk(c: &mut Cloud, pd: &las::PointData) {
     }
 }
 
-/// The CRS of a LAS header: GeoKeys first, then an EPSG authority in the WKT.
-fn las_crs(h: &las::Header) -> Option<Crs> {
-    if let Ok(Some(g)) = h.get_geotiff_crs() {
-        let code = g.get_projected_crs_geo_key_value().or_else(|| g.get_geodetic_crs_geo_key_value());
-        if let Some(c) = code.and_then(|c| Crs::from_epsg(c as u32).ok()) {
-            return Some(c);
+/// The CRS of a LAS header: GeoKeys first, then an EPSG authority in the WKT. A code outside
+/// the EPSG table is `None`; a CRS in feet is an error naming the file (its points are feet).
+fn las_crs(path: &Path, h: &las::Header) -> Result<Option<Crs>> {
+    let geokey = h.get_geotiff_crs().ok().flatten().and_then(|g| {
+        g.get_projected_crs_geo_key_value().or_else(|| g.get_geodetic_crs_geo_key_value()).map(u32::from)
+    });
+    let wkt = || h.get_wkt_crs_bytes().and_then(|b| wkt_epsg(&String::from_utf8_lossy(b)));
+    let Some(code) = geokey.filter(|&c| Crs::from_epsg(c).is_ok()).or_else(wkt).or(geokey) else { return Ok(None) };
+    match Crs::from_epsg(code) {
+        Ok(c) => Ok(Some(c)),
+        Err(e) if crate::geo::projection::unit_m(code).is_ok_and(|u| u != 1.0) => {
+            Err(Error::format(path, e.to_string()))
         }
+        Err(_) => Ok(None),
     }
-    let wkt = String::from_utf8_lossy(h.get_wkt_crs_bytes()?);
-    wkt_epsg(&wkt).and_then(|c| Crs::from_epsg(c).ok())
 }
 
 /// The EPSG code of the horizontal part of a WKT (the last `AUTHORITY`/`ID` before any

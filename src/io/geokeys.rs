@@ -20,6 +20,10 @@ pub const KEY_RASTER_TYPE: u16 = 1025;
 pub const KEY_GEOGRAPHIC_TYPE: u16 = 2048;
 /// GeoKey id of `ProjectedCSTypeGeoKey` (EPSG code of a projected CRS).
 pub const KEY_PROJECTED_CS_TYPE: u16 = 3072;
+/// GeoKey id of `VerticalUnitsGeoKey` (EPSG unit code of heights).
+pub const KEY_VERTICAL_UNITS: u16 = 4099;
+/// EPSG code of the metre.
+const UNIT_METRE: u16 = 9001;
 /// `GTModelTypeGeoKey` values.
 const MODEL_PROJECTED: u16 = 1;
 const MODEL_GEOGRAPHIC: u16 = 2;
@@ -49,6 +53,27 @@ pub fn short_keys(dir: &[u16]) -> Vec<(u16, u16)> {
 
 fn key(keys: &[(u16, u16)], id: u16) -> Option<u16> {
     keys.iter().find(|k| k.0 == id).map(|k| k.1)
+}
+
+/// Refuses heights declared in a unit other than the metre (`VerticalUnitsGeoKey`, 4099):
+/// canopus reads a canopy height model's values as metres.
+pub fn check_vertical_units(path: &Path, tags: &GeoTags) -> Result<()> {
+    let Some(dir) = tags.geokeys.as_ref() else { return Ok(()) };
+    match key(&short_keys(dir), KEY_VERTICAL_UNITS) {
+        None | Some(UNIT_METRE) => Ok(()),
+        Some(u) => {
+            let name = match u {
+                9002 => "international feet (EPSG unit 9002)".to_string(),
+                9003 => "US survey feet (EPSG unit 9003)".to_string(),
+                u => format!("EPSG unit {u}"),
+            };
+            Err(Error::tiff(
+                path,
+                "VerticalUnitsGeoKey (4099)",
+                format!("heights are in {name}; canopus reads heights in metres: convert the values (for example gdal_calc.py -A IN --calc=\"A*0.3048\") and declare metres"),
+            ))
+        }
+    }
 }
 
 /// The CRS named by the GeoKeys, or an error naming the key.

@@ -62,6 +62,16 @@ pub struct Raster {
     pub path: PathBuf,
 }
 
+/// True when sample `v` is the no-data value `nd`: equal to 1e-6 relative, any value below
+/// -1e30 for a huge negative `nd` (-1.7e308 becomes -inf in f32), and only itself for an
+/// infinite `nd`.
+fn is_nodata(v: f32, nd: f64) -> bool {
+    if nd.is_infinite() {
+        return f64::from(v) == nd;
+    }
+    (f64::from(v) - nd).abs() <= 1e-6 * nd.abs().max(1.0) || (nd < -1e30 && v < -1e30)
+}
+
 impl Raster {
     /// A raster built in memory: `bands` of equal size holding `kind` samples, no `GDAL_NODATA`
     /// (NaN cells are no data), `name` standing for the file in messages.
@@ -92,7 +102,7 @@ impl Raster {
                 return false;
             }
             if let Some(nd) = self.nodata {
-                all_nodata &= (v as f64 - nd).abs() <= 1e-6 * nd.abs().max(1.0) || (nd < -1e30 && v < -1e30);
+                all_nodata &= is_nodata(v, nd);
             }
         }
         !all_nodata
@@ -165,6 +175,7 @@ impl GeoTiff {
         tiff_limits::check_declared(path, &mut dec, &declared, file_len)?;
         let tags = read_geotags(path, &mut dec)?;
         let crs = geokeys::crs(path, &tags)?;
+        geokeys::check_vertical_units(path, &tags)?;
         let transform = geokeys::transform(path, &tags)?;
         let georef = GeoRef::new(transform, crs, w as usize, h as usize);
         let nodata = read_nodata(&mut dec);
@@ -501,4 +512,17 @@ pub fn read_raster(path: &Path) -> Result<Raster> {
 /// Reads a whole GeoTIFF from its bytes; `name` names it in errors.
 pub fn read_raster_bytes(name: &Path, bytes: Vec<u8>) -> Result<Raster> {
     GeoTiff::from_bytes(name, bytes)?.read_all()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::is_nodata;
+
+    #[test]
+    fn infinite_and_huge_nodata_values() {
+        assert!(is_nodata(f32::NEG_INFINITY, f64::NEG_INFINITY));
+        assert!(!is_nodata(13.5, f64::NEG_INFINITY), "-inf no-data must not swallow every pixel");
+        assert!(is_nodata(-1.7e308_f64 as f32, -1.7e308));
+        assert!(is_nodata(-9999.0, -9999.0) && !is_nodata(0.0, -9999.0));
+    }
 }

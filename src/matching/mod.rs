@@ -36,6 +36,7 @@ pub mod cells;
 pub mod consensus;
 pub(crate) mod constellation;
 pub mod geom;
+pub(crate) mod grid_frame;
 pub(crate) mod icp;
 pub mod kd;
 pub(crate) mod polish;
@@ -57,6 +58,7 @@ use crate::map::{Constellation, StemMap};
 pub use consensus::ConsensusParams;
 pub use constellation::{GlobalIndex, GlobalParams, IndexParams};
 use geom::{pose_covariance, Pose2, DEG};
+use grid_frame::GridFrame;
 pub use icp::IcpParams;
 use kd::TreeIndex;
 use radius::MapRadii;
@@ -469,6 +471,8 @@ pub struct Localizer {
     radii: Option<MapRadii>,
     /// Distinct trees of the map (apart by at least [`SAME_STEM_M`]), counted up to 64.
     distinct_trees: usize,
+    /// The map's ground frame: the trees above are held in it, fixes go back onto the grid.
+    frame: GridFrame,
 }
 
 /// Two stems, or two trees, closer than this (m) are one seen twice.
@@ -516,18 +520,22 @@ impl Localizer {
     /// checking `params` ([`MatchParams::validate`]; the error names the field).
     pub fn new(map: &Constellation, params: &MatchParams) -> Result<Localizer> {
         params.validate()?;
-        let (pts, tree_ids) = finite_trees(map);
+        let (grid, tree_ids) = finite_trees(map);
+        let epsg = map.crs.map(|c| c.epsg()).unwrap_or(0);
+        let frame = GridFrame::of(epsg, &grid);
+        let pts: Vec<[f64; 2]> = grid.into_iter().map(|p| frame.to_ground(p)).collect();
         let distinct_trees = distinct_up_to(&pts, SAME_STEM_M, 64).len();
         let trees = TreeIndex::new(pts);
         let radii = MapRadii::new(tree_ids.iter().map(|&i| map.trees[i].stem_radius_m), &params.stem_radius);
         Ok(Localizer {
             trees,
             tree_ids,
-            epsg: map.crs.map(|c| c.epsg()).unwrap_or(0),
+            epsg,
             params: params.clone(),
             global: OnceLock::new(),
             radii,
             distinct_trees,
+            frame,
         })
     }
 
@@ -542,7 +550,8 @@ impl Localizer {
         let _ = global.set(index);
         let trees = TreeIndex::new(pts.clone());
         let (tree_ids, distinct_trees) = ((0..pts.len()).collect(), distinct_up_to(&pts, SAME_STEM_M, 64).len());
-        Ok(Localizer { tree_ids, trees, epsg, params: params.clone(), global, radii, distinct_trees })
+        let frame = GridFrame::of(epsg, &pts);
+        Ok(Localizer { tree_ids, trees, epsg, params: params.clone(), global, radii, distinct_trees, frame })
     }
 
     /// The parameters in use.
@@ -576,6 +585,11 @@ impl Localizer {
         self.trees.len()
     }
 
+    /// Grid metres per ground metre at the map's centre (1 for UTM and maps without a CRS).
+    pub fn grid_scale(&self) -> f64 {
+        self.frame.k()
+    }
+
     /// The EPSG code of the map's CRS, when it has one.
     pub fn epsg(&self) -> Option<u32> {
         (self.epsg != 0).then_some(self.epsg)
@@ -585,7 +599,7 @@ impl Localizer {
     /// none for a tree the matcher does not use (non-finite coordinates) or out of range.
     pub fn tree_position(&self, index: usize) -> Option<[f64; 2]> {
         let k = self.tree_ids.binary_search(&index).ok()?;
-        self.trees.points().get(k).copied()
+        self.trees.points().get(k).map(|&p| self.frame.to_grid(p))
     }
 
     /// The global index, built on first use.
@@ -617,7 +631,12 @@ impl Localizer {
     ) -> Fix {
         let t0 = Instant::now();
         let scan = Scan::new(stems);
-        let mut fix = self.dispatch(&scan, prior, mode, max_false_alarm);
+        let mut fix = if self.frame.is_identity() {
+            self.dispatch(&scan, prior, mode, max_false_alarm)
+        } else {
+            let prior = prior.map(|p| self.frame.prior_to_ground(p));
+            self.frame.fix_to_grid(self.dispatch(&scan, prior.as_ref(), mode, max_false_alarm))
+        };
         fix.ms = t0.elapsed().as_secs_f64() * 1e3;
         fix
     }
