@@ -191,3 +191,46 @@ fn bad_inputs_are_clear_errors_with_nonzero_exit() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("p.json") && err.contains("unknown field `sigma`"), "{err}");
 }
+
+/// `--bbox` reads only the tiles over the box and keeps the crowns a whole-image run finds in
+/// it; a box off the image is an error naming the file.
+#[test]
+fn bbox_gives_the_whole_runs_crowns_inside_it() {
+    let Some(img) = common::data_file("DeepForest/OSBS_029.tif") else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let run = |out: &str, extra: &[&str]| {
+        let out = dir.path().join(out);
+        let o = common::canopus().arg("crowns").arg(&img).arg("-o").arg(&out).args(extra).output().unwrap();
+        (o, out)
+    };
+    let (o, whole) = run("whole.csv", &["--tile-px", "100"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let whole = canopus::io::maps::read_constellation(&whole).unwrap();
+    let r = canopus::io::geotiff::read_raster(&img).unwrap();
+    let (e0, n1) = r.georef.to_map(0.0, 0.0);
+    let (e1, n0) = r.georef.to_map(r.width() as f64, r.height() as f64);
+    let b = [e0 + 0.3 * (e1 - e0), n0 + 0.25 * (n1 - n0), e0 + 0.8 * (e1 - e0), n0 + 0.7 * (n1 - n0)];
+    let arg = format!("{},{},{},{}", b[0], b[1], b[2], b[3]);
+    let tiles = |o: &std::process::Output| {
+        let text = String::from_utf8_lossy(&o.stdout).to_string();
+        let line = text.lines().find(|l| l.starts_with("size")).map(str::to_string).unwrap_or_default();
+        line.split(", ").last().and_then(|t| t.split(' ').next()?.parse::<usize>().ok()).unwrap_or(0)
+    };
+    let whole_tiles = tiles(&o);
+    let (o, part) = run("part.csv", &["--tile-px", "100", "--bbox", &arg]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(tiles(&o) >= 1 && tiles(&o) < whole_tiles, "{} of {whole_tiles} tiles read", tiles(&o));
+    let part = canopus::io::maps::read_constellation(&part).unwrap();
+    let inside: Vec<_> = whole
+        .trees
+        .iter()
+        .filter(|t| t.easting >= b[0] && t.easting < b[2] && t.northing >= b[1] && t.northing < b[3])
+        .collect();
+    assert!(inside.len() >= 8 && inside.len() < whole.trees.len(), "{} of {}", inside.len(), whole.trees.len());
+    assert_eq!(part.trees.iter().collect::<Vec<_>>(), inside);
+    let off = format!("{},{},{},{}", e1 + 10.0, n0, e1 + 20.0, n1);
+    let (o, out) = run("off.csv", &["--bbox", &off]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("does not overlap") && err.contains("OSBS_029.tif") && !out.exists(), "{err}");
+}

@@ -55,7 +55,7 @@ fn lambert_93_chm_gives_the_crowns_of_its_utm_twin() {
     let utm_origin = read_raster(&chm).unwrap().georef.transform.apply(0.0, 0.0);
     let utm = crowns(&twin(dir.path(), "utm.tif", 32611, utm_origin), &dir.path().join("utm.csv"), &[]);
     let l93_tif = twin(dir.path(), "l93.tif", 2154, L93_ORIGIN);
-    let l93 = crowns(&l93_tif, &dir.path().join("l93.gpkg"), &[]);
+    let l93 = crowns(&l93_tif, &dir.path().join("l93.csv"), &[]);
     assert_eq!(l93.crs, Some(Crs::Projected { epsg: 2154 }));
     assert!(utm.trees.len() > 500, "{} crowns", utm.trees.len());
     assert_eq!(l93.trees.len(), utm.trees.len(), "same crowns in both CRSs");
@@ -84,6 +84,43 @@ fn lambert_93_chm_gives_the_crowns_of_its_utm_twin() {
         assert!((e - b.easting).hypot(n - b.northing) < 2e-3, "{a:?} -> ({e}, {n}) vs {b:?}");
         assert!((a.diameter_m - b.diameter_m).abs() < 1e-3, "{a:?} vs {b:?}");
     }
+}
+
+/// GDAL's own Lambert-93 files: a BigTIFF cloud-optimised GeoTIFF with two overviews (the
+/// full-resolution level is read), and the GeoPackage srs that ogrinfo names.
+#[test]
+fn gdal_lambert_93_cog_gives_the_same_crowns() {
+    if common::data_dir().is_none() {
+        return;
+    }
+    let Some(translate) = common::tool("gdal_translate") else { return };
+    let Some(ogrinfo) = common::tool("ogrinfo") else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let l93 = crowns(&twin(dir.path(), "l93.tif", 2154, L93_ORIGIN), &dir.path().join("l93.gpkg"), &[]);
+    let chm = common::data_file("ForestTools/kootenayCHM.tif").unwrap();
+    let r = read_raster(&chm).unwrap();
+    let (pw, ph) = r.georef.transform.pixel_size();
+    let (e1, n1) = (L93_ORIGIN.0 + pw * r.width() as f64, L93_ORIGIN.1 - ph * r.height() as f64);
+    let cog = dir.path().join("l93_cog.tif");
+    let ullr = [L93_ORIGIN.0, L93_ORIGIN.1, e1, n1].map(|v| v.to_string());
+    let o = Command::new(translate)
+        .args(["-q", "-a_srs", "EPSG:2154", "-a_ullr"])
+        .args(&ullr)
+        .args(["-of", "COG", "-co", "BLOCKSIZE=64", "-co", "OVERVIEW_COUNT=2", "-co", "BIGTIFF=YES"])
+        .arg(&chm)
+        .arg(&cog)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let from_gdal = crowns(&cog, &dir.path().join("cog.gpkg"), &[]);
+    assert_eq!(from_gdal.crs, l93.crs);
+    assert_eq!(from_gdal.trees.len(), l93.trees.len());
+    for (a, b) in from_gdal.trees.iter().zip(&l93.trees) {
+        assert!((a.easting - b.easting).hypot(a.northing - b.northing) < 1e-3, "{a:?} vs {b:?}");
+    }
+    let o = Command::new(ogrinfo).arg("-so").arg(dir.path().join("cog.gpkg")).arg("crowns").output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success() && text.contains("Lambert-93") && text.contains("2154"), "{text}");
 }
 
 const FEET_WRITER: &str = r#"

@@ -22,6 +22,11 @@ pub struct CrownsArgs {
     /// JSON of `CrownParams` (any subset of fields; see `canopus params crowns`), or a combined preset such as presets/basic.json (its `crowns` section).
     #[arg(long)]
     pub params: Option<PathBuf>,
+    /// Only the crowns inside this box of map coordinates (the image's own CRS, or UTM for a
+    /// geographic image): min_easting,min_northing,max_easting,max_northing. Only the tiles
+    /// covering it are read.
+    #[arg(long, value_name = "MIN_E,MIN_N,MAX_E,MAX_N", value_parser = parse_bbox, allow_hyphen_values = true)]
+    pub bbox: Option<tiles::MapBox>,
     /// Write the map in this CRS (an EPSG code of a metric CRS) instead of the image's own.
     #[arg(long, value_name = "EPSG")]
     pub to_epsg: Option<u32>,
@@ -45,6 +50,16 @@ pub struct CrownsArgs {
     /// Rerun sink: every stage of the whole image (in one tile, as `--stages`) and the map.
     #[command(flatten)]
     pub viz: RerunArgs,
+}
+
+/// Parses `--bbox`: four comma-separated numbers.
+fn parse_bbox(s: &str) -> std::result::Result<tiles::MapBox, String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|e| format!("{s:?}: {e}"))?;
+    <[f64; 4]>::try_from(v).map_err(|v| format!("{s:?}: {} numbers, not 4 (min_e,min_n,max_e,max_n)", v.len()))
 }
 
 /// `--source` values.
@@ -79,7 +94,7 @@ pub fn run(a: CrownsArgs) -> Result<()> {
         .build()
         .map_err(|e| canopus::Error::Invalid(format!("--threads {}: {e}", a.threads)))?;
     let to = a.to_epsg.map(Crs::from_epsg).transpose()?;
-    let mut out = pool.install(|| tiles::run_tiled(&a.image, &p, a.tile_px, true))?;
+    let mut out = pool.install(|| tiles::run_tiled_in(&a.image, &p, a.tile_px, true, a.bbox))?;
     if let Some(to) = to {
         out.constellation = out.constellation.reprojected(to)?;
     }

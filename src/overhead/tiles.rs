@@ -16,7 +16,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use rayon::prelude::*;
 use web_time::Instant;
 
-use crate::error::Result;
+use crate::error::{Error, Result};
+use crate::geo::GeoRef;
 use crate::io::geotiff::GeoTiff;
 use crate::map::Constellation;
 use crate::overhead::{resolve_source_of, run, to_constellation, Crown, CrownParams, Source, StageTimes};
@@ -54,6 +55,23 @@ pub struct CrownMap {
 /// (each worker reads its windows through its own TIFF handle); the output does not depend on
 /// the number of threads, and peak memory grows with it (one window per thread).
 pub fn run_tiled(path: &Path, p: &CrownParams, tile_px: usize, progress: bool) -> Result<CrownMap> {
+    run_tiled_in(path, p, tile_px, progress, None)
+}
+
+/// A box in map coordinates: `[min_easting, min_northing, max_easting, max_northing]`.
+pub type MapBox = [f64; 4];
+
+/// [`run_tiled`] over the part of the image inside `bbox` (map coordinates; `None` = all of
+/// it): only the tiles of the whole image's grid that cover the box are read, each with its
+/// overlap, and only the crowns whose centroid lies in the box are kept, so they are the
+/// crowns a whole-image run with the same `tile_px` finds there.
+pub fn run_tiled_in(
+    path: &Path,
+    p: &CrownParams,
+    tile_px: usize,
+    progress: bool,
+    bbox: Option<MapBox>,
+) -> Result<CrownMap> {
     let t0 = Instant::now();
     p.validate()?;
     let tif = GeoTiff::open(path)?;
@@ -61,9 +79,13 @@ pub fn run_tiled(path: &Path, p: &CrownParams, tile_px: usize, progress: bool) -
     // Cores and overlaps in whole working-resolution blocks, so that every tile averages the
     // same blocks as a whole-image run.
     let k = super::resample::factor(px, &p.resample);
+    let window = match bbox {
+        Some(b) => window_px(&tif.georef, (w, h), b).map_err(|m| Error::format(path, m))?,
+        None => (0, 0, w, h),
+    };
     let tile = if tile_px == 0 { w.max(h) } else { tile_px };
     let ov = overlap_px(p, px).div_ceil(k) * k;
-    let cores = cores(w, h, tile, k);
+    let cores: Vec<_> = cores(w, h, tile, k).into_iter().filter(|c| overlaps(*c, window)).collect();
     let mut params = p.clone();
     params.source = resolve_source_of(tif.samples, tif.kind, p.source);
     // RGB windows are averaged to the working resolution while they are decoded.
@@ -79,6 +101,9 @@ pub fn run_tiled(path: &Path, p: &CrownParams, tile_px: usize, progress: bool) -
         let (c, t) = c?;
         crowns.extend(c);
         times.merge(&t);
+    }
+    if let Some([e0, n0, e1, n1]) = bbox {
+        crowns.retain(|c| c.easting >= e0 && c.easting < e1 && c.northing >= n0 && c.northing < n1);
     }
     for (i, c) in crowns.iter_mut().enumerate() {
         c.label = i as u32 + 1;
@@ -146,6 +171,37 @@ impl TileJob<'_> {
         Ok((crowns, times))
     }
 }
+
+/// True when two pixel rectangles share a pixel.
+fn overlaps(a: Rect, b: Rect) -> bool {
+    a.0 < b.0 + b.2 && b.0 < a.0 + a.2 && a.1 < b.1 + b.3 && b.1 < a.1 + a.3
+}
+
+/// The pixel window `(x0, y0, w, h)` holding the map box `b`; an error message when the box
+/// is not a box or misses the image.
+fn window_px(g: &GeoRef, (w, h): (usize, usize), b: MapBox) -> std::result::Result<Rect, String> {
+    if !(b.iter().all(|v| v.is_finite()) && b[0] < b[2] && b[1] < b[3]) {
+        return Err(format!("--bbox {b:?} is not min_e,min_n,max_e,max_n with min < max"));
+    }
+    let corners = [(b[0], b[1]), (b[0], b[3]), (b[2], b[1]), (b[2], b[3])].map(|(e, n)| g.from_map(e, n));
+    let Some(c) = corners.into_iter().collect::<Option<Vec<_>>>() else {
+        return Err("the image's transform cannot be inverted".into());
+    };
+    let lo = |f: fn(&(f64, f64)) -> f64| c.iter().map(f).fold(f64::INFINITY, f64::min).floor().max(0.0) as usize;
+    let hi = |f: fn(&(f64, f64)) -> f64, max: usize| {
+        (c.iter().map(f).fold(f64::NEG_INFINITY, f64::max).ceil().max(0.0) as usize).min(max)
+    };
+    let (x0, y0) = (lo(|p| p.0), lo(|p| p.1));
+    let (x1, y1) = (hi(|p| p.0, w), hi(|p| p.1, h));
+    if x1 <= x0 || y1 <= y0 {
+        let (a, z) = (g.to_map(0.0, 0.0), g.to_map(w as f64, h as f64));
+        return Err(format!("--bbox {b:?} does not overlap the image (corners {a:?} and {z:?})"));
+    }
+    Ok((x0, y0, x1 - x0, y1 - y0))
+}
+
+/// A pixel rectangle `(x0, y0, w, h)`.
+type Rect = (usize, usize, usize, usize);
 
 /// Overlap in pixels: the largest crown diameter plus a margin (CHM windows included).
 fn overlap_px(p: &CrownParams, pixel_m: f64) -> usize {
