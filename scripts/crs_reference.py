@@ -9,11 +9,12 @@ longitude/latitude inside the CRS's area of use and writes one JSON object per p
   named                     true when that datum is a name (+datum=potsdam, OSGB36) that PROJ 9
                             resolves to a grid or to nothing, so its shift is not comparable
   best_lon, best_lat        WGS84 of (x, y) through PROJ's own choice of transformation
+  areal, convergence        PROJ's areal scale and meridian convergence (degrees) there
 """
 import json
 import sys
 
-from pyproj import CRS, Transformer
+from pyproj import CRS, Proj, Transformer
 
 WGS84 = "+proj=longlat +datum=WGS84 +no_defs"
 DATUM_KEYS = ("+ellps=", "+datum=", "+towgs84=", "+a=", "+b=", "+rf=", "+f=", "+nadgrids=")
@@ -47,12 +48,14 @@ def main():
         geodetic, named = datum_of(proj4)
         own = Transformer.from_crs(CRS.from_proj4(geodetic), WGS84, always_xy=True)
         best = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
+        proj = Proj(crs)
         for lon, lat in samples(crs):
             x, y = fwd.transform(lon, lat)
             wl, wb = own.transform(lon, lat)
             bl, bb = best.transform(x, y)
+            f = proj.get_factors(lon, lat)
             row = dict(code=int(code), lon=lon, lat=lat, x=x, y=y, wgs_lon=wl, wgs_lat=wb, named=named,
-                       best_lon=bl, best_lat=bb)
+                       best_lon=bl, best_lat=bb, areal=f.areal_scale, convergence=f.meridian_convergence)
             print(json.dumps(row))
 
 

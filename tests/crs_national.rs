@@ -64,7 +64,7 @@ fn lambert_93_chm_gives_the_crowns_of_its_utm_twin() {
         let db = (b.easting - utm_origin.0, b.northing - utm_origin.1);
         assert!((da.0 - db.0).abs() < 1e-3 && (da.1 - db.1).abs() < 1e-3, "{a:?} vs {b:?}");
         assert!((a.height_m.unwrap() - b.height_m.unwrap()).abs() < 1e-3);
-        // Lambert-93's scale at 44.2 N is within 1e-4 of 1: sizes agree to that.
+        // Lambert-93's scale at 44.15 N is 0.99989 (pyproj): sizes agree to 0.1 %.
         assert!((a.area_m2 - b.area_m2).abs() <= 1e-3 * b.area_m2.max(1.0), "{a:?} vs {b:?}");
     }
     // The GeoJSON lies in the Landes (WGS84), and maps back onto the Lambert-93 positions.

@@ -88,6 +88,20 @@ fn national_grids_match_pyproj_to_a_millimetre() {
     }
 }
 
+/// The ground scale (areal) and grid-north azimuth against PROJ's `get_factors`, at every point
+/// of the projected CRSs.
+#[test]
+fn ground_scale_and_convergence_match_pyproj() {
+    let Some(rows) = reference() else { return };
+    for r in &rows {
+        let crs = Crs::from_epsg(f(r, "code") as u32).unwrap();
+        let g = crs.ground_scale(f(r, "x"), f(r, "y")).unwrap();
+        let (k, conv) = (f(r, "areal").sqrt(), f(r, "convergence"));
+        assert!((g.k() - k).abs() < 1e-6, "{r}: scale {} vs PROJ {k}", g.k());
+        assert!((g.convergence_deg - conv).abs() < 1e-4, "{r}: grid north {} vs PROJ {conv}", g.convergence_deg);
+    }
+}
+
 #[test]
 fn lambert_93_raster_coordinates_reproject_like_pyproj() {
     let Some(rows) = reference() else { return };

@@ -199,9 +199,10 @@ pub struct GeoRef {
     /// Grid metres per ground metre at the raster centre (1 for UTM and geographic rasters).
     #[serde(default = "one")]
     pub grid_scale: f64,
-    /// True azimuth of grid north at the raster centre, degrees clockwise from true north.
+    /// Meridian convergence at the raster centre, degrees (see [`GroundScale`]); 0 for a
+    /// geographic raster.
     #[serde(default)]
-    pub grid_north_deg: f64,
+    pub convergence_deg: f64,
 }
 
 fn one() -> f64 {
@@ -214,14 +215,14 @@ impl GeoRef {
         let (pw, ph) = transform.pixel_size();
         let (cx, cy) = transform.apply(width as f64 / 2.0, height as f64 / 2.0);
         let grid_m = (pw * ph).sqrt();
-        let mut g = GeoRef { transform, crs, map_crs: crs, pixel_m: grid_m, grid_scale: 1.0, grid_north_deg: 0.0 };
+        let mut g = GeoRef { transform, crs, map_crs: crs, pixel_m: grid_m, grid_scale: 1.0, convergence_deg: 0.0 };
         match crs {
             Crs::Utm { .. } => {
-                g.grid_north_deg = crs.ground_scale(cx, cy).map_or(0.0, |s| s.grid_north_deg);
+                g.convergence_deg = crs.ground_scale(cx, cy).map_or(0.0, |s| s.convergence_deg);
             }
             Crs::Projected { .. } => {
                 if let Some(s) = crs.ground_scale(cx, cy) {
-                    (g.grid_scale, g.grid_north_deg, g.pixel_m) = (s.k(), s.grid_north_deg, grid_m / s.k());
+                    (g.grid_scale, g.convergence_deg, g.pixel_m) = (s.k(), s.convergence_deg, grid_m / s.k());
                 }
             }
             Crs::Geographic { .. } => {

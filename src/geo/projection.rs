@@ -121,15 +121,19 @@ pub struct GroundScale {
     pub k_x: f64,
     /// Grid metres per ground metre along the grid's y axis.
     pub k_y: f64,
-    /// True azimuth of grid north, degrees clockwise from true north: the meridian
-    /// convergence (positive east of a transverse Mercator's central meridian in the north).
-    pub grid_north_deg: f64,
+    /// Grid area per ground area (1 for an equal-area projection).
+    pub areal: f64,
+    /// Meridian convergence: the angle from the meridian's image to grid north, degrees
+    /// clockwise (PROJ's `meridian_convergence`; positive east of a transverse Mercator's
+    /// central meridian in the north). In a conformal CRS it is also the true azimuth of grid
+    /// north.
+    pub convergence_deg: f64,
 }
 
 impl GroundScale {
-    /// The areal mean of the two scales.
+    /// The linear scale of areas: grid metres per ground metre of a pixel's side.
     pub fn k(&self) -> f64 {
-        (self.k_x * self.k_y).sqrt()
+        self.areal.sqrt()
     }
 }
 
@@ -149,10 +153,14 @@ pub fn ground_scale(epsg: u32, x: f64, y: f64) -> Result<GroundScale> {
     let (ex_n, ex_e) = ground(geo(-h, 0.0)?, geo(h, 0.0)?);
     let (ny_n, ny_e) = ground(geo(0.0, -h)?, geo(0.0, h)?);
     let grid = 2.0 * SCALE_STEP;
+    // The grid step of a step due north: the inverse of the Jacobian (north, east) <- (x, y).
+    let det = ex_n * ny_e - ny_n * ex_e;
+    let (north_x, north_y) = (ny_e / det, -ex_e / det);
     Ok(GroundScale {
         k_x: grid / ex_n.hypot(ex_e),
         k_y: grid / ny_n.hypot(ny_e),
-        grid_north_deg: ny_e.atan2(ny_n).to_degrees(),
+        areal: grid * grid / det.abs(),
+        convergence_deg: -north_x.atan2(north_y).to_degrees(),
     })
 }
 
@@ -181,7 +189,7 @@ mod tests {
         assert!((g.k() - k).abs() < 2e-5, "{g:?} vs {k}");
         assert!((g.k_x - g.k_y).abs() < 1e-6, "conformal: {g:?}");
         let gamma = (dl.tan() * 45f64.to_radians().sin()).atan().to_degrees();
-        assert!((g.grid_north_deg - gamma).abs() < 0.01, "{g:?} vs {gamma}");
+        assert!((g.convergence_deg - gamma).abs() < 0.01, "{g:?} vs {gamma}");
     }
 
     #[test]
