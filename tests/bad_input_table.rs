@@ -34,7 +34,13 @@ const CASES: &[Case] = &[
     writes("PNG named .tif", "crowns @/png.tif -o @/o6.csv", "TIFF signature not found", "o6.csv"),
     writes("TIFF magic then garbage", "crowns @/junk.tif -o @/o7.csv", "junk.tif", "o7.csv"),
     writes("TIFF without georeference", "crowns @/nogeo.tif -o @/o8.csv", "GeoKeyDirectoryTag", "o8.csv"),
-    writes("TIFF in an unsupported CRS", "crowns @/epsg2154.tif -o @/o9.csv", "2154", "o9.csv"),
+    writes("TIFF in a CRS in feet", "crowns @/epsg2227.tif -o @/o9.csv", "US survey feet", "o9.csv"),
+    writes(
+        "TIFF in a code outside the EPSG table",
+        "crowns @/epsg1.tif -o @/o9b.csv",
+        "EPSG:1 is not a CRS",
+        "o9b.csv",
+    ),
     writes("TIFF declaring 10^12 px", "crowns @/huge.tif -o @/o10.csv", "hostile header", "o10.csv"),
     writes("crowns into an unknown format", "crowns @/in.tif -o @/o11.txt", "unknown map format", "o11.txt"),
     writes(
@@ -132,8 +138,9 @@ fn work_folder() -> tempfile::TempDir {
     dir
 }
 
-/// `nogeo.tif` (the GeoKeyDirectory tag renumbered to an unknown private tag) and
-/// `epsg2154.tif` (its projected CRS key set to Lambert-93), both from the fixture's bytes.
+/// `nogeo.tif` (the GeoKeyDirectory tag renumbered to an unknown private tag), `epsg2227.tif`
+/// (its projected CRS key set to California zone 3 in US survey feet) and `epsg1.tif` (set to
+/// a code outside the EPSG table), all from the fixture's bytes.
 fn rewrite_tiff_tags(d: &Path, tif: &[u8]) {
     assert_eq!(&tif[..4], b"II*\0", "the fixture is a little-endian TIFF");
     let ifd = u32::from_le_bytes(tif[4..8].try_into().unwrap()) as usize;
@@ -148,9 +155,11 @@ fn rewrite_tiff_tags(d: &Path, tif: &[u8]) {
     let at = u32::from_le_bytes(tif[entry(geo) + 8..entry(geo) + 12].try_into().unwrap()) as usize;
     let keys: Vec<u16> = (0..count).map(|i| u16::from_le_bytes([tif[at + 2 * i], tif[at + 2 * i + 1]])).collect();
     let k = (1..keys.len() / 4).find(|&k| keys[4 * k] == 3072).expect("ProjectedCSTypeGeoKey");
-    let mut lambert = tif.to_vec();
-    lambert[at + 2 * (4 * k + 3)..at + 2 * (4 * k + 3) + 2].copy_from_slice(&2154u16.to_le_bytes());
-    std::fs::write(d.join("epsg2154.tif"), lambert).unwrap();
+    for code in [2227u16, 1] {
+        let mut relabelled = tif.to_vec();
+        relabelled[at + 2 * (4 * k + 3)..at + 2 * (4 * k + 3) + 2].copy_from_slice(&code.to_le_bytes());
+        std::fs::write(d.join(format!("epsg{code}.tif")), relabelled).unwrap();
+    }
 }
 
 fn args_in(args: &[&str], d: &Path) -> Vec<String> {

@@ -40,13 +40,13 @@ impl GridFrame {
     }
 
     /// A grid point in the ground frame.
-    pub fn to_ground(&self, p: [f64; 2]) -> [f64; 2] {
+    pub fn to_ground(self, p: [f64; 2]) -> [f64; 2] {
         let c = self.centre;
         [c[0] + (p[0] - c[0]) / self.k, c[1] + (p[1] - c[1]) / self.k]
     }
 
     /// A ground-frame point on the grid.
-    pub fn to_grid(&self, p: [f64; 2]) -> [f64; 2] {
+    pub fn to_grid(self, p: [f64; 2]) -> [f64; 2] {
         let c = self.centre;
         [c[0] + (p[0] - c[0]) * self.k, c[1] + (p[1] - c[1]) * self.k]
     }
@@ -54,7 +54,7 @@ impl GridFrame {
     /// A prior given on the grid, in the ground frame (sigmas are ground metres already).
     pub fn prior_to_ground(&self, p: &Prior) -> Prior {
         let [easting, northing] = self.to_ground([p.easting, p.northing]);
-        Prior { easting, northing, ..p.clone() }
+        Prior { easting, northing, ..*p }
     }
 
     /// A fix found in the ground frame, on the grid: its position moved, its position
