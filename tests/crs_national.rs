@@ -13,7 +13,7 @@ use canopus::io::geotiff::read_raster;
 use canopus::io::geotiff_write::write_f32;
 use canopus::io::maps::read_constellation;
 use canopus::map::{Constellation, MapTree, StemMap};
-use canopus::matching::{synth, Localizer, MatchParams, Status};
+use canopus::matching::{synth, GlobalIndex, Localizer, MatchParams, Status};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -196,7 +196,13 @@ fn global_fixes_on_a_web_mercator_map() {
     let loc = Localizer::new(&map, &MatchParams::default()).unwrap();
     assert!((loc.grid_scale() - 2.0).abs() < 0.01, "grid scale {}", loc.grid_scale());
     let unscaled = Localizer::new(&Constellation { crs: None, ..map.clone() }, &MatchParams::default()).unwrap();
-    let (mut right, mut wrong, mut unscaled_right) = (0, 0, 0);
+    // The same map through a saved index file, as a robot loads it at boot.
+    let dir = tempfile::tempdir().unwrap();
+    let idx_path = dir.path().join("map.idx");
+    GlobalIndex::from_map(&map, &MatchParams::default().global.index).unwrap().save(&idx_path).unwrap();
+    let from_file = Localizer::from_index(GlobalIndex::load(&idx_path).unwrap(), &MatchParams::default()).unwrap();
+    assert!((from_file.grid_scale() - loc.grid_scale()).abs() < 1e-9);
+    let (mut right, mut wrong, mut unscaled_right, mut file_right) = (0, 0, 0, 0);
     for _ in 0..20 {
         let pose = synth::random_pose(&w, 25.0, &mut rng);
         let scan = synth::scan(&w, pose, &synth::PointScanParams::default(), &mut rng);
@@ -214,8 +220,16 @@ fn global_fixes_on_a_web_mercator_map() {
         if let (true, Some(d)) = judge(&scan.stems, &unscaled) {
             unscaled_right += usize::from(d < 0.5);
         }
+        match judge(&scan.stems, &from_file) {
+            (true, Some(d)) if d < 0.5 => file_right += 1,
+            (true, _) => wrong += 1,
+            _ => {}
+        }
     }
-    eprintln!("web mercator: {right}/20 right, {wrong} wrong; without the grid scale {unscaled_right}/20");
-    assert!(right >= 18 && wrong == 0, "{right}/20 right, {wrong} wrong");
+    eprintln!(
+        "web mercator: {right}/20 right, {file_right}/20 from the index file, {wrong} wrong; \
+         without the grid scale {unscaled_right}/20"
+    );
+    assert!(right >= 18 && file_right >= 18 && wrong == 0, "{right} and {file_right} of 20 right, {wrong} wrong");
     assert_eq!(unscaled_right, 0, "a map at twice the ground must not match unscaled stems");
 }

@@ -107,7 +107,9 @@ pub struct GlobalIndex {
     pub side_m: f64,
     /// EPSG code of the map CRS (0 = unknown).
     pub epsg: u32,
-    /// Tree positions `[easting, northing]` (the map, indexed like the constellation).
+    /// Tree positions `[easting, northing]` (the map, indexed like the constellation), in the
+    /// map's ground frame: the grid itself unless the CRS's scale is not 1 (then shrunk by it
+    /// about the trees' centroid, as the localizer holds them).
     pub trees: Vec<[f64; 2]>,
     /// Stem radius of each tree, metres (0 when unknown), parallel to `trees`.
     pub radii: Vec<f32>,
@@ -141,13 +143,16 @@ pub fn in_box(k: &Key, lo: &Key, hi: &Key) -> bool {
 }
 
 impl GlobalIndex {
-    /// Builds the index over the finite trees of a map; `None` when it has none.
+    /// Builds the index over the finite trees of a map, in its ground frame; `None` when it
+    /// has none.
     pub fn from_map(map: &crate::map::Constellation, params: &IndexParams) -> Option<GlobalIndex> {
         let finite: Vec<&crate::map::MapTree> =
             map.trees.iter().filter(|t| t.easting.is_finite() && t.northing.is_finite()).collect();
-        let pts: Vec<[f64; 2]> = finite.iter().map(|t| [t.easting, t.northing]).collect();
-        let mut idx =
-            (!pts.is_empty()).then(|| GlobalIndex::build(&pts, map.crs.map(|c| c.epsg()).unwrap_or(0), params))?;
+        let grid: Vec<[f64; 2]> = finite.iter().map(|t| [t.easting, t.northing]).collect();
+        let epsg = map.crs.map(|c| c.epsg()).unwrap_or(0);
+        let frame = crate::matching::grid_frame::GridFrame::of(epsg, &grid);
+        let pts: Vec<[f64; 2]> = grid.into_iter().map(|p| frame.to_ground(p)).collect();
+        let mut idx = (!pts.is_empty()).then(|| GlobalIndex::build(&pts, epsg, params))?;
         idx.radii = finite.iter().map(|t| t.stem_radius_m.unwrap_or(0.0) as f32).collect();
         Some(idx)
     }
