@@ -832,6 +832,22 @@ mod tests {
     }
 
     #[test]
+    fn national_grids_load_and_feet_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut c = sample();
+        let p = dir.path().join("l93.las");
+        c.crs = Some(Crs::from_epsg(2154).unwrap());
+        write_cloud(&p, &c).unwrap();
+        assert_eq!(read_cloud(&p).unwrap().crs, Some(Crs::Projected { epsg: 2154 }));
+        // A GeoKey naming California zone 3 in US survey feet: its coordinates are feet.
+        let p = dir.path().join("feet.las");
+        c.crs = Some(Crs::Projected { epsg: 2227 });
+        write_cloud(&p, &c).unwrap();
+        let e = read_cloud(&p).unwrap_err().to_string();
+        assert!(e.contains("feet.las") && e.contains("US survey feet"), "{e}");
+    }
+
+    #[test]
     fn las_and_laz_round_trip_keep_attributes_and_crs() {
         let dir = tempfile::tempdir().unwrap();
         let c = sample();
