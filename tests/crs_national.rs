@@ -137,12 +137,7 @@ tifffile.imwrite(out, (np.random.default_rng(1).random((64, 64)) * 30).astype('f
 
 #[test]
 fn feet_are_refused_by_name() {
-    let Some(py) = common::tool("python3") else { return };
-    if !Command::new(&py).args(["-c", "import tifffile"]).status().map(|s| s.success()).unwrap_or(false) {
-        assert!(std::env::var("CI").as_deref() != Ok("true"), "CI=true but python3 lacks tifffile");
-        eprintln!("NOTICE: python3 has no tifffile; skipping");
-        return;
-    }
+    let Some(py) = common::python_with("tifffile") else { return };
     let dir = tempfile::tempdir().unwrap();
     // California zone 3 in US survey feet; then a metric CRS with heights in US survey feet.
     for (code, vunit, expect) in [(2227, 0, "US survey feet"), (2154, 9003, "VerticalUnitsGeoKey")] {

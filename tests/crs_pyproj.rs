@@ -18,13 +18,7 @@ const CODES: [u32; 14] = [2154, 2056, 27700, 3035, 31467, 25832, 2193, 5070, 269
 const M_PER_DEG: f64 = 111_320.0;
 
 fn reference() -> Option<Vec<serde_json::Value>> {
-    let py = common::tool("python3")?;
-    let has = Command::new(&py).args(["-c", "import pyproj"]).status().map(|s| s.success()).unwrap_or(false);
-    if !has {
-        assert!(std::env::var("CI").as_deref() != Ok("true"), "CI=true but python3 lacks pyproj");
-        eprintln!("NOTICE: python3 has no pyproj; skipping");
-        return None;
-    }
+    let py = common::python_with("pyproj")?;
     let defs: BTreeMap<String, &str> =
         CODES.iter().map(|&c| (c.to_string(), projection::definition(c).unwrap())).collect();
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/crs_reference.py");

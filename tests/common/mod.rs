@@ -40,6 +40,20 @@ pub fn tool(name: &str) -> Option<PathBuf> {
     found
 }
 
+/// `python3` when it imports `module`, or `None` with a notice; under `CI=true` a missing
+/// interpreter or module is a failure (`.ci/run` installs them in its venv).
+pub fn python_with(module: &str) -> Option<PathBuf> {
+    let py = tool("python3")?;
+    let import = format!("import {module}");
+    let ok = std::process::Command::new(&py).args(["-c", &import]).status().map(|s| s.success()).unwrap_or(false);
+    if !ok {
+        assert!(std::env::var("CI").as_deref() != Ok("true"), "CI=true but python3 lacks {module}");
+        eprintln!("NOTICE: python3 has no {module}; skipping");
+        return None;
+    }
+    Some(py)
+}
+
 /// The `canopus` binary built for these tests.
 pub fn canopus() -> std::process::Command {
     std::process::Command::new(env!("CARGO_BIN_EXE_canopus"))
