@@ -10,6 +10,8 @@ pub mod geotiff_write;
 pub(crate) mod gpkg;
 pub mod labels;
 pub(crate) mod lzw_tiles;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod manifest;
 pub mod maps;
 pub mod png;
 pub mod tiff_limits;
