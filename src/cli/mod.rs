@@ -16,6 +16,7 @@ mod index;
 mod localize;
 mod overwrite;
 mod params;
+mod region;
 mod rerun_args;
 mod run;
 mod serve;
@@ -44,6 +45,10 @@ pub enum Command {
     Chm(chm::ChmArgs),
     /// Detect tree crowns in an orthophoto or canopy height model -> constellation map.
     Crowns(crowns::CrownsArgs),
+    /// Crowns of a region's tiles from a manifest (STAC or CSV), one tile per job.
+    Map(region::MapArgs),
+    /// Join the parts of `canopus map` into the region's map and global index.
+    Merge(region::MergeArgs),
     /// Score detections against truth.
     Eval(eval::EvalArgs),
     /// Print the default parameters of a stage as JSON.
@@ -83,6 +88,8 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Chm(a) => chm::run(a),
         Command::Crowns(a) => crowns::run(a),
+        Command::Map(a) => region::run_map(a),
+        Command::Merge(a) => region::run_merge(a),
         Command::Eval(a) => eval::run(a),
         Command::Params(a) => params::run(a),
         Command::Stems(a) => stems::run(a),

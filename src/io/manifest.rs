@@ -46,8 +46,8 @@ pub fn read_manifest(path: &Path, asset: Option<&str>) -> Result<Vec<ManifestTil
 }
 
 fn stac_tiles(path: &Path, text: &str, asset: Option<&str>) -> Result<Vec<(String, String)>> {
-    let items: stac::ItemCollection = serde_json::from_str(text)
-        .map_err(|e| Error::format(path, format!("not a STAC ItemCollection: {e}")))?;
+    let items: stac::ItemCollection =
+        serde_json::from_str(text).map_err(|e| Error::format(path, format!("not a STAC ItemCollection: {e}")))?;
     items
         .items
         .iter()

@@ -29,6 +29,8 @@ pub(crate) mod entry;
 pub mod green;
 pub(crate) mod gwdt;
 pub mod merge;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod region;
 pub mod render;
 pub(crate) mod resample;
 pub mod resume;

@@ -204,7 +204,7 @@ fn window_px(g: &GeoRef, (w, h): (usize, usize), b: MapBox) -> std::result::Resu
 type Rect = (usize, usize, usize, usize);
 
 /// Overlap in pixels: the largest crown diameter plus a margin (CHM windows included).
-fn overlap_px(p: &CrownParams, pixel_m: f64) -> usize {
+pub(crate) fn overlap_px(p: &CrownParams, pixel_m: f64) -> usize {
     let mut reach = p.classify.max_diameter_m;
     if p.source != Source::Rgb {
         reach = reach.max(2.0 * (p.chm.window_base_m + p.chm.window_slope * 100.0));

@@ -1,0 +1,157 @@
+//! `canopus map --manifest M -o OUT/` (one tile, or all, of a region) and `canopus merge OUT/ -o
+//! REGION.gpkg` (the parts joined, and the region's global index).
+
+use std::path::{Path, PathBuf};
+
+use clap::{Args, ValueEnum};
+
+use canopus::io::manifest::read_manifest;
+use canopus::io::maps::{read_constellation, write_constellation};
+use canopus::map::Constellation;
+use canopus::matching::{GlobalIndex, MatchParams};
+use canopus::overhead::region::Region;
+use canopus::overhead::{CrownParams, Source};
+use canopus::{params, Error, Result};
+
+/// Environment variables that carry a job-array index, in the order they are read.
+const INDEX_VARS: [&str; 2] = ["SLURM_ARRAY_TASK_ID", "JOB_COMPLETION_INDEX"];
+
+/// Arguments of `canopus map`.
+#[derive(Debug, Args)]
+pub struct MapArgs {
+    /// The region's tiles: a STAC ItemCollection (.json) or a CSV with a `path` column (and
+    /// optionally `id`); relative paths are relative to the manifest.
+    #[arg(long)]
+    pub manifest: PathBuf,
+    /// Process the tile at this 0-based position in the manifest, or `env` for the job
+    /// array's index (SLURM_ARRAY_TASK_ID, else Kubernetes' JOB_COMPLETION_INDEX).
+    #[arg(long, conflicts_with = "tile")]
+    pub index: Option<String>,
+    /// Process the tile with this id.
+    #[arg(long)]
+    pub tile: Option<String>,
+    /// The STAC asset key of the image (default: the asset with the role `data`, else the
+    /// first GeoTIFF asset).
+    #[arg(long)]
+    pub asset: Option<String>,
+    /// Output folder: one `<tile id>.csv` per tile processed.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// JSON of `CrownParams`, or a combined preset (its `crowns` section).
+    #[arg(long)]
+    pub params: Option<PathBuf>,
+    /// Overhead source; overrides the preset's `source`.
+    #[arg(long, value_enum)]
+    pub source: Option<SourceArg>,
+}
+
+/// `--source` values.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum SourceArg {
+    Rgb,
+    Chm,
+    Auto,
+}
+
+/// Arguments of `canopus merge`.
+#[derive(Debug, Args)]
+pub struct MergeArgs {
+    /// The output folder of `canopus map` (every `.csv` in it is a part).
+    pub parts: PathBuf,
+    /// The region's map (.csv, .geojson or .gpkg); its global index is written beside it
+    /// with the extension `.idx`.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// JSON of `MatchParams` for the index (its `global.index` section).
+    #[arg(long)]
+    pub params: Option<PathBuf>,
+}
+
+/// Runs the pipeline on the chosen tiles of the manifest.
+pub fn run_map(a: MapArgs) -> Result<()> {
+    let mut p: CrownParams = params::load_stage(a.params.as_deref(), "crowns")?;
+    if let Some(s) = a.source {
+        p.source = match s {
+            SourceArg::Rgb => Source::Rgb,
+            SourceArg::Chm => Source::Chm,
+            SourceArg::Auto => Source::Auto,
+        };
+    }
+    let tiles = read_manifest(&a.manifest, a.asset.as_deref())?;
+    let region = Region::open(&tiles)?;
+    let chosen = chosen_tiles(&a, &region)?;
+    std::fs::create_dir_all(&a.output).map_err(|e| Error::io(&a.output, e))?;
+    for i in chosen {
+        let t = &region.tiles[i];
+        let part = region.run_tile(i, &p)?;
+        let out = a.output.join(format!("{}.csv", t.id));
+        write_constellation(&out, &part)?;
+        println!("tile {} ({i}): {} trees -> {}", t.id, part.trees.len(), out.display());
+    }
+    Ok(())
+}
+
+/// The tiles `--index` or `--tile` name, or all of them.
+fn chosen_tiles(a: &MapArgs, region: &Region) -> Result<Vec<usize>> {
+    let n = region.tiles.len();
+    if let Some(id) = &a.tile {
+        let i = region.find(id).ok_or_else(|| Error::format(&a.manifest, format!("no tile with id {id:?}")))?;
+        return Ok(vec![i]);
+    }
+    let Some(spec) = &a.index else { return Ok((0..n).collect()) };
+    let (text, from) = if spec == "env" {
+        INDEX_VARS
+            .iter()
+            .find_map(|v| std::env::var(v).ok().map(|s| (s, *v)))
+            .ok_or_else(|| Error::Invalid(format!("--index env: none of {} is set", INDEX_VARS.join(", "))))?
+    } else {
+        (spec.clone(), "--index")
+    };
+    let i: usize = text.trim().parse().map_err(|_| Error::Invalid(format!("{from}={text:?} is not a tile index")))?;
+    if i >= n {
+        return Err(Error::format(&a.manifest, format!("{from}={i}, but the manifest has {n} tiles (0..{})", n - 1)));
+    }
+    Ok(vec![i])
+}
+
+/// Joins the parts and writes the region's map and global index.
+pub fn run_merge(a: MergeArgs) -> Result<()> {
+    let mp: MatchParams = params::load_stage(a.params.as_deref(), "matching")?;
+    mp.validate()?;
+    let map = merge_parts(&a.parts, &a.output)?;
+    write_constellation(&a.output, &map)?;
+    let idx_path = a.output.with_extension("idx");
+    let idx = GlobalIndex::from_map(&map, &mp.global.index)
+        .ok_or_else(|| Error::format(&a.parts, "the parts hold no trees"))?;
+    idx.save(&idx_path)?;
+    println!("merged {} trees -> {} and {}", map.trees.len(), a.output.display(), idx_path.display());
+    Ok(())
+}
+
+/// Every part in `dir` (the `.csv` files, in name order, but `output`) joined; they must
+/// share a CRS.
+fn merge_parts(dir: &Path, output: &Path) -> Result<Constellation> {
+    let out = output.canonicalize().ok();
+    let mut parts: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| Error::io(dir, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "csv") && p.canonicalize().ok() != out)
+        .collect();
+    parts.sort();
+    if parts.is_empty() {
+        return Err(Error::format(dir, "no parts (.csv) to merge"));
+    }
+    let mut map = Constellation::default();
+    for p in &parts {
+        let part = read_constellation(p)?;
+        match (map.crs, part.crs) {
+            (Some(a), Some(b)) if a != b => {
+                return Err(Error::format(p, format!("is in EPSG:{}, the other parts in EPSG:{}", b.epsg(), a.epsg())))
+            }
+            (None, c) => map.crs = c,
+            _ => {}
+        }
+        map.trees.extend(part.trees);
+    }
+    Ok(map)
+}
