@@ -63,10 +63,11 @@ fn stac(tiles: &[(String, PathBuf)]) -> String {
     format!(r#"{{"type":"FeatureCollection","features":[{}]}}"#, items.join(","))
 }
 
-/// One-to-one within `tol` metres: (matched, region trees left over, whole-image trees left).
+/// One-to-one within `tol` metres: (matched, region trees left over, whole-image trees left);
+/// prints the largest offset of a matched pair.
 fn compare(region: &Constellation, whole: &Constellation, tol: f64) -> (usize, usize, usize) {
     let mut used = vec![false; region.trees.len()];
-    let mut matched = 0;
+    let (mut matched, mut worst) = (0, 0.0f64);
     for t in &whole.trees {
         let best = region
             .trees
@@ -78,9 +79,10 @@ fn compare(region: &Constellation, whole: &Constellation, tol: f64) -> (usize, u
         if let Some((i, d)) = best.filter(|b| b.1 <= tol) {
             used[i] = true;
             matched += 1;
-            let _ = d;
+            worst = worst.max(d);
         }
     }
+    eprintln!("largest offset of a matched pair: {worst:.4} m");
     (matched, used.iter().filter(|u| !**u).count(), whole.trees.len() - matched)
 }
 
@@ -102,25 +104,46 @@ fn tiles_of_a_manifest_give_the_crowns_of_the_mosaic() {
     ok(common::canopus().arg("crowns").arg(&ortho).arg("-o").arg(&whole_csv));
     let whole = read_constellation(&whole_csv).unwrap();
 
-    // One job per tile: by index, the last through SLURM's variable, one by id.
+    // canopus crowns in 150 px tiles (16 of them) gives the whole-image run's trees.
+    let tiled_csv = dir.path().join("tiled.csv");
+    ok(common::canopus().arg("crowns").arg(&ortho).args(["--tile-px", "150", "-o"]).arg(&tiled_csv));
+    let px = read_raster(&ortho).unwrap().georef.pixel_m;
+    let (matched, extra, lost) = compare(&read_constellation(&tiled_csv).unwrap(), &whole, px);
+    eprintln!("crowns --tile-px 150: {matched} of {} within 1 px, {extra} extra, {lost} lost", whole.trees.len());
+    assert_eq!((extra, lost), (0, 0));
+
+    // A job array: each pass one job per tile, by index, through SLURM's variable, by id.
     let parts = dir.path().join("parts");
     let n = tiles.len();
-    for i in 0..n - 2 {
-        ok(common::canopus().args(["map", "--manifest"]).arg(&csv).args(["--index", &i.to_string(), "-o"]).arg(&parts));
+    let job = |pass: &str, i: usize| {
+        let mut c = common::canopus();
+        c.args(["map", "--manifest"]).arg(&csv).args(["--pass", pass, "-o"]).arg(&parts);
+        match i {
+            i if i == n - 1 => c.args(["--tile", &tiles[i].0]),
+            i if i == n - 2 => c.args(["--index", "env"]).env("SLURM_ARRAY_TASK_ID", i.to_string()),
+            i => c.args(["--index", &i.to_string()]),
+        };
+        c
+    };
+    for i in 0..n - 1 {
+        ok(&mut job("grey", i));
     }
-    ok(common::canopus()
-        .args(["map", "--manifest"])
-        .arg(&csv)
-        .args(["--index", "env", "-o"])
-        .arg(&parts)
-        .env("SLURM_ARRAY_TASK_ID", (n - 2).to_string()));
-    ok(common::canopus().args(["map", "--manifest"]).arg(&csv).args(["--tile", &tiles[n - 1].0, "-o"]).arg(&parts));
+    // The next pass needs every tile's first: the missing one is named.
+    let o = job("sums", 0).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("1 of 16 tiles") && err.contains(&tiles[n - 1].0) && err.contains("--pass grey"), "{err}");
+    ok(&mut job("grey", n - 1));
+    for pass in ["sums", "crowns"] {
+        for i in 0..n {
+            ok(&mut job(pass, i));
+        }
+    }
     let region_map = dir.path().join("region.gpkg");
     ok(common::canopus().arg("merge").arg(&parts).arg("-o").arg(&region_map));
     let region = read_constellation(&region_map).unwrap();
     assert!(dir.path().join("region.idx").is_file());
 
-    let px = read_raster(&ortho).unwrap().georef.pixel_m;
     let (matched, extra, lost) = compare(&region, &whole, px);
     eprintln!(
         "region {} trees, whole {}: {matched} within 1 px, {extra} extra, {lost} lost",

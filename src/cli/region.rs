@@ -4,13 +4,16 @@
 use std::path::{Path, PathBuf};
 
 use clap::{Args, ValueEnum};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 
 use canopus::io::manifest::read_manifest;
-use canopus::io::maps::{read_constellation, write_constellation};
+use canopus::io::maps::{read_constellation, write_atomic, write_constellation};
 use canopus::map::Constellation;
 use canopus::matching::{GlobalIndex, MatchParams};
 use canopus::overhead::region::Region;
-use canopus::overhead::{CrownParams, Source};
+use canopus::overhead::scene::{CrownSums, GreySums};
+use canopus::overhead::{CrownParams, SceneStats, Source};
 use canopus::{params, Error, Result};
 
 /// Environment variables that carry a job-array index, in the order they are read.
@@ -34,15 +37,34 @@ pub struct MapArgs {
     /// first GeoTIFF asset).
     #[arg(long)]
     pub asset: Option<String>,
-    /// Output folder: one `<tile id>.csv` per tile processed.
+    /// Output folder: one `<tile id>.csv` per tile processed, and the statistics of the
+    /// passes in `OUT/scene/`.
     #[arg(short, long)]
     pub output: PathBuf,
+    /// Which pass to run for the chosen tiles. An RGB region takes three: `grey` and
+    /// `sums` (the region's statistics, each needing the previous pass of every tile), then
+    /// `crowns`. `all` runs, for the chosen tiles, each pass whose output is missing.
+    #[arg(long, value_enum, default_value = "all")]
+    pub pass: Pass,
     /// JSON of `CrownParams`, or a combined preset (its `crowns` section).
     #[arg(long)]
     pub params: Option<PathBuf>,
     /// Overhead source; overrides the preset's `source`.
     #[arg(long, value_enum)]
     pub source: Option<SourceArg>,
+}
+
+/// `--pass` values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Pass {
+    /// Pass 1: the vegetation grey of each tile.
+    Grey,
+    /// Pass 2: the blurred greys of each tile's cleaned crowns.
+    Sums,
+    /// Pass 3: the crowns of each tile.
+    Crowns,
+    /// Every pass whose output is missing.
+    All,
 }
 
 /// `--source` values.
@@ -77,18 +99,120 @@ pub fn run_map(a: MapArgs) -> Result<()> {
             SourceArg::Auto => Source::Auto,
         };
     }
+    p.validate()?;
     let tiles = read_manifest(&a.manifest, a.asset.as_deref())?;
     let region = Region::open(&tiles)?;
     let chosen = chosen_tiles(&a, &region)?;
-    std::fs::create_dir_all(&a.output).map_err(|e| Error::io(&a.output, e))?;
-    for i in chosen {
-        let t = &region.tiles[i];
-        let part = region.run_tile(i, &p)?;
-        let out = a.output.join(format!("{}.csv", t.id));
-        write_constellation(&out, &part)?;
-        println!("tile {} ({i}): {} trees -> {}", t.id, part.trees.len(), out.display());
+    let store = SceneStore { dir: a.output.join("scene"), params: p.clone() };
+    std::fs::create_dir_all(&store.dir).map_err(|e| Error::io(&store.dir, e))?;
+    let rgb = region.needs_stats(&p);
+    let run = |pass: Pass| a.pass == pass || a.pass == Pass::All;
+    if rgb && run(Pass::Grey) {
+        for_tiles(&chosen, |i| store.missing(&region, i, GREY) || a.pass == Pass::Grey, |i| {
+            store.write(&region, i, GREY, &region.grey_sums(i, &p)?)
+        })?;
+    }
+    if rgb && run(Pass::Sums) {
+        let first = region.first_stats(&store.read_all::<GreySums>(&region, GREY, "grey")?);
+        for_tiles(&chosen, |i| store.missing(&region, i, SUMS) || a.pass == Pass::Sums, |i| {
+            store.write(&region, i, SUMS, &region.crown_sums(i, &p, &first)?)
+        })?;
+    }
+    if run(Pass::Crowns) {
+        let scene = if rgb {
+            let first = region.first_stats(&store.read_all::<GreySums>(&region, GREY, "grey")?);
+            let sums = store.read_all::<CrownSums>(&region, SUMS, "sums")?;
+            first.with_crowns(&sums.iter().fold(CrownSums::default(), |x, y| x.add(*y)))
+        } else {
+            SceneStats::default()
+        };
+        for_tiles(&chosen, |_| true, |i| {
+            let t = &region.tiles[i];
+            let part = region.run_tile(i, &p, &scene)?;
+            let out = a.output.join(format!("{}.csv", t.id));
+            write_constellation(&out, &part)?;
+            println!("tile {} ({i}): {} trees -> {}", t.id, part.trees.len(), out.display());
+            Ok(())
+        })?;
     }
     Ok(())
+}
+
+/// Runs `f` on the chosen tiles that `wanted` selects, in parallel; the first error stops it.
+fn for_tiles(chosen: &[usize], wanted: impl Fn(usize) -> bool + Sync, f: impl Fn(usize) -> Result<()> + Sync) -> Result<()> {
+    chosen.par_iter().filter(|&&i| wanted(i)).try_for_each(|&i| f(i))
+}
+
+/// The file suffixes of the two statistics passes.
+const GREY: &str = "grey";
+const SUMS: &str = "sums";
+
+/// The statistics of each tile and pass, in `OUT/scene/<tile id>.<pass>.json`, each with the
+/// parameters it was computed with.
+struct SceneStore {
+    dir: PathBuf,
+    params: CrownParams,
+}
+
+/// One tile's statistics file.
+#[derive(Serialize, Deserialize)]
+struct SceneFile<T> {
+    tile: String,
+    params: CrownParams,
+    sums: T,
+}
+
+impl SceneStore {
+    fn path(&self, region: &Region, i: usize, pass: &str) -> PathBuf {
+        self.dir.join(format!("{}.{pass}.json", region.tiles[i].id))
+    }
+
+    fn missing(&self, region: &Region, i: usize, pass: &str) -> bool {
+        !self.path(region, i, pass).exists()
+    }
+
+    fn write<T: Serialize>(&self, region: &Region, i: usize, pass: &str, sums: &T) -> Result<()> {
+        let path = self.path(region, i, pass);
+        let file = SceneFile { tile: region.tiles[i].id.clone(), params: self.params.clone(), sums };
+        let text = serde_json::to_string_pretty(&file).map_err(|e| Error::format(&path, e.to_string()))?;
+        write_atomic(&path, text.as_bytes())?;
+        println!("tile {} ({i}): pass {pass} -> {}", region.tiles[i].id, path.display());
+        Ok(())
+    }
+
+    /// Every tile's sums of `pass`; an error lists the tiles without them, or names a file
+    /// computed with other parameters.
+    fn read_all<T: for<'de> Deserialize<'de>>(&self, region: &Region, pass: &str, flag: &str) -> Result<Vec<T>> {
+        let absent: Vec<&str> =
+            (0..region.tiles.len()).filter(|&i| self.missing(region, i, pass)).map(|i| region.tiles[i].id.as_str()).collect();
+        if !absent.is_empty() {
+            let shown = absent.iter().take(5).copied().collect::<Vec<_>>().join(", ");
+            let more = if absent.len() > 5 { format!(" and {} more", absent.len() - 5) } else { String::new() };
+            return Err(Error::format(
+                &self.dir,
+                format!(
+                    "{} of {} tiles have no {pass} statistics yet ({shown}{more}): run `canopus map --pass {flag}` for every tile first",
+                    absent.len(),
+                    region.tiles.len()
+                ),
+            ));
+        }
+        (0..region.tiles.len())
+            .map(|i| {
+                let path = self.path(region, i, pass);
+                let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+                let f: SceneFile<T> =
+                    serde_json::from_str(&text).map_err(|e| Error::format(&path, format!("not a statistics file: {e}")))?;
+                if f.params != self.params {
+                    return Err(Error::format(
+                        &path,
+                        "was computed with other crown parameters: remove OUT/scene and run the passes again",
+                    ));
+                }
+                Ok(f.sums)
+            })
+            .collect()
+    }
 }
 
 /// The tiles `--index` or `--tile` name, or all of them.

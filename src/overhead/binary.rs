@@ -26,7 +26,13 @@ impl Default for BinaryParams {
 
 /// Foreground mask `blurred >= level * mean grey of the vegetation pixels`.
 pub fn binarize(blurred: &Grid<f32>, grey: &Grid<f32>, mask: &Grid<bool>, p: &BinaryParams) -> Grid<bool> {
-    let Some(mean) = grey.mean_on(mask) else {
+    binarize_about(blurred, grey.mean_on(mask), p)
+}
+
+/// Foreground mask `blurred >= level * mean`, for the mean grey of the vegetation pixels
+/// `mean` (`None`: no vegetation, so no foreground).
+pub fn binarize_about(blurred: &Grid<f32>, mean: Option<f64>, p: &BinaryParams) -> Grid<bool> {
+    let Some(mean) = mean else {
         return blurred.map(|_| false);
     };
     let level = (p.level as f64 * mean) as f32;

@@ -27,22 +27,27 @@ impl Default for GreenParams {
 /// The factor that brings the raster's samples to a 0-255 scale: 8-bit as is, 16-bit /257,
 /// float rasters by their range (0-1 reflectance -> x255).
 pub fn rgb_scale(r: &Raster) -> f32 {
+    let max = || {
+        (0..r.bands[0].len())
+            .filter(|&i| r.is_valid(i))
+            .map(|i| r.bands[..3].iter().map(|b| b.data[i]).fold(0.0f32, f32::max))
+            .fold(0.0f32, f32::max)
+    };
     match r.kind {
+        SampleKind::U8 | SampleKind::U16 => scale_for(r.kind, 0.0),
+        _ => scale_for(r.kind, max()),
+    }
+}
+
+/// The 0-255 scale of samples of `kind` whose largest valid value is `max` (read only for
+/// float and signed kinds).
+pub fn scale_for(kind: SampleKind, max: f32) -> f32 {
+    match kind {
         SampleKind::U8 => 1.0,
         SampleKind::U16 => 255.0 / 65535.0,
-        _ => {
-            let max = (0..r.bands[0].len())
-                .filter(|&i| r.is_valid(i))
-                .map(|i| r.bands[..3].iter().map(|b| b.data[i]).fold(0.0f32, f32::max))
-                .fold(0.0f32, f32::max);
-            if max <= 1.0 {
-                255.0
-            } else if max <= 255.0 {
-                1.0
-            } else {
-                255.0 / 65535.0
-            }
-        }
+        _ if max <= 1.0 => 255.0,
+        _ if max <= 255.0 => 1.0,
+        _ => 255.0 / 65535.0,
     }
 }
 
@@ -85,9 +90,14 @@ pub fn grey(r: &Raster, scale: f32, mask: &Grid<bool>) -> Grid<f32> {
         .data
         .iter()
         .enumerate()
-        .map(|(i, &m)| if m { scale * (LUMA[0] * rb[i] + LUMA[1] * gb[i] + LUMA[2] * bb[i]) } else { 0.0 })
+        .map(|(i, &m)| if m { scale * luma(rb[i], gb[i], bb[i]) } else { 0.0 })
         .collect();
     Grid::from_vec(mask.width, mask.height, data)
+}
+
+/// The luminance of one pixel, in its samples' scale.
+pub fn luma(r: f32, g: f32, b: f32) -> f32 {
+    LUMA[0] * r + LUMA[1] * g + LUMA[2] * b
 }
 
 #[cfg(test)]

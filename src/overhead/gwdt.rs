@@ -17,11 +17,17 @@
 use crate::overhead::blur::{blur, BlurParams};
 use crate::raster::Grid;
 
-/// The weight `(b / mean b)^gamma` of every mask pixel (0 off the mask), `b` the grey
-/// blurred by `sigma_m`.
-pub fn weights(grey: &Grid<f32>, mask: &Grid<bool>, gamma: f64, sigma_m: f64, pixel_m: f64) -> Grid<f32> {
+/// The weight `(b / mean)^gamma` of every mask pixel (0 off the mask), `b` the grey blurred
+/// by `sigma_m` and `mean` its mean over the whole image (`None`: over `mask`).
+pub fn weights_about(
+    grey: &Grid<f32>,
+    mask: &Grid<bool>,
+    mean: Option<f64>,
+    (gamma, sigma_m): (f64, f64),
+    pixel_m: f64,
+) -> Grid<f32> {
     let b = blur(grey, &BlurParams { sigma_m }, pixel_m);
-    let mean = b.mean_scale_on(mask);
+    let mean = crate::overhead::scene::mean_scale(mean, || b.mean_on(mask));
     let g = gamma as f32;
     let data =
         b.data.iter().zip(&mask.data).map(|(&v, &m)| if m { (v.max(0.0) / mean).powf(g) } else { 0.0 }).collect();

@@ -34,6 +34,7 @@ pub mod region;
 pub mod render;
 pub(crate) mod resample;
 pub mod resume;
+pub mod scene;
 pub mod tiles;
 pub(crate) mod timing;
 mod validate;
@@ -55,6 +56,7 @@ pub use entry::{crowns, CrownOptions, Overhead};
 pub use green::GreenParams;
 pub use merge::MergeParams;
 pub use resample::ResampleParams;
+pub use scene::SceneStats;
 pub use timing::StageTimes;
 pub use watershed::WatershedParams;
 
@@ -144,11 +146,17 @@ pub fn resolve_source_of(bands: usize, kind: SampleKind, s: Source) -> Source {
 
 /// Runs the pipeline on a decoded raster with the source chosen by `p.source`.
 pub fn run(r: &Raster, p: &CrownParams) -> Result<CrownStages> {
+    run_in_scene(r, p, &SceneStats::default())
+}
+
+/// [`run`] on a window of a bigger image or region, with the whole's statistics `scene`
+/// (see [`scene`]; the CHM pipeline uses none).
+pub fn run_in_scene(r: &Raster, p: &CrownParams, scene: &SceneStats) -> Result<CrownStages> {
     p.validate()?;
     check_raster(r)?;
     match resolve_source(r, p.source) {
         Source::Chm => chm::run_chm(r, p),
-        _ => run_rgb(r, p),
+        _ => run_rgb_in(r, p, scene),
     }
 }
 
@@ -183,14 +191,20 @@ pub fn work_georef(r: &Raster, p: &CrownParams) -> GeoRef {
 /// The thesis's RGB pipeline, stage by stage, at the working resolution. Crown centroids
 /// (`Crown::centroid_px`) are given in pixels of `r`; markers and grids in working pixels.
 pub fn run_rgb(r: &Raster, p: &CrownParams) -> Result<CrownStages> {
-    let scale = green::check_rgb(r)?;
+    run_rgb_in(r, p, &SceneStats::default())
+}
+
+/// [`run_rgb`] with the statistics `scene`.
+fn run_rgb_in(r: &Raster, p: &CrownParams, scene: &SceneStats) -> Result<CrownStages> {
+    let own = green::check_rgb(r)?;
+    let scene = SceneStats { scale: Some(scene.scale.unwrap_or(own)), ..*scene };
     let k = resample::factor(r.georef.pixel_m, &p.resample);
     if k == 1 {
-        return run_rgb_native(r, p, scale);
+        return run_rgb_native(r, p, &scene);
     }
     let mut times = StageTimes::default();
     let work = times.time("resample", || resample::downsample(r, k)); // 0. working resolution
-    let mut s = run_rgb_native(&work, p, scale)?;
+    let mut s = run_rgb_native(&work, p, &scene)?;
     times.merge(&s.times);
     s.times = times;
     for c in &mut s.crowns {
@@ -199,18 +213,21 @@ pub fn run_rgb(r: &Raster, p: &CrownParams) -> Result<CrownStages> {
     Ok(s)
 }
 
-/// Stages 1-9 on `r` at its own resolution (`scale` brings its samples to 0-255).
-fn run_rgb_native(r: &Raster, p: &CrownParams, scale: f32) -> Result<CrownStages> {
+/// Stages 1-9 on `r` at its own resolution (`scene.scale`, always given, brings its samples
+/// to 0-255).
+fn run_rgb_native(r: &Raster, p: &CrownParams, scene: &SceneStats) -> Result<CrownStages> {
     let px = r.georef.pixel_m;
+    let scale = scene.scale.unwrap_or(1.0);
     let mut t = StageTimes::default();
     let index = t.time("green_index", || green::green_index(r, scale)); // 1. green index
     let mask = t.time("green_mask", || green::green_mask(&index, &p.green)); //    > t
     let grey = t.time("grey", || green::grey(r, scale, &mask)); // 2. luminance grey
     let blurred = t.time("blur", || blur::blur(&grey, &p.blur, px)); // 3. Gaussian blur
-    let bin = t.time("binary", || binary::binarize(&blurred, &grey, &mask, &p.binary)); // 4. binary
+    let level_of = scene.grey_mean.or_else(|| grey.mean_on(&mask));
+    let bin = t.time("binary", || binary::binarize_about(&blurred, level_of, &p.binary)); // 4. binary
     let cleaned = t.time("noise", || binary::remove_small(&bin, &p.binary, px)); // 5. noise removal
     let dist = t.time("edt", || distance::distance_transform(&cleaned, px)); // 6. EDT (metres)
-    let surface = t.time("relief", || watershed::surface(&dist, &grey, &cleaned, &p.watershed, px)); // 7. relief
+    let surface = t.time("relief", || watershed::surface_in(&dist, &grey, &cleaned, &p.watershed, px, scene)); // 7.
     let markers = t.time("markers", || watershed::markers(&surface, &dist, &cleaned, &p.watershed, px));
     let labels = t.time("flood", || watershed::watershed(&surface, &cleaned, &markers, px));
     let max_d_px = p.classify.max_diameter_m / px;

@@ -16,7 +16,8 @@ use crate::geo::{GeoRef, GeoTransform};
 use crate::io::geotiff::{GeoTiff, Raster, SampleKind};
 use crate::io::manifest::ManifestTile;
 use crate::map::Constellation;
-use crate::overhead::{resolve_source_of, run, tiles, to_constellation, CrownParams};
+use crate::overhead::scene::{self, CrownSums, GreySums, SceneStats};
+use crate::overhead::{resolve_source_of, run_in_scene, tiles, to_constellation, CrownParams, Source};
 use crate::raster::Grid;
 
 /// Largest misalignment of two tiles' grids that still counts as one grid, in pixels.
@@ -94,22 +95,12 @@ impl Region {
         self.tiles.iter().position(|t| t.id == id)
     }
 
-    /// The crowns of tile `i` (see the module docs), as a map in the region's CRS.
-    pub fn run_tile(&self, i: usize, p: &CrownParams) -> Result<Constellation> {
-        p.validate()?;
-        let tile = self.tiles.get(i).ok_or_else(|| Error::Invalid(format!("no tile {i} in the region")))?;
-        let px = self.georef.pixel_m;
-        let k = super::resample::factor(px, &p.resample);
-        let ov = tiles::overlap_px(p, px).div_ceil(k) * k;
-        let (x0, y0) = (tile.offset.0.saturating_sub(ov), tile.offset.1.saturating_sub(ov));
-        let x1 = (tile.offset.0 + tile.size.0 + ov).min(self.size.0);
-        let y1 = (tile.offset.1 + tile.size.1 + ov).min(self.size.1);
-        let window = self.read_window((x0, y0), (x1 - x0, y1 - y0))?;
-        let mut params = p.clone();
-        params.source = resolve_source_of(self.samples, self.kind, p.source);
-        let stages = run(&window, &params)?;
-        let (cx0, cy0) = ((tile.offset.0 - x0) as f64, (tile.offset.1 - y0) as f64);
-        let (cx1, cy1) = (cx0 + tile.size.0 as f64, cy0 + tile.size.1 as f64);
+    /// The crowns of tile `i` (see the module docs) with the region's statistics `scene`, as
+    /// a map in the region's CRS.
+    pub fn run_tile(&self, i: usize, p: &CrownParams, scene: &SceneStats) -> Result<Constellation> {
+        let (window, core) = self.window(i, p, true)?;
+        let stages = run_in_scene(&window, &self.params_for(p), scene)?;
+        let (cx0, cy0, cx1, cy1) = (core.0 as f64, core.1 as f64, (core.0 + core.2) as f64, (core.1 + core.3) as f64);
         let core: Vec<_> = stages
             .crowns
             .into_iter()
@@ -119,6 +110,57 @@ impl Region {
             })
             .collect();
         Ok(to_constellation(&core, &window.georef))
+    }
+
+    /// Pass 1 of the region's statistics on tile `i` (see `scene`).
+    pub fn grey_sums(&self, i: usize, p: &CrownParams) -> Result<GreySums> {
+        let (window, core) = self.window(i, p, false)?;
+        scene::grey_sums(&window, &self.params_for(p), scene::work_core(core, (0, 0), self.block(p)))
+    }
+
+    /// Pass 2 of the region's statistics on tile `i`, with pass 1's statistics `first`.
+    pub fn crown_sums(&self, i: usize, p: &CrownParams, first: &SceneStats) -> Result<CrownSums> {
+        let (window, core) = self.window(i, p, true)?;
+        scene::crown_sums(&window, &self.params_for(p), first, scene::work_core(core, (0, 0), self.block(p)))
+    }
+
+    /// Pass 1's statistics of the region from the sums of all its tiles.
+    pub fn first_stats(&self, grey: &[GreySums]) -> SceneStats {
+        SceneStats::from_grey(&grey.iter().fold(GreySums::default(), |a, b| a.add(*b)), self.kind)
+    }
+
+    /// Whether the region is processed as RGB, and so needs the statistics passes (a CHM
+    /// uses none).
+    pub fn needs_stats(&self, p: &CrownParams) -> bool {
+        self.params_for(p).source != Source::Chm
+    }
+
+    /// `p` with its source resolved for the region's bands.
+    fn params_for(&self, p: &CrownParams) -> CrownParams {
+        CrownParams { source: resolve_source_of(self.samples, self.kind, p.source), ..p.clone() }
+    }
+
+    /// The working block size of `p` on the region's pixels.
+    fn block(&self, p: &CrownParams) -> usize {
+        match self.params_for(p).source {
+            Source::Chm => 1,
+            _ => super::resample::factor(self.georef.pixel_m, &p.resample),
+        }
+    }
+
+    /// Tile `i`'s window (with the overlap of `p` when `buffered`), in whole working blocks of
+    /// the region grid, and the tile's rectangle in the window's pixels.
+    fn window(&self, i: usize, p: &CrownParams, buffered: bool) -> Result<(Raster, (usize, usize, usize, usize))> {
+        p.validate()?;
+        let tile = self.tiles.get(i).ok_or_else(|| Error::Invalid(format!("no tile {i} in the region")))?;
+        let k = self.block(p);
+        let ov = if buffered { tiles::overlap_px(p, self.georef.pixel_m).div_ceil(k) * k } else { 0 };
+        let (tx, ty) = tile.offset;
+        let (x0, y0) = (tx.saturating_sub(ov) / k * k, ty.saturating_sub(ov) / k * k);
+        let x1 = ((tx + tile.size.0 + ov).div_ceil(k) * k).min(self.size.0);
+        let y1 = ((ty + tile.size.1 + ov).div_ceil(k) * k).min(self.size.1);
+        let window = self.read_window((x0, y0), (x1 - x0, y1 - y0))?;
+        Ok((window, (tx - x0, ty - y0, tile.size.0, tile.size.1)))
     }
 
     /// The region's pixels in the window at `(x0, y0)` of size `(w, h)`, read from every tile

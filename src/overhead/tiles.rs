@@ -2,7 +2,8 @@
 //!
 //! 1. Cut the image into `tile_px` cores; read each core plus an overlap of at least the
 //!    largest crown diameter on every side (only the TIFF chunks it needs are decoded).
-//! 2. Run the pipeline on the window.
+//! 2. Run the pipeline on the window, with the statistics of the whole image (`scene`; two
+//!    passes over the cores before the crowns, for an RGB image of more than one tile).
 //! 3. Keep the crowns whose centroid lies in the core: a crown cut by one tile's window is
 //!    whole in the neighbour whose core holds its centroid, so seams give no duplicates.
 //!
@@ -18,9 +19,10 @@ use web_time::Instant;
 
 use crate::error::{Error, Result};
 use crate::geo::GeoRef;
-use crate::io::geotiff::GeoTiff;
+use crate::io::geotiff::{GeoTiff, Raster, SampleKind};
 use crate::map::Constellation;
-use crate::overhead::{resolve_source_of, run, to_constellation, Crown, CrownParams, Source, StageTimes};
+use crate::overhead::scene::{self, CrownSums, GreySums, Rect, SceneStats};
+use crate::overhead::{resolve_source_of, run_in_scene, to_constellation, Crown, CrownParams, Source, StageTimes};
 
 /// Default tile core size in pixels.
 pub const DEFAULT_TILE_PX: usize = 2048;
@@ -90,7 +92,20 @@ pub fn run_tiled_in(
     params.source = resolve_source_of(tif.samples, tif.kind, p.source);
     // RGB windows are averaged to the working resolution while they are decoded.
     let bin = if params.source != Source::Chm && tif.samples >= 3 && tif.can_bin() { k } else { 1 };
-    let job = TileJob { path, params: &params, ov, bin, done: AtomicUsize::new(0), total: cores.len(), progress };
+    let mut job = TileJob {
+        path,
+        params: &params,
+        ov,
+        k,
+        bin,
+        scene: SceneStats::default(),
+        done: AtomicUsize::new(0),
+        total: cores.len(),
+        progress,
+    };
+    if params.source != Source::Chm && (cores.len() > 1 || window != (0, 0, w, h)) {
+        job.scene = job.scene_of(&self::cores(w, h, tile, k), tif.kind)?;
+    }
     let per_core: Vec<Result<(Vec<Crown>, StageTimes)>> =
         cores.par_iter().map_init(|| None, |handle: &mut Option<GeoTiff>, core| job.run_core(handle, *core)).collect();
     if progress && cores.len() > 1 {
@@ -117,9 +132,12 @@ pub fn run_tiled_in(
 struct TileJob<'a> {
     path: &'a Path,
     params: &'a CrownParams,
-    /// Overlap and decode binning, input pixels.
+    /// Overlap and decode binning, input pixels, and the working block size.
     ov: usize,
     bin: usize,
+    k: usize,
+    /// The whole image's statistics.
+    scene: SceneStats,
     /// Tiles finished so far, for the progress line.
     done: AtomicUsize,
     total: usize,
@@ -134,23 +152,10 @@ impl TileJob<'_> {
         handle: &mut Option<GeoTiff>,
         (x0, y0, cw, ch): (usize, usize, usize, usize),
     ) -> Result<(Vec<Crown>, StageTimes)> {
-        let tif = match handle {
-            Some(t) => t,
-            None => handle.insert(GeoTiff::open(self.path)?),
-        };
-        let ov = self.ov;
-        let (wx, wy) = (x0.saturating_sub(ov), y0.saturating_sub(ov));
-        let (ww, wh) = (cw + (x0 - wx) + ov, ch + (y0 - wy) + ov);
-        let bin = self.bin;
         let mut times = StageTimes::default();
-        let win = times.time("read", || {
-            if bin > 1 {
-                tif.read_window_binned(wx, wy, ww, wh, bin)
-            } else {
-                tif.read_window(wx, wy, ww, wh)
-            }
-        })?;
-        let stages = run(&win, self.params)?;
+        let (win, (wx, wy)) = times.time("read", || self.read(handle, (x0, y0, cw, ch), self.ov))?;
+        let bin = self.bin;
+        let stages = run_in_scene(&win, self.params, &self.scene)?;
         times.merge(&stages.times);
         let b = bin as f64;
         let crowns = stages
@@ -169,6 +174,51 @@ impl TileJob<'_> {
             let _ = std::io::stderr().flush();
         }
         Ok((crowns, times))
+    }
+
+    /// The window of `core` with `ov` pixels around it (clipped at the image's top and left),
+    /// and its top-left pixel.
+    fn read(&self, handle: &mut Option<GeoTiff>, (x0, y0, cw, ch): Rect, ov: usize) -> Result<(Raster, (usize, usize))> {
+        let tif = match handle {
+            Some(t) => t,
+            None => handle.insert(GeoTiff::open(self.path)?),
+        };
+        let (wx, wy) = (x0.saturating_sub(ov), y0.saturating_sub(ov));
+        let (ww, wh) = (cw + (x0 - wx) + ov, ch + (y0 - wy) + ov);
+        let win = if self.bin > 1 {
+            tif.read_window_binned(wx, wy, ww, wh, self.bin)?
+        } else {
+            tif.read_window(wx, wy, ww, wh)?
+        };
+        Ok((win, (wx, wy)))
+    }
+
+    /// The statistics of the image whose cores are `cores` (see `scene`): pass 1 on the cores
+    /// alone, pass 2 on the cores with their overlap.
+    fn scene_of(&self, cores: &[Rect], kind: SampleKind) -> Result<SceneStats> {
+        let p = self.params;
+        let grey = cores
+            .par_iter()
+            .map_init(
+                || None,
+                |h, &c| {
+                    let (win, at) = self.read(h, c, 0)?;
+                    scene::grey_sums(&win, p, scene::work_core(c, at, self.k))
+                },
+            )
+            .try_reduce(GreySums::default, |a, b| Ok(a.add(b)))?;
+        let first = SceneStats::from_grey(&grey, kind);
+        let crowns = cores
+            .par_iter()
+            .map_init(
+                || None,
+                |h, &c| {
+                    let (win, at) = self.read(h, c, self.ov)?;
+                    scene::crown_sums(&win, p, &first, scene::work_core(c, at, self.k))
+                },
+            )
+            .try_reduce(CrownSums::default, |a, b| Ok(a.add(b)))?;
+        Ok(first.with_crowns(&crowns))
     }
 }
 
@@ -200,8 +250,6 @@ fn window_px(g: &GeoRef, (w, h): (usize, usize), b: MapBox) -> std::result::Resu
     Ok((x0, y0, x1 - x0, y1 - y0))
 }
 
-/// A pixel rectangle `(x0, y0, w, h)`.
-type Rect = (usize, usize, usize, usize);
 
 /// Overlap in pixels: the largest crown diameter plus a margin (CHM windows included).
 pub(crate) fn overlap_px(p: &CrownParams, pixel_m: f64) -> usize {

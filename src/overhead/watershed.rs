@@ -16,6 +16,7 @@ use serde::{Deserialize, Serialize};
 use crate::overhead::binary::{components, neighbours8};
 use crate::overhead::dynamic::DynamicProbe;
 use crate::overhead::gwdt;
+use crate::overhead::scene::{mean_scale, SceneStats};
 use crate::raster::Grid;
 
 /// Distance quantisation of the flood queue: levels per pixel of distance.
@@ -79,8 +80,22 @@ impl Default for WatershedParams {
 /// else the distance transform `dist` (metres), plus the brightness term when
 /// `p.brightness_m > 0`; 0 off the mask.
 pub fn surface(dist: &Grid<f32>, grey: &Grid<f32>, mask: &Grid<bool>, p: &WatershedParams, pixel_m: f64) -> Grid<f32> {
+    surface_in(dist, grey, mask, p, pixel_m, &SceneStats::default())
+}
+
+/// [`surface`] with the grey weights and the brightness term relative to the means of
+/// `scene` where it gives them (see `scene`).
+pub fn surface_in(
+    dist: &Grid<f32>,
+    grey: &Grid<f32>,
+    mask: &Grid<bool>,
+    p: &WatershedParams,
+    pixel_m: f64,
+    scene: &SceneStats,
+) -> Grid<f32> {
     let base = if p.grey_weight > 0.0 {
-        let w = gwdt::weights(grey, mask, p.grey_weight, p.grey_weight_sigma_m, pixel_m);
+        let gw = (p.grey_weight, p.grey_weight_sigma_m);
+        let w = gwdt::weights_about(grey, mask, scene.weight_mean, gw, pixel_m);
         gwdt::weighted_distance(&w, mask, pixel_m)
     } else {
         dist.clone()
@@ -89,7 +104,7 @@ pub fn surface(dist: &Grid<f32>, grey: &Grid<f32>, mask: &Grid<bool>, p: &Waters
         return base;
     }
     let g = crate::overhead::blur::blur(grey, &crate::overhead::BlurParams { sigma_m: p.brightness_sigma_m }, pixel_m);
-    let k = p.brightness_m as f32 / g.mean_scale_on(mask);
+    let k = p.brightness_m as f32 / mean_scale(scene.brightness_mean, || g.mean_on(mask));
     let data = base
         .data
         .iter()
@@ -244,13 +259,8 @@ fn add_missing_component_markers(dist: &Grid<f32>, mask: &Grid<bool>, out: &mut 
 pub fn watershed(dist: &Grid<f32>, mask: &Grid<bool>, markers: &[(usize, usize)], unit: f64) -> Grid<u32> {
     let pixel_m = unit;
     let (w, h) = (dist.width, dist.height);
-    let finite_max = dist.data.iter().filter(|v| **v < f32::MAX).fold(0.0f32, |a, &b| a.max(b));
-    let top = finite_max / pixel_m as f32;
-    let levels = ((top * LEVELS_PER_PX) as usize + 2).min(MAX_LEVELS);
-    let level_of = |i: usize| {
-        let d = (dist.data[i].min(finite_max) / pixel_m as f32).max(0.0);
-        (((top - d) * LEVELS_PER_PX) as usize).min(levels - 1)
-    };
+    let q = Levels::of(dist, pixel_m);
+    let (levels, level_of) = (q.count, |i: usize| q.level(dist.data[i]));
     // One cell per pixel, with a border of one background pixel so that every pixel has
     // eight neighbours at fixed offsets: 0 = background, a label once reached, and
     // `OPEN | level` for foreground not reached yet (its queue level is only read then). The
@@ -303,6 +313,35 @@ pub fn watershed(dist: &Grid<f32>, mask: &Grid<bool>, markers: &[(usize, usize)]
         out.extend(cells[padded(y, 0)..padded(y, 0) + w].iter().map(|&c| if c & OPEN != 0 { 0 } else { c }));
     }
     Grid::from_vec(w, h, out)
+}
+
+/// The flood queue's levels: values on a fixed lattice (`LEVELS_PER_PX` per `unit`, from 0),
+/// highest first, so two windows that share pixels put them in the same order.
+struct Levels {
+    unit: f32,
+    finite_max: f32,
+    top: usize,
+    /// Number of levels.
+    count: usize,
+}
+
+impl Levels {
+    fn of(dist: &Grid<f32>, unit: f64) -> Levels {
+        let finite_max = dist.data.iter().filter(|v| **v < f32::MAX).fold(0.0f32, |a, &b| a.max(b));
+        let mut q = Levels { unit: unit as f32, finite_max, top: 0, count: 0 };
+        q.top = q.step(finite_max);
+        q.count = (q.top + 1).min(MAX_LEVELS);
+        q
+    }
+
+    fn step(&self, v: f32) -> usize {
+        ((v.min(self.finite_max) / self.unit).max(0.0) * LEVELS_PER_PX) as usize
+    }
+
+    /// The queue level of the value `v` (0 = the highest).
+    fn level(&self, v: f32) -> usize {
+        (self.top - self.step(v)).min(self.count - 1)
+    }
 }
 
 /// How many pops ahead the flood prefetches.
@@ -477,13 +516,8 @@ mod tests {
     /// The flood as first written: mask, labels and levels read per neighbour.
     fn reference_flood(dist: &Grid<f32>, mask: &Grid<bool>, markers: &[(usize, usize)], unit: f64) -> Grid<u32> {
         let (w, h) = (dist.width, dist.height);
-        let finite_max = dist.data.iter().filter(|v| **v < f32::MAX).fold(0.0f32, |a, &b| a.max(b));
-        let top = finite_max / unit as f32;
-        let levels = ((top * LEVELS_PER_PX) as usize + 2).min(MAX_LEVELS);
-        let level_of = |i: usize| {
-            let d = (dist.data[i].min(finite_max) / unit as f32).max(0.0);
-            (((top - d) * LEVELS_PER_PX) as usize).min(levels - 1)
-        };
+        let q = Levels::of(dist, unit);
+        let (levels, level_of) = (q.count, |i: usize| q.level(dist.data[i]));
         let mut labels = Grid::filled(w, h, 0u32);
         let mut queue = BucketQueue::new(levels);
         for (k, &(x, y)) in markers.iter().enumerate() {
