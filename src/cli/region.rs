@@ -12,7 +12,7 @@ use canopus::io::maps::{read_constellation, write_atomic, write_constellation};
 use canopus::map::Constellation;
 use canopus::matching::{GlobalIndex, MatchParams};
 use canopus::overhead::region::Region;
-use canopus::overhead::scene::{CrownSums, GreySums};
+use canopus::overhead::scene::{self, CrownSums, GreySums};
 use canopus::overhead::{CrownParams, SceneStats, Source};
 use canopus::{params, Error, Result};
 
@@ -33,6 +33,10 @@ pub struct MapArgs {
     /// Process the tile with this id.
     #[arg(long)]
     pub tile: Option<String>,
+    /// Check the manifest's tiles share one grid and print how many there are (for the size
+    /// of a job array); processes nothing.
+    #[arg(long, conflicts_with_all = ["index", "tile"])]
+    pub count: bool,
     /// The STAC asset key of the image (default: the asset with the role `data`, else the
     /// first GeoTIFF asset).
     #[arg(long)]
@@ -87,6 +91,13 @@ pub struct MergeArgs {
     /// JSON of `MatchParams` for the index (its `global.index` section).
     #[arg(long)]
     pub params: Option<PathBuf>,
+    /// The manifest the parts were made from: every tile must have its part, and the parts
+    /// of other tiles are an error.
+    #[arg(long)]
+    pub manifest: Option<PathBuf>,
+    /// The STAC asset key of the image, as given to `canopus map`.
+    #[arg(long)]
+    pub asset: Option<String>,
 }
 
 /// Runs the pipeline on the chosen tiles of the manifest.
@@ -102,6 +113,10 @@ pub fn run_map(a: MapArgs) -> Result<()> {
     p.validate()?;
     let tiles = read_manifest(&a.manifest, a.asset.as_deref())?;
     let region = Region::open(&tiles)?;
+    if a.count {
+        println!("{}", region.tiles.len());
+        return Ok(());
+    }
     let chosen = chosen_tiles(&a, &region)?;
     let store = SceneStore { dir: a.output.join("scene"), params: p.clone() };
     std::fs::create_dir_all(&store.dir).map_err(|e| Error::io(&store.dir, e))?;
@@ -186,14 +201,13 @@ impl SceneStore {
         let absent: Vec<&str> =
             (0..region.tiles.len()).filter(|&i| self.missing(region, i, pass)).map(|i| region.tiles[i].id.as_str()).collect();
         if !absent.is_empty() {
-            let shown = absent.iter().take(5).copied().collect::<Vec<_>>().join(", ");
-            let more = if absent.len() > 5 { format!(" and {} more", absent.len() - 5) } else { String::new() };
             return Err(Error::format(
                 &self.dir,
                 format!(
-                    "{} of {} tiles have no {pass} statistics yet ({shown}{more}): run `canopus map --pass {flag}` for every tile first",
+                    "{} of {} tiles have no {pass} statistics yet ({}): run `canopus map --pass {flag}` for every tile first",
                     absent.len(),
-                    region.tiles.len()
+                    region.tiles.len(),
+                    id_list(&absent)
                 ),
             ));
         }
@@ -203,7 +217,7 @@ impl SceneStore {
                 let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
                 let f: SceneFile<T> =
                     serde_json::from_str(&text).map_err(|e| Error::format(&path, format!("not a statistics file: {e}")))?;
-                if f.params != self.params {
+                if !scene::same_inputs(&f.params, &self.params) {
                     return Err(Error::format(
                         &path,
                         "was computed with other crown parameters: remove OUT/scene and run the passes again",
@@ -242,7 +256,11 @@ fn chosen_tiles(a: &MapArgs, region: &Region) -> Result<Vec<usize>> {
 pub fn run_merge(a: MergeArgs) -> Result<()> {
     let mp: MatchParams = params::load_stage(a.params.as_deref(), "matching")?;
     mp.validate()?;
-    let map = merge_parts(&a.parts, &a.output)?;
+    let parts = part_files(&a.parts, &a.output)?;
+    if let Some(m) = &a.manifest {
+        check_complete(m, a.asset.as_deref(), &a.parts, &parts)?;
+    }
+    let map = merge_parts(&parts)?;
     write_constellation(&a.output, &map)?;
     let idx_path = a.output.with_extension("idx");
     let idx = GlobalIndex::from_map(&map, &mp.global.index)
@@ -252,9 +270,8 @@ pub fn run_merge(a: MergeArgs) -> Result<()> {
     Ok(())
 }
 
-/// Every part in `dir` (the `.csv` files, in name order, but `output`) joined; they must
-/// share a CRS.
-fn merge_parts(dir: &Path, output: &Path) -> Result<Constellation> {
+/// The parts in `dir`: its `.csv` files in name order, but `output`.
+fn part_files(dir: &Path, output: &Path) -> Result<Vec<PathBuf>> {
     let out = output.canonicalize().ok();
     let mut parts: Vec<PathBuf> = std::fs::read_dir(dir)
         .map_err(|e| Error::io(dir, e))?
@@ -265,8 +282,39 @@ fn merge_parts(dir: &Path, output: &Path) -> Result<Constellation> {
     if parts.is_empty() {
         return Err(Error::format(dir, "no parts (.csv) to merge"));
     }
+    Ok(parts)
+}
+
+/// An error unless `parts` are exactly one `<tile id>.csv` per tile of the manifest `m`.
+fn check_complete(m: &Path, asset: Option<&str>, dir: &Path, parts: &[PathBuf]) -> Result<()> {
+    let ids: Vec<String> = read_manifest(m, asset)?.into_iter().map(|t| t.id).collect();
+    let stems: std::collections::BTreeSet<String> =
+        parts.iter().filter_map(|p| p.file_stem().map(|s| s.to_string_lossy().into_owned())).collect();
+    let missing: Vec<&str> = ids.iter().filter(|i| !stems.contains(*i)).map(String::as_str).collect();
+    let known: std::collections::BTreeSet<&str> = ids.iter().map(String::as_str).collect();
+    let foreign: Vec<&str> = stems.iter().map(String::as_str).filter(|s| !known.contains(s)).collect();
+    if !missing.is_empty() {
+        return Err(Error::format(
+            dir,
+            format!("{} of the manifest's {} tiles have no part: {}", missing.len(), ids.len(), id_list(&missing)),
+        ));
+    }
+    if !foreign.is_empty() {
+        return Err(Error::format(dir, format!("parts of tiles not in {}: {}", m.display(), id_list(&foreign))));
+    }
+    Ok(())
+}
+
+/// The first five of `ids`, and how many more.
+fn id_list(ids: &[&str]) -> String {
+    let more = if ids.len() > 5 { format!(" and {} more", ids.len() - 5) } else { String::new() };
+    format!("{}{more}", ids.iter().take(5).copied().collect::<Vec<_>>().join(", "))
+}
+
+/// The parts joined; they must share a CRS.
+fn merge_parts(parts: &[PathBuf]) -> Result<Constellation> {
     let mut map = Constellation::default();
-    for p in &parts {
+    for p in parts {
         let part = read_constellation(p)?;
         match (map.crs, part.crs) {
             (Some(a), Some(b)) if a != b => {

@@ -176,6 +176,15 @@ pub fn crown_sums(r: &Raster, p: &CrownParams, stats: &SceneStats, core: Rect) -
     })
 }
 
+/// Whether statistics computed with `a` hold for `b`: the parameters of the stages they come
+/// from are the same (the later stages' may differ).
+pub fn same_inputs(a: &CrownParams, b: &CrownParams) -> bool {
+    let (wa, wb) = (&a.watershed, &b.watershed);
+    (a.source, &a.resample, &a.green, &a.blur, &a.binary) == (b.source, &b.resample, &b.green, &b.blur, &b.binary)
+        && (wa.grey_weight, wa.grey_weight_sigma_m, wa.brightness_m, wa.brightness_sigma_m)
+            == (wb.grey_weight, wb.grey_weight_sigma_m, wb.brightness_m, wb.brightness_sigma_m)
+}
+
 /// The raster at the working resolution of `p` (itself when that is its own).
 fn working<'a>(r: &'a Raster, p: &CrownParams) -> Cow<'a, Raster> {
     match resample::factor(r.georef.pixel_m, &p.resample) {
