@@ -24,7 +24,13 @@ fn assert_same_trees(what: &str, region: &Constellation, whole: &Constellation, 
     let (matched, extra, lost) = compare(region, whole, px);
     eprintln!("{what}: {matched} of {} trees within 1 px, {extra} extra, {lost} lost", whole.trees.len());
     assert!(whole.trees.len() > 100, "{what}: only {} trees", whole.trees.len());
-    assert_eq!((extra, lost), (0, 0), "{what}: {} region trees, {} whole-image trees", region.trees.len(), whole.trees.len());
+    assert_eq!(
+        (extra, lost),
+        (0, 0),
+        "{what}: {} region trees, {} whole-image trees",
+        region.trees.len(),
+        whole.trees.len()
+    );
 }
 
 #[test]
@@ -107,7 +113,11 @@ impl Slurm {
             if q.contains("DependencyNeverSatisfied") || t0.elapsed() > limit {
                 let mut all = String::new();
                 for e in std::fs::read_dir(logs).unwrap().flatten() {
-                    all += &format!("{}:\n{}\n", e.path().display(), std::fs::read_to_string(e.path()).unwrap_or_default());
+                    all += &format!(
+                        "{}:\n{}\n",
+                        e.path().display(),
+                        std::fs::read_to_string(e.path()).unwrap_or_default()
+                    );
                 }
                 panic!("slurm job {id} did not finish:\n{q}\n{all}");
             }
@@ -164,7 +174,10 @@ fn kubernetes_indexed_jobs_map_a_region() {
     let jobs = dir.path().join("jobs.yaml");
     std::fs::write(&jobs, yaml).unwrap();
     let json = ok(Command::new(&python)
-        .args(["-c", "import json, sys, yaml; print(json.dumps([d for d in yaml.safe_load_all(open(sys.argv[1])) if d]))"])
+        .args([
+            "-c",
+            "import json, sys, yaml; print(json.dumps([d for d in yaml.safe_load_all(open(sys.argv[1])) if d]))",
+        ])
         .arg(&jobs));
     let docs: Vec<serde_json::Value> = serde_json::from_str(&json).unwrap();
     assert_eq!(docs.len(), 4, "three passes and the merge");

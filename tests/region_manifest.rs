@@ -79,7 +79,10 @@ fn tiles_of_a_manifest_give_the_crowns_of_the_mosaic() {
     std::fs::write(&preset, r#"{"blur": {"sigma_m": 0.9}}"#).unwrap();
     let o = job("crowns", 0).arg("--params").arg(&preset).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.code() == Some(1) && err.contains("other crown parameters") && err.contains(".grey.json"), "{err}");
+    assert!(
+        o.status.code() == Some(1) && err.contains("other crown parameters") && err.contains(".grey.json"),
+        "{err}"
+    );
 
     // merge --manifest: every tile's part, and only those.
     let checked = dir.path().join("checked.gpkg");
@@ -92,7 +95,10 @@ fn tiles_of_a_manifest_give_the_crowns_of_the_mosaic() {
     std::fs::remove_file(parts.join(format!("{}.csv", tiles[5].0))).unwrap();
     let o = merge(csv);
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.code() == Some(1) && err.contains("1 of the manifest's 16 tiles") && err.contains(&tiles[5].0), "{err}");
+    assert!(
+        o.status.code() == Some(1) && err.contains("1 of the manifest's 16 tiles") && err.contains(&tiles[5].0),
+        "{err}"
+    );
 }
 
 #[test]
@@ -120,4 +126,31 @@ fn bad_manifests_and_indices_are_named() {
     let (code, err) = run(&[], None);
     assert_eq!(code, Some(1));
     assert!(err.contains("path") && err.contains("m.csv"), "{err}");
+}
+
+/// Real orthophotos cut into 4 x 4 tiles: `canopus map --manifest` (every pass, every tile)
+/// and `canopus merge` give the crowns of one `canopus crowns` over the whole image.
+#[test]
+fn real_orthophotos_cut_into_tiles_give_their_crowns() {
+    for rel in ["DeepForest/OSBS_029.tif", "ForestTools/kootenayOrtho.tif"] {
+        let Some(ortho) = common::data_file(rel) else { return };
+        let dir = tempfile::tempdir().unwrap();
+        let tiles = common::region::cut(&ortho, dir.path(), SIDE);
+        let csv = dir.path().join("tiles.csv");
+        let rows: Vec<String> = tiles.iter().map(|(id, p)| format!("{},{id}", p.display())).collect();
+        std::fs::write(&csv, format!("path,id\n{}\n", rows.join("\n"))).unwrap();
+        let whole_csv = dir.path().join("whole.csv");
+        ok(common::canopus().arg("crowns").arg(&ortho).arg("-o").arg(&whole_csv));
+        let whole = read_constellation(&whole_csv).unwrap();
+        let parts = dir.path().join("parts");
+        ok(common::canopus().args(["map", "--manifest"]).arg(&csv).arg("-o").arg(&parts));
+        let region_map = dir.path().join("region.csv");
+        ok(common::canopus().arg("merge").arg(&parts).arg("-o").arg(&region_map).arg("--manifest").arg(&csv));
+        let region = read_constellation(&region_map).unwrap();
+        let px = canopus::io::geotiff::read_raster(&ortho).unwrap().georef.pixel_m;
+        let (matched, extra, lost) = compare(&region, &whole, px);
+        eprintln!("{rel} in 16 tiles: {matched} of {} within 1 px, {extra} extra, {lost} lost", whole.trees.len());
+        assert!(whole.trees.len() >= 40, "{rel}: {} crowns", whole.trees.len());
+        assert_eq!((extra, lost), (0, 0), "{rel}");
+    }
 }

@@ -3,8 +3,8 @@
 # `--index env`). deploy/kubernetes/map_region.sh fills in the @...@ fields and runs the three
 # passes (grey, sums, crowns) one after another, then the merge job below.
 #
-# The image must hold the canopus binary on its PATH (for example one built from
-# deploy/Dockerfile), and the volume `canopus-data` (a ReadWriteMany PersistentVolumeClaim)
+# The image must hold the canopus binary on its PATH (`cargo build --release`, copied into any
+# glibc-based image), and the volume `canopus-data` (a ReadWriteMany PersistentVolumeClaim)
 # the tiles, the manifest and the output folder, at the same paths for every pod.
 apiVersion: batch/v1
 kind: Job

@@ -123,38 +123,50 @@ pub fn run_map(a: MapArgs) -> Result<()> {
     let rgb = region.needs_stats(&p);
     let run = |pass: Pass| a.pass == pass || a.pass == Pass::All;
     if rgb && run(Pass::Grey) {
-        for_tiles(&chosen, |i| store.missing(&region, i, GREY) || a.pass == Pass::Grey, |i| {
-            store.write(&region, i, GREY, &region.grey_sums(i, &p)?)
-        })?;
+        for_tiles(
+            &chosen,
+            |i| store.missing(&region, i, GREY) || a.pass == Pass::Grey,
+            |i| store.write(&region, i, GREY, &region.grey_sums(i, &p)?),
+        )?;
     }
     if rgb && run(Pass::Sums) {
         let first = region.first_stats(&store.read_all::<GreySums>(&region, GREY, "grey")?);
-        for_tiles(&chosen, |i| store.missing(&region, i, SUMS) || a.pass == Pass::Sums, |i| {
-            store.write(&region, i, SUMS, &region.crown_sums(i, &p, &first)?)
-        })?;
+        for_tiles(
+            &chosen,
+            |i| store.missing(&region, i, SUMS) || a.pass == Pass::Sums,
+            |i| store.write(&region, i, SUMS, &region.crown_sums(i, &p, &first)?),
+        )?;
     }
     if run(Pass::Crowns) {
         let scene = if rgb {
             let first = region.first_stats(&store.read_all::<GreySums>(&region, GREY, "grey")?);
             let sums = store.read_all::<CrownSums>(&region, SUMS, "sums")?;
-            first.with_crowns(&sums.iter().fold(CrownSums::default(), |x, y| x.add(*y)))
+            first.with_crowns(&sums.iter().fold(CrownSums::default(), |x, y| x + *y))
         } else {
             SceneStats::default()
         };
-        for_tiles(&chosen, |_| true, |i| {
-            let t = &region.tiles[i];
-            let part = region.run_tile(i, &p, &scene)?;
-            let out = a.output.join(format!("{}.csv", t.id));
-            write_constellation(&out, &part)?;
-            println!("tile {} ({i}): {} trees -> {}", t.id, part.trees.len(), out.display());
-            Ok(())
-        })?;
+        for_tiles(
+            &chosen,
+            |_| true,
+            |i| {
+                let t = &region.tiles[i];
+                let part = region.run_tile(i, &p, &scene)?;
+                let out = a.output.join(format!("{}.csv", t.id));
+                write_constellation(&out, &part)?;
+                println!("tile {} ({i}): {} trees -> {}", t.id, part.trees.len(), out.display());
+                Ok(())
+            },
+        )?;
     }
     Ok(())
 }
 
 /// Runs `f` on the chosen tiles that `wanted` selects, in parallel; the first error stops it.
-fn for_tiles(chosen: &[usize], wanted: impl Fn(usize) -> bool + Sync, f: impl Fn(usize) -> Result<()> + Sync) -> Result<()> {
+fn for_tiles(
+    chosen: &[usize],
+    wanted: impl Fn(usize) -> bool + Sync,
+    f: impl Fn(usize) -> Result<()> + Sync,
+) -> Result<()> {
     chosen.par_iter().filter(|&&i| wanted(i)).try_for_each(|&i| f(i))
 }
 
@@ -198,8 +210,10 @@ impl SceneStore {
     /// Every tile's sums of `pass`; an error lists the tiles without them, or names a file
     /// computed with other parameters.
     fn read_all<T: for<'de> Deserialize<'de>>(&self, region: &Region, pass: &str, flag: &str) -> Result<Vec<T>> {
-        let absent: Vec<&str> =
-            (0..region.tiles.len()).filter(|&i| self.missing(region, i, pass)).map(|i| region.tiles[i].id.as_str()).collect();
+        let absent: Vec<&str> = (0..region.tiles.len())
+            .filter(|&i| self.missing(region, i, pass))
+            .map(|i| region.tiles[i].id.as_str())
+            .collect();
         if !absent.is_empty() {
             return Err(Error::format(
                 &self.dir,
@@ -215,8 +229,8 @@ impl SceneStore {
             .map(|i| {
                 let path = self.path(region, i, pass);
                 let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-                let f: SceneFile<T> =
-                    serde_json::from_str(&text).map_err(|e| Error::format(&path, format!("not a statistics file: {e}")))?;
+                let f: SceneFile<T> = serde_json::from_str(&text)
+                    .map_err(|e| Error::format(&path, format!("not a statistics file: {e}")))?;
                 if !scene::same_inputs(&f.params, &self.params) {
                     return Err(Error::format(
                         &path,

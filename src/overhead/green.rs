@@ -86,12 +86,8 @@ pub fn green_mask(index: &Grid<f32>, p: &GreenParams) -> Grid<bool> {
 /// Luminance grey (0-255) of the vegetation pixels, 0 elsewhere.
 pub fn grey(r: &Raster, scale: f32, mask: &Grid<bool>) -> Grid<f32> {
     let (rb, gb, bb) = (&r.bands[0].data, &r.bands[1].data, &r.bands[2].data);
-    let data = mask
-        .data
-        .iter()
-        .enumerate()
-        .map(|(i, &m)| if m { scale * luma(rb[i], gb[i], bb[i]) } else { 0.0 })
-        .collect();
+    let data =
+        mask.data.iter().enumerate().map(|(i, &m)| if m { scale * luma(rb[i], gb[i], bb[i]) } else { 0.0 }).collect();
     Grid::from_vec(mask.width, mask.height, data)
 }
 

@@ -126,7 +126,7 @@ impl Region {
 
     /// Pass 1's statistics of the region from the sums of all its tiles.
     pub fn first_stats(&self, grey: &[GreySums]) -> SceneStats {
-        SceneStats::from_grey(&grey.iter().fold(GreySums::default(), |a, b| a.add(*b)), self.kind)
+        SceneStats::from_grey(&grey.iter().fold(GreySums::default(), |a, b| a + *b), self.kind)
     }
 
     /// Whether the region is processed as RGB, and so needs the statistics passes (a CHM

@@ -35,12 +35,15 @@ pub struct Sum {
     pub n: u64,
 }
 
-impl Sum {
-    /// The two sums together.
-    pub fn add(self, o: Sum) -> Sum {
+impl std::ops::Add for Sum {
+    type Output = Sum;
+
+    fn add(self, o: Sum) -> Sum {
         Sum { sum: self.sum + o.sum, n: self.n + o.n }
     }
+}
 
+impl Sum {
     /// The mean; `None` when empty.
     pub fn mean(&self) -> Option<f64> {
         (self.n > 0).then(|| self.sum / self.n as f64)
@@ -75,11 +78,12 @@ pub struct GreySums {
     pub grey: [Sum; 3],
 }
 
-impl GreySums {
-    /// The two parts together.
-    pub fn add(self, o: GreySums) -> GreySums {
+impl std::ops::Add for GreySums {
+    type Output = GreySums;
+
+    fn add(self, o: GreySums) -> GreySums {
         let mut grey = self.grey;
-        grey.iter_mut().zip(o.grey).for_each(|(a, b)| *a = a.add(b));
+        grey.iter_mut().zip(o.grey).for_each(|(a, b)| *a = *a + b);
         GreySums { max: self.max.max(o.max), grey }
     }
 }
@@ -93,10 +97,11 @@ pub struct CrownSums {
     pub brightness: Sum,
 }
 
-impl CrownSums {
-    /// The two parts together.
-    pub fn add(self, o: CrownSums) -> CrownSums {
-        CrownSums { weight: self.weight.add(o.weight), brightness: self.brightness.add(o.brightness) }
+impl std::ops::Add for CrownSums {
+    type Output = CrownSums;
+
+    fn add(self, o: CrownSums) -> CrownSums {
+        CrownSums { weight: self.weight + o.weight, brightness: self.brightness + o.brightness }
     }
 }
 
@@ -219,7 +224,7 @@ mod tests {
 
     #[test]
     fn sums_add_and_work_core_takes_the_blocks_starting_in_the_core() {
-        let a = Sum { sum: 2.0, n: 1 }.add(Sum { sum: 4.0, n: 2 });
+        let a = Sum { sum: 2.0, n: 1 } + Sum { sum: 4.0, n: 2 };
         assert_eq!(a.mean(), Some(2.0));
         assert_eq!(Sum::default().mean(), None);
         assert_eq!(work_core((10, 20, 5, 7), (10, 20), 1), (0, 0, 5, 7));

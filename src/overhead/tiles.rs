@@ -178,7 +178,12 @@ impl TileJob<'_> {
 
     /// The window of `core` with `ov` pixels around it (clipped at the image's top and left),
     /// and its top-left pixel.
-    fn read(&self, handle: &mut Option<GeoTiff>, (x0, y0, cw, ch): Rect, ov: usize) -> Result<(Raster, (usize, usize))> {
+    fn read(
+        &self,
+        handle: &mut Option<GeoTiff>,
+        (x0, y0, cw, ch): Rect,
+        ov: usize,
+    ) -> Result<(Raster, (usize, usize))> {
         let tif = match handle {
             Some(t) => t,
             None => handle.insert(GeoTiff::open(self.path)?),
@@ -206,7 +211,7 @@ impl TileJob<'_> {
                     scene::grey_sums(&win, p, scene::work_core(c, at, self.k))
                 },
             )
-            .try_reduce(GreySums::default, |a, b| Ok(a.add(b)))?;
+            .try_reduce(GreySums::default, |a, b| Ok(a + b))?;
         let first = SceneStats::from_grey(&grey, kind);
         let crowns = cores
             .par_iter()
@@ -217,7 +222,7 @@ impl TileJob<'_> {
                     scene::crown_sums(&win, p, &first, scene::work_core(c, at, self.k))
                 },
             )
-            .try_reduce(CrownSums::default, |a, b| Ok(a.add(b)))?;
+            .try_reduce(CrownSums::default, |a, b| Ok(a + b))?;
         Ok(first.with_crowns(&crowns))
     }
 }
@@ -249,7 +254,6 @@ fn window_px(g: &GeoRef, (w, h): (usize, usize), b: MapBox) -> std::result::Resu
     }
     Ok((x0, y0, x1 - x0, y1 - y0))
 }
-
 
 /// Overlap in pixels: the largest crown diameter plus a margin (CHM windows included).
 pub(crate) fn overlap_px(p: &CrownParams, pixel_m: f64) -> usize {

@@ -82,7 +82,6 @@ pub fn compare(region: &Constellation, whole: &Constellation, tol: f64) -> (usiz
     (matched, used.iter().filter(|u| !**u).count(), whole.trees.len() - matched)
 }
 
-
 /// A generated region in `dir`: the world's orthophoto (`canopus synth`, `size_m` wide) cut
 /// into `side` x `side` tiles, with a CSV manifest `tiles.csv` and a STAC one `tiles.json`.
 pub struct TestRegion {
