@@ -250,3 +250,65 @@ fn v04_run_pipeline_recovers_from_a_kidnap() {
     assert!(back <= 5, "re-localized {back} frames after the kidnap");
     assert_eq!(wrong, 0);
 }
+
+/// Local metres around the map's centre `c` placed at (10 E, 60 N) in `crs`, through the
+/// ellipsoid's radii of curvature there (not through canopus's ground scale).
+fn to_grid(crs: &canopus::geo::Crs, c: [f64; 2], p: [f64; 2]) -> [f64; 2] {
+    let (a, e2, lat0) = (6_378_137.0_f64, 0.006_694_379_990_14, 60f64.to_radians());
+    let w = (1.0 - e2 * lat0.sin().powi(2)).sqrt();
+    let (m, n) = (a * (1.0 - e2) / w.powi(3), a / w);
+    let lat = 60.0 + ((p[1] - c[1]) / m).to_degrees();
+    let lon = 10.0 + ((p[0] - c[0]) / (n * lat0.cos())).to_degrees();
+    let (x, y) = crs.from_lon_lat(lon, lat).unwrap();
+    [x, y]
+}
+
+/// The second-half protocol above with the map and the truth in Web Mercator (scale 2.0 at
+/// 60 N) and in ETRS89-LAEA: the filter moves by the odometry's ground metres on the grid, so
+/// the track holds as in the local frame, and no fix it takes is more than 3 m off.
+#[test]
+fn v04_second_half_tracks_on_a_map_in_web_mercator_and_laea() {
+    use canopus::matching::geom::Pose2;
+    use canopus::run::pipeline::{localize_run, FrameState};
+    let Some(dir) = common::data_dir().map(|d| d.join("WildPlaces/V04")) else { return };
+    let run = treeloc::read_run(&dir).unwrap();
+    let half = run.frames.len() / 2;
+    let local = first_half_map(&run);
+    let nt = local.trees.len() as f64;
+    let c = [
+        local.trees.iter().map(|t| t.easting).sum::<f64>() / nt,
+        local.trees.iter().map(|t| t.northing).sum::<f64>() / nt,
+    ];
+    let odom = drifted_odometry(&run);
+    let covered = run.revisits(half..run.frames.len(), 0..half, 5.0);
+    for epsg in [3857, 3035] {
+        let crs = canopus::geo::Crs::from_epsg(epsg).unwrap();
+        let mut map = local.clone();
+        map.crs = Some(crs);
+        for t in &mut map.trees {
+            [t.easting, t.northing] = to_grid(&crs, c, [t.easting, t.northing]);
+        }
+        let mut grid_run = run.clone();
+        for f in &mut grid_run.frames {
+            let t = f.truth.unwrap();
+            let [e, n] = to_grid(&crs, c, [t.e, t.n]);
+            f.truth = Some(Pose2 { e, n, ..t });
+        }
+        let loc = Localizer::new(&map, &MatchParams::default()).unwrap();
+        let k = loc.grid_scale();
+        let out = localize_run(&loc, &grid_run, &odom, half..run.frames.len(), None, &lidar_run_params()).unwrap();
+        let took = |f: &&canopus::run::pipeline::FrameResult| matches!(f.state, FrameState::Tracking | FrameState::Relocalized);
+        let fix_off = |f: &canopus::run::pipeline::FrameResult| {
+            let (p, t) = (f.fix.pose().unwrap(), f.truth.unwrap());
+            (p.e - t.e).hypot(p.n - t.n) / k
+        };
+        let wrong = out.iter().filter(took).filter(|f| fix_off(f) > 3.0).count();
+        let errs: Vec<f64> = out.iter().filter(|f| covered.contains(&f.frame)).filter_map(|f| f.error_m()).map(|e| e / k).collect();
+        let fixed = out.iter().filter(|f| covered.contains(&f.frame)).filter(took).count();
+        let rmse = (errs.iter().map(|e| e * e).sum::<f64>() / errs.len() as f64).sqrt();
+        eprintln!("EPSG:{epsg} (grid scale {k:.4}): {fixed} of {} covered frames fixed, covered RMSE {rmse:.3} m, {wrong} fixes > 3 m off", covered.len());
+        assert_eq!(wrong, 0, "EPSG:{epsg}: confident fixes > 3 m off");
+        assert!(fixed >= 280, "EPSG:{epsg}: {fixed} covered frames fixed");
+        assert!(rmse <= 0.1, "EPSG:{epsg}: covered RMSE {rmse:.3} m (ground)");
+    }
+}

@@ -274,8 +274,9 @@ impl<'a> RunState<'a> {
     pub fn step_frame(&mut self, frame: usize, f: &Frame, odom: &Odometry) -> FrameResult {
         let t0 = web_time::Instant::now();
         let odom = self.calibration.correct(odom);
+        let grid_odom = self.on_grid(&odom);
         if let Some(filter) = self.filter.as_mut() {
-            filter.predict(&odom, &self.p.track);
+            filter.predict(&grid_odom, &self.p.track);
         }
         self.submap.push(&odom, &f.stems);
         let stems = self.submap.stems();
@@ -307,6 +308,21 @@ impl<'a> RunState<'a> {
         }
     }
 
+    /// The motion `o` (ground metres) in the map's grid units: the filter's pose is on the grid
+    /// of the map's CRS, whose scale (`Localizer::grid_scale`, 1 for UTM and no CRS) turns
+    /// ground metres into grid metres.
+    fn on_grid(&self, o: &Odometry) -> Odometry {
+        let k = self.loc.grid_scale();
+        Odometry { dx: o.dx * k, dy: o.dy * k, ..*o }
+    }
+
+    /// A pose on the grid with its position in ground metres (about the grid's origin), for
+    /// the odometry calibration, which compares distances between fixes with the odometry's.
+    fn ground(&self, p: Pose2) -> Pose2 {
+        let k = self.loc.grid_scale();
+        Pose2 { e: p.e / k, n: p.n / k, ..p }
+    }
+
     /// No filter: a global fix starts one.
     fn start(&mut self, time: f64, stems: &StemMap) -> (FrameState, Fix) {
         let fix = self.loc.localize_with(stems, None, Mode::Global);
@@ -316,17 +332,19 @@ impl<'a> RunState<'a> {
         self.filter = Some(Filter::from_fix(&tf, &self.p.track));
         self.misses = 0;
         self.calibration.interrupt();
-        self.calibration.observe(tf.pose());
+        self.calibration.observe(self.ground(tf.pose()));
         self.last_fix_m = self.submap.travelled_m();
         (FrameState::Relocalized, fix)
     }
 
     /// A running filter: a local fix around it, and the global mode after repeated misses.
     fn track(&mut self, time: f64, stems: &StemMap) -> (FrameState, Fix) {
+        // The filter's sigma is in grid metres; a prior's, and these parameters, in ground metres.
+        let k = self.loc.grid_scale();
         let filter = self.filter.as_mut().expect("a running filter");
         let pt = filter.point(time, FixUse::None);
         let prior = Prior::new(pt.easting, pt.northing, Some(pt.heading_deg)).with_sigma(
-            Some(filter.sigma_m().max(self.p.min_prior_sigma_m)),
+            Some((filter.sigma_m() / k).max(self.p.min_prior_sigma_m)),
             Some(filter.heading_sigma_deg().max(self.p.min_prior_heading_sigma_deg)),
         );
         let near = match self.p.max_local_stems {
@@ -335,7 +353,7 @@ impl<'a> RunState<'a> {
         };
         let fa = Some(self.p.tracking_max_false_alarm);
         let mode = self.loc.params().mode;
-        let fix = if filter.sigma_m() <= self.p.max_local_sigma_m {
+        let fix = if filter.sigma_m() / k <= self.p.max_local_sigma_m {
             self.loc.localize_tracked(&near, Some(&prior), mode, fa)
         } else {
             Fix::refused(Status::NoFix, mode, near.stems.len(), "prior too uncertain")
@@ -346,7 +364,7 @@ impl<'a> RunState<'a> {
             if filter.update_inflated(&tf, &self.p.track, inflation) == FixUse::Used {
                 self.misses = 0;
                 self.last_fix_m = self.submap.travelled_m();
-                self.calibration.observe(tf.pose());
+                self.calibration.observe(self.ground(tf.pose()));
                 return (FrameState::Tracking, fix);
             }
         }
@@ -376,13 +394,13 @@ impl<'a> RunState<'a> {
         self.misses = 0;
         self.last_fix_m = self.submap.travelled_m();
         if filter.update(&tf, &self.p.track) == FixUse::Used {
-            self.calibration.observe(tf.pose());
+            self.calibration.observe(self.ground(tf.pose()));
             return (FrameState::Tracking, fix);
         }
         *filter = Filter::from_fix(&tf, &self.p.track);
         self.submap.restart();
         self.calibration.interrupt();
-        self.calibration.observe(tf.pose());
+        self.calibration.observe(self.ground(tf.pose()));
         (FrameState::Relocalized, fix)
     }
 }
