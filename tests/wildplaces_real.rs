@@ -297,13 +297,16 @@ fn v04_second_half_tracks_on_a_map_in_web_mercator_and_laea() {
         let loc = Localizer::new(&map, &MatchParams::default()).unwrap();
         let k = loc.grid_scale();
         let out = localize_run(&loc, &grid_run, &odom, half..run.frames.len(), None, &lidar_run_params()).unwrap();
-        let took = |f: &&canopus::run::pipeline::FrameResult| matches!(f.state, FrameState::Tracking | FrameState::Relocalized);
+        let took = |f: &&canopus::run::pipeline::FrameResult| {
+            matches!(f.state, FrameState::Tracking | FrameState::Relocalized)
+        };
         let fix_off = |f: &canopus::run::pipeline::FrameResult| {
             let (p, t) = (f.fix.pose().unwrap(), f.truth.unwrap());
             (p.e - t.e).hypot(p.n - t.n) / k
         };
         let wrong = out.iter().filter(took).filter(|f| fix_off(f) > 3.0).count();
-        let errs: Vec<f64> = out.iter().filter(|f| covered.contains(&f.frame)).filter_map(|f| f.error_m()).map(|e| e / k).collect();
+        let errs: Vec<f64> =
+            out.iter().filter(|f| covered.contains(&f.frame)).filter_map(|f| f.error_m()).map(|e| e / k).collect();
         let fixed = out.iter().filter(|f| covered.contains(&f.frame)).filter(took).count();
         let rmse = (errs.iter().map(|e| e * e).sum::<f64>() / errs.len() as f64).sqrt();
         eprintln!("EPSG:{epsg} (grid scale {k:.4}): {fixed} of {} covered frames fixed, covered RMSE {rmse:.3} m, {wrong} fixes > 3 m off", covered.len());

@@ -108,12 +108,12 @@ pub fn status_bar(app: &mut CanopusApp, ui: &mut egui::Ui) {
 
 fn pointer_readout(app: &CanopusApp, ui: &mut egui::Ui) {
     let (p, crs) = match app.state.view {
-        View::Overhead => (app.overhead.pointer, app.data.raster.as_ref().map(|r| r.georef.map_crs.epsg())),
-        View::Lidar => (app.lidar.pointer, app.data.cloud.as_ref().and_then(|c| c.crs.map(|c| c.epsg()))),
+        View::Overhead => (app.overhead.pointer, app.data.raster.as_ref().map(|r| r.georef.map_crs)),
+        View::Lidar => (app.lidar.pointer, app.data.cloud.as_ref().and_then(|c| c.crs)),
         _ => (None, None),
     };
     if let Some((x, y)) = p {
-        let crs = crs.map_or("local frame".to_string(), |e| format!("EPSG:{e}"));
+        let crs = crs.map_or("local frame".to_string(), |c| format!("{}, EPSG:{}", c.name(), c.epsg()));
         ui.monospace(format!("E {x:.2}  N {y:.2}  ({crs})"));
     }
 }
