@@ -263,6 +263,13 @@ impl GeoRef {
     }
 }
 
+/// The name of a WKT's outer object: `PROJCS["name",...` gives `name`.
+#[cfg(not(target_arch = "wasm32"))]
+fn wkt_name(wkt: &str) -> Option<String> {
+    let rest = &wkt[wkt.find("[\"")? + 2..];
+    Some(rest[..rest.find('"')?].to_string())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -325,11 +332,4 @@ mod tests {
         assert!(g.pixel_m > 1.0 && g.pixel_m < 1.1, "{}", g.pixel_m);
         assert_eq!(g.map_crs.epsg(), 32617);
     }
-}
-
-/// The name of a WKT's outer object: `PROJCS["name",...` gives `name`.
-#[cfg(not(target_arch = "wasm32"))]
-fn wkt_name(wkt: &str) -> Option<String> {
-    let rest = &wkt[wkt.find("[\"")? + 2..];
-    Some(rest[..rest.find('"')?].to_string())
 }
