@@ -70,16 +70,22 @@ pub enum SourceArg {
     Auto,
 }
 
-/// Runs the pipeline and writes the map; prints a summary table on stdout.
-pub fn run(a: CrownsArgs) -> Result<()> {
-    let mut p: CrownParams = params::load_stage(a.params.as_deref(), "crowns")?;
-    if let Some(s) = a.source {
+/// The crown parameters of `--params` (or the defaults) with `--source` over them.
+pub fn crown_params(params: Option<&std::path::Path>, source: Option<SourceArg>) -> Result<CrownParams> {
+    let mut p: CrownParams = params::load_stage(params, "crowns")?;
+    if let Some(s) = source {
         p.source = match s {
             SourceArg::Rgb => Source::Rgb,
             SourceArg::Chm => Source::Chm,
             SourceArg::Auto => Source::Auto,
         };
     }
+    Ok(p)
+}
+
+/// Runs the pipeline and writes the map; prints a summary table on stdout.
+pub fn run(a: CrownsArgs) -> Result<()> {
+    let p = crown_params(a.params.as_deref(), a.source)?;
     if let Some(dir) = &a.stages {
         write_stage_pictures(&a.image, &p, dir)?;
     }

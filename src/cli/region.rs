@@ -13,8 +13,10 @@ use canopus::map::Constellation;
 use canopus::matching::{GlobalIndex, MatchParams};
 use canopus::overhead::region::Region;
 use canopus::overhead::scene::{self, CrownSums, GreySums};
-use canopus::overhead::{CrownParams, SceneStats, Source};
+use canopus::overhead::{CrownParams, SceneStats};
 use canopus::{params, Error, Result};
+
+use super::crowns::{crown_params, SourceArg};
 
 /// Environment variables that carry a job-array index, in the order they are read.
 const INDEX_VARS: [&str; 2] = ["SLURM_ARRAY_TASK_ID", "JOB_COMPLETION_INDEX"];
@@ -71,14 +73,6 @@ pub enum Pass {
     All,
 }
 
-/// `--source` values.
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum SourceArg {
-    Rgb,
-    Chm,
-    Auto,
-}
-
 /// Arguments of `canopus merge`.
 #[derive(Debug, Args)]
 pub struct MergeArgs {
@@ -102,14 +96,7 @@ pub struct MergeArgs {
 
 /// Runs the pipeline on the chosen tiles of the manifest.
 pub fn run_map(a: MapArgs) -> Result<()> {
-    let mut p: CrownParams = params::load_stage(a.params.as_deref(), "crowns")?;
-    if let Some(s) = a.source {
-        p.source = match s {
-            SourceArg::Rgb => Source::Rgb,
-            SourceArg::Chm => Source::Chm,
-            SourceArg::Auto => Source::Auto,
-        };
-    }
+    let p = crown_params(a.params.as_deref(), a.source)?;
     p.validate()?;
     let tiles = read_manifest(&a.manifest, a.asset.as_deref())?;
     let region = Region::open(&tiles)?;
