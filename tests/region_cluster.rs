@@ -1,7 +1,8 @@
 //! The fan-out of `deploy/` on real engines, each on a generated region: the Dask script on a
 //! `LocalCluster` of 4 workers (8 x 8 tiles), the Slurm scripts on a one-node Slurm cluster
-//! started here (4 x 4 tiles), and the pods of the Kubernetes Indexed Jobs run once per
-//! completion index with the command and environment the manifests give them (4 x 4 tiles).
+//! started here (4 x 4 tiles), and the Kubernetes Indexed Jobs, checked against the official
+//! client's API models, their pods run once per completion index with the command and
+//! environment the manifests give them (4 x 4 tiles; there is no cluster here).
 //! Each gives the trees of one `canopus crowns` over the mosaic: within a pixel, none lost,
 //! none doubled.
 
@@ -163,22 +164,26 @@ fn slurm_job_arrays_map_a_region() {
 
 #[test]
 fn kubernetes_indexed_jobs_map_a_region() {
-    let Some(python) = common::python_with("yaml") else { return };
+    let Some(python) = common::python_with("kubernetes") else { return };
     let dir = tempfile::tempdir().unwrap();
     let r = TestRegion::new(dir.path(), 200, 3, 4);
     let whole = r.whole(dir.path());
-    // The manifests as the script applies them, for pods that mount the data at /data.
+    // The manifests as the script applies them, for pods that mount the data at /data, checked
+    // against the official client's V1Job model (a field it does not know is an error).
     let yaml = ok(Command::new(repo("deploy/kubernetes/map_region.sh"))
         .args(["16", "/data/tiles.csv", "/data/parts", "/data/region.gpkg", "canopus:test", "4"])
         .env("RENDER_ONLY", "1"));
     let jobs = dir.path().join("jobs.yaml");
-    std::fs::write(&jobs, yaml).unwrap();
-    let json = ok(Command::new(&python)
-        .args([
-            "-c",
-            "import json, sys, yaml; print(json.dumps([d for d in yaml.safe_load_all(open(sys.argv[1])) if d]))",
-        ])
-        .arg(&jobs));
+    std::fs::write(&jobs, &yaml).unwrap();
+    let check = |path: &Path| Command::new(&python).arg(repo("scripts/check_k8s_jobs.py")).arg(path).output().unwrap();
+    let typo = dir.path().join("typo.yaml");
+    std::fs::write(&typo, yaml.replace("completionMode:", "completionMod:")).unwrap();
+    let o = check(&typo);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.code() == Some(1) && err.contains("unknown field .spec.completionMod"), "{err}");
+    let o = check(&jobs);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json = String::from_utf8(o.stdout).unwrap();
     let docs: Vec<serde_json::Value> = serde_json::from_str(&json).unwrap();
     assert_eq!(docs.len(), 4, "three passes and the merge");
     let data = dir.path();

@@ -128,6 +128,100 @@ fn bad_manifests_and_indices_are_named() {
     assert!(err.contains("path") && err.contains("m.csv"), "{err}");
 }
 
+/// A tile beside `like` (same size and pixels), its corner moved by `shift` pixels, in `epsg`.
+fn tile_beside(like: &std::path::Path, out: &std::path::Path, shift: (f64, f64), epsg: u32) {
+    use canopus::geo::{Crs, GeoRef, GeoTransform};
+    let r = canopus::io::geotiff::read_raster(like).unwrap();
+    let c = r.georef.transform.0;
+    let (e, n) = (c[0] + shift.0 * c[1], c[3] + shift.1 * c[5]);
+    let g =
+        GeoRef::new(GeoTransform([e, c[1], 0.0, n, 0.0, c[5]]), Crs::from_epsg(epsg).unwrap(), r.width(), r.height());
+    let px = (0..r.width() * r.height()).map(|i| [0, 1, 2].map(|b| r.bands[b].data[i] as u8)).collect();
+    canopus::io::geotiff_write::write_rgb8(out, &canopus::raster::Grid::from_vec(r.width(), r.height(), px), &g)
+        .unwrap();
+}
+
+/// Every bad region gives exit code 1 and an error naming the file and the problem.
+#[test]
+fn bad_regions_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let r = TestRegion::new(dir.path(), 100, 2, 2);
+    let d = dir.path();
+    let (t0, t1) = (&r.tiles[0].1, &r.tiles[1].1);
+    let epsg = canopus::io::geotiff::read_raster(t0).unwrap().georef.crs.epsg();
+    tile_beside(t0, &d.join("half.tif"), (0.5, 0.0), epsg);
+    tile_beside(t0, &d.join("other_crs.tif"), (0.0, 0.0), if epsg == 32617 { 32618 } else { 32617 });
+    let csv = |name: &str, rows: &[String]| {
+        let p = d.join(name);
+        std::fs::write(&p, format!("path,id\n{}\n", rows.join("\n"))).unwrap();
+        p
+    };
+    let row = |p: &std::path::Path, id: &str| format!("{},{id}", p.display());
+    let stac_item = |id: &str, href: &str, role: &str| {
+        format!(
+            r#"{{"type":"Feature","stac_version":"1.0.0","id":"{id}","geometry":null,"properties":{{"datetime":null}},"links":[],"assets":{{"a":{{"href":"{href}","type":"text/plain","roles":["{role}"]}}}}}}"#
+        )
+    };
+    let stac = |name: &str, items: &[String]| {
+        let p = d.join(name);
+        std::fs::write(&p, format!(r#"{{"type":"FeatureCollection","features":[{}]}}"#, items.join(","))).unwrap();
+        p
+    };
+    let cases: Vec<(std::path::PathBuf, Vec<&str>, &str)> = vec![
+        (csv("twice.csv", &[row(t0, "a"), row(t1, "a")]), vec![], "tile id \"a\" appears twice"),
+        (csv("empty.csv", &[]), vec![], "lists no tiles"),
+        (csv("half.csv", &[row(t0, "a"), row(&d.join("half.tif"), "b")]), vec![], "off the region's pixel grid"),
+        (csv("crs.csv", &[row(t0, "a"), row(&d.join("other_crs.tif"), "b")]), vec![], "is in EPSG:"),
+        (
+            csv("four.csv", &r.tiles.iter().map(|(id, p)| row(p, id)).collect::<Vec<_>>()),
+            vec!["--index", "99"],
+            "but the manifest has 4 tiles",
+        ),
+        (
+            csv("four_id.csv", &r.tiles.iter().map(|(id, p)| row(p, id)).collect::<Vec<_>>()),
+            vec!["--tile", "nope"],
+            "no tile with id \"nope\"",
+        ),
+        (
+            stac("no_data.json", &[stac_item("a", "notes.txt", "metadata")]),
+            vec![],
+            "has no a `data` or image/tiff asset",
+        ),
+        (stac("remote.json", &[stac_item("a", "https://example.com/a.tif", "data")]), vec![], "is remote"),
+        (stac("not_stac.json", &["42".to_string()]), vec![], "not a STAC ItemCollection"),
+        (csv("slash.csv", &[row(t0, "a/b")]), vec![], "tile id \"a/b\" cannot name"),
+    ];
+    for (manifest, extra, expect) in &cases {
+        let o = common::canopus()
+            .args(["map", "--manifest"])
+            .arg(manifest)
+            .args(extra)
+            .arg("-o")
+            .arg(d.join("out"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{}: {err}", manifest.display());
+        assert!(err.contains(expect), "{}: expected {expect:?} in {err}", manifest.display());
+        assert!(!err.contains("panicked"), "{err}");
+        let named = manifest.file_name().unwrap().to_str().unwrap();
+        assert!(err.contains(named) || err.contains(".tif"), "{} not named: {err}", manifest.display());
+    }
+    // merge: an empty folder, and parts in two CRSs.
+    let empty = d.join("empty_parts");
+    std::fs::create_dir_all(&empty).unwrap();
+    let o = common::canopus().arg("merge").arg(&empty).arg("-o").arg(d.join("m.gpkg")).output().unwrap();
+    assert!(o.status.code() == Some(1) && String::from_utf8_lossy(&o.stderr).contains("no parts"));
+    let mixed = d.join("mixed");
+    std::fs::create_dir_all(&mixed).unwrap();
+    std::fs::write(mixed.join("a.csv"), "easting,northing,epsg\n1,2,32617\n").unwrap();
+    std::fs::write(mixed.join("b.csv"), "easting,northing,epsg\n1,2,32618\n").unwrap();
+    let o = common::canopus().arg("merge").arg(&mixed).arg("-o").arg(d.join("m.gpkg")).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.code() == Some(1) && err.contains("b.csv") && err.contains("EPSG:32618"), "{err}");
+    assert!(!d.join("m.gpkg").exists());
+}
+
 /// Real orthophotos cut into 4 x 4 tiles: `canopus map --manifest` (every pass, every tile)
 /// and `canopus merge` give the crowns of one `canopus crowns` over the whole image.
 #[test]

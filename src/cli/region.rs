@@ -69,7 +69,7 @@ pub enum Pass {
     Sums,
     /// Pass 3: the crowns of each tile.
     Crowns,
-    /// Every pass whose output is missing.
+    /// Every pass whose output is missing or stale.
     All,
 }
 
@@ -112,7 +112,7 @@ pub fn run_map(a: MapArgs) -> Result<()> {
     if rgb && run(Pass::Grey) {
         for_tiles(
             &chosen,
-            |i| store.missing(&region, i, GREY) || a.pass == Pass::Grey,
+            |i| !store.current(&region, i, GREY) || a.pass == Pass::Grey,
             |i| store.write(&region, i, GREY, &region.grey_sums(i, &p)?),
         )?;
     }
@@ -120,7 +120,7 @@ pub fn run_map(a: MapArgs) -> Result<()> {
         let first = region.first_stats(&store.read_all::<GreySums>(&region, GREY, "grey")?);
         for_tiles(
             &chosen,
-            |i| store.missing(&region, i, SUMS) || a.pass == Pass::Sums,
+            |i| !store.current(&region, i, SUMS) || a.pass == Pass::Sums,
             |i| store.write(&region, i, SUMS, &region.crown_sums(i, &p, &first)?),
         )?;
     }
@@ -183,6 +183,14 @@ impl SceneStore {
 
     fn missing(&self, region: &Region, i: usize, pass: &str) -> bool {
         !self.path(region, i, pass).exists()
+    }
+
+    /// True when tile `i` has sums of `pass` made with parameters that they hold for.
+    fn current(&self, region: &Region, i: usize, pass: &str) -> bool {
+        std::fs::read_to_string(self.path(region, i, pass))
+            .ok()
+            .and_then(|t| serde_json::from_str::<SceneFile<serde_json::Value>>(&t).ok())
+            .is_some_and(|f| scene::same_inputs(&f.params, &self.params))
     }
 
     fn write<T: Serialize>(&self, region: &Region, i: usize, pass: &str, sums: &T) -> Result<()> {

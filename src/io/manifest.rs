@@ -37,12 +37,24 @@ pub fn read_manifest(path: &Path, asset: Option<&str>) -> Result<Vec<ManifestTil
     if tiles.is_empty() {
         return Err(Error::format(path, "the manifest lists no tiles"));
     }
+    if let Some(t) = tiles.iter().find(|t| !names_a_file(&t.id)) {
+        return Err(Error::format(
+            path,
+            format!("tile id {:?} cannot name the tile's output files (empty, a path, or a control character)", t.id),
+        ));
+    }
     let mut ids: Vec<&str> = tiles.iter().map(|t| t.id.as_str()).collect();
     ids.sort_unstable();
     if let Some(w) = ids.windows(2).find(|w| w[0] == w[1]) {
         return Err(Error::format(path, format!("tile id {:?} appears twice", w[0])));
     }
     Ok(tiles)
+}
+
+/// True for an id that is a plain file name: not empty, no separator or control character,
+/// not `.` or `..`.
+fn names_a_file(id: &str) -> bool {
+    !id.is_empty() && id != "." && id != ".." && !id.chars().any(|c| c == '/' || c == '\\' || c.is_control())
 }
 
 fn stac_tiles(path: &Path, text: &str, asset: Option<&str>) -> Result<Vec<(String, String)>> {

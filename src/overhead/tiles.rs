@@ -211,7 +211,9 @@ impl TileJob<'_> {
                     scene::grey_sums(&win, p, scene::work_core(c, at, self.k))
                 },
             )
-            .try_reduce(GreySums::default, |a, b| Ok(a + b))?;
+            .collect::<Result<Vec<_>>>()?
+            .into_iter()
+            .fold(GreySums::default(), |a, b| a + b); // in tile order: the same sums on any pool
         let first = SceneStats::from_grey(&grey, kind);
         let crowns = cores
             .par_iter()
@@ -222,7 +224,9 @@ impl TileJob<'_> {
                     scene::crown_sums(&win, p, &first, scene::work_core(c, at, self.k))
                 },
             )
-            .try_reduce(CrownSums::default, |a, b| Ok(a + b))?;
+            .collect::<Result<Vec<_>>>()?
+            .into_iter()
+            .fold(CrownSums::default(), |a, b| a + b);
         Ok(first.with_crowns(&crowns))
     }
 }
