@@ -59,6 +59,19 @@ const CASES: &[Case] = &[
     writes("preset with an unknown key", "crowns @/in.tif -o @/o15.csv --params @/unknown.json", "gren", "o15.csv"),
     writes("preset that is an array", "crowns @/in.tif -o @/o16.csv --params @/array.json", "array.json", "o16.csv"),
     writes("preset out of range", "crowns @/in.tif -o @/o17.csv --params @/negative.json", "blur.sigma_m", "o17.csv"),
+    writes(
+        "classifier preset without its model",
+        "crowns @/in.tif -o @/o18.csv --params @/nomodel.json",
+        "tune crowns",
+        "o18.csv",
+    ),
+    writes("tuning from three labels", "tune crowns @/in.tif --labels @/few.csv -o @/p1.json", "at least 4", "p1.json"),
+    writes(
+        "tuning from stem labels",
+        "tune crowns @/in.tif --labels @/stemlabels.csv -o @/p2.json",
+        "stem labels only",
+        "p2.json",
+    ),
     writes("empty cloud", "stems @/empty.laz -o @/s1.csv", "empty file", "s1.csv"),
     writes("LAZ cut at 100 bytes", "stems @/cut100.laz -o @/s2.csv", "cut100.laz", "s2.csv"),
     writes("LAZ cut at 2000 bytes", "stems @/cut2000.laz -o @/s3.csv", "cut2000.laz", "s3.csv"),
@@ -122,6 +135,9 @@ fn work_folder() -> tempfile::TempDir {
     put("unknown.json", br#"{"crowns": {"gren": {}}}"#);
     put("array.json", b"[1, 2]");
     put("negative.json", br#"{"crowns": {"blur": {"sigma_m": -0.5}}}"#);
+    put("nomodel.json", br#"{"crowns": {"green": {"method": "classifier"}}}"#);
+    put("few.csv", b"easting,northing\n1,2\n3,4\n5,6\n");
+    put("stemlabels.csv", b"kind,x,y,radius_m\nstem,1,2,0.15\n");
     put("cols.csv", b"a,b\n1,2\n");
     put("mapnan.csv", b"easting,northing\n1,2\nNaN,3\n");
     put("one.csv", b"easting,northing\n404207,3285154\n");

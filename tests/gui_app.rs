@@ -3,7 +3,8 @@
 //! saved and found again after reopening, and so is a radius edited in the side panel (with
 //! undo and redo); a loaded cloud gets its stems drawn; the thesis matcher's grid starts and
 //! ICP iterates are stepped through and the shown E follows; the Simulation view plays the demo
-//! world's run and a run folder written like `canopus run`'s.
+//! world's run and a run folder written like `canopus run`'s; "Fit parameters to my labels"
+//! runs the tuner on OSBS_029's boxes and the app takes its choice.
 #![cfg(feature = "gui")]
 
 mod common;
@@ -60,6 +61,31 @@ fn green_threshold_slider_changes_the_crown_count() {
     let after = valid_crowns(&h);
     assert_ne!(before, after, "moving the green threshold from 13 to 45 left {before} crowns");
     h.get_by_label_contains(&format!("crowns: {after} valid"));
+}
+
+#[test]
+fn fit_parameters_to_my_labels_runs_from_the_button_and_takes_its_choice() {
+    use canopus::app::labels::{save, Label, LabelKind};
+    let Some(tif) = common::data_file("DeepForest/OSBS_029.tif") else { return };
+    let Some(boxes) = common::data_file("DeepForest/OSBS_029.csv") else { return };
+    let georef = canopus::io::geotiff::GeoTiff::open(&tif).unwrap().georef;
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("crowns.csv");
+    let crowns = canopus::eval::crowns::box_discs(&boxes, &georef).unwrap();
+    let labels: Vec<Label> =
+        crowns.iter().map(|d| Label { kind: LabelKind::Crown, x: d.x, y: d.y, radius_m: d.r }).collect();
+    save(&csv, &labels, Some(32617)).unwrap();
+    let state = AppState { tune_budget: canopus::app::state::TuneBudget(16), ..AppState::default() };
+    let mut h = harness_with(state, Files { ortho: Some(tif), labels: Some(csv), ..Files::default() }, View::Overhead);
+    settle(&mut h);
+    h.get_by_label("Fit parameters to my labels").click();
+    settle(&mut h);
+    let tuned = &h.state().data.tune.as_ref().expect("the fit ended").tuned;
+    assert_eq!(tuned.trials.len(), 16);
+    assert_eq!(h.state().state.crowns, tuned.chosen, "the app did not take the fit's parameters");
+    let line = canopus::app::overhead_view::fit_summary(tuned);
+    eprintln!("{line}");
+    h.get_by_label_contains("held-out F1");
 }
 
 /// Clicks at `pos` (press and release without movement).

@@ -3,8 +3,9 @@
 
 mod common;
 
+use canopus::overhead::green::Index;
 use canopus::overhead::resume::{first_changed, resume, Stage};
-use canopus::overhead::{run, CrownParams, CrownStages};
+use canopus::overhead::{run, CrownParams, CrownStages, GreenParams};
 
 /// A change of one parameter.
 type Edit = Box<dyn Fn(&mut CrownParams)>;
@@ -25,6 +26,7 @@ fn resume_equals_a_full_run_for_a_change_at_every_stage() {
     let base = CrownParams::default();
     let prev = run(&r, &base).unwrap();
     let edits: Vec<(Stage, Edit)> = vec![
+        (Stage::Index, Box::new(|p| p.green = GreenParams::of(Index::Exg))),
         (Stage::Green, Box::new(|p| p.green.threshold += 8.0)),
         (Stage::Blur, Box::new(|p| p.blur.sigma_m *= 2.0)),
         (Stage::Binary, Box::new(|p| p.binary.level += 0.1)),
@@ -41,7 +43,8 @@ fn resume_equals_a_full_run_for_a_change_at_every_stage() {
         same(&resumed, &full);
         // The times are those of the stages run again: fewer than a full run's, classify last.
         let names: Vec<&str> = resumed.times.stages.iter().map(|s| s.0).collect();
-        assert!(names.len() < full.times.stages.len() && names.last() == Some(&"classify"), "{names:?}");
+        let fewer = stage == Stage::Index || names.len() < full.times.stages.len();
+        assert!(fewer && names.last() == Some(&"classify"), "{names:?}");
         if stage == Stage::Classify {
             assert_eq!(names, ["classify"]);
         }

@@ -8,10 +8,12 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use web_time::Instant;
 
+use crate::eval::tune::{split, tune, TuneParams, Tuned};
 use crate::io::cloud::Cloud;
 use crate::io::geotiff::Raster;
 use crate::lidar::{StemParams, StemStages};
 use crate::map::{Constellation, StemMap};
+use crate::overhead::pixel_model::Disc;
 use crate::overhead::resume::{first_changed, resume};
 use crate::overhead::{CrownParams, CrownStages};
 
@@ -27,6 +29,13 @@ pub struct CrownRun {
     pub stages: Arc<CrownStages>,
     pub params: CrownParams,
     pub ms: f64,
+}
+
+/// A finished fit of the crown parameters to the labels; `applied` once the app's params
+/// took its choice.
+pub struct TuneRun {
+    pub tuned: Tuned,
+    pub applied: bool,
 }
 
 /// A finished stem run.
@@ -48,6 +57,7 @@ pub struct Data {
     pub demo: Option<Arc<DemoWorld>>,
     pub fix: Option<MatchOutcome>,
     pub sim: Option<SimOutcome>,
+    pub tune: Option<TuneRun>,
     /// A run opened from files (track.csv + submaps.csv); the Simulation view plays it.
     pub run: Option<ShownRun>,
     /// A `submaps.csv` that arrived before its `track.csv` (the web page reads dropped files in
@@ -77,6 +87,7 @@ pub struct Jobs {
     pub fix: Slot<MatchOutcome>,
     pub sim: Slot<SimOutcome>,
     pub run: Slot<ShownRun>,
+    pub tune: Slot<Tuned>,
 }
 
 impl Jobs {
@@ -93,6 +104,7 @@ impl Jobs {
             self.fix.status(),
             self.sim.status(),
             self.run.status(),
+            self.tune.status(),
         ]
         .into_iter()
         .flatten()
@@ -110,6 +122,7 @@ impl Jobs {
         self.fix.cancel();
         self.sim.cancel();
         self.run.cancel();
+        self.tune.cancel();
     }
 }
 
@@ -234,6 +247,31 @@ impl Data {
             self.run = self.note(r).or(self.run.take());
             self.add_pending_submaps();
         }
+        if let Some(r) = self.jobs.tune.poll() {
+            self.tune = self.note(r).map(|tuned| TuneRun { tuned, applied: false }).or(self.tune.take());
+        }
+    }
+
+    /// Starts fitting the crown parameters to the crown `labels`, from `p`, in at most
+    /// `budget` runs (see [`crate::eval::tune`]), matched within the view's radius.
+    pub fn start_tune(&mut self, ctx: &egui::Context, p: &CrownParams, labels: Vec<Disc>, budget: usize) {
+        let Some(raster) = self.raster.clone() else { return };
+        let p = p.clone();
+        self.jobs.tune.start("fit parameters", ctx, move |prog| {
+            let tp = TuneParams { budget, max_dist_m: super::overhead_view::CROWN_MATCH_M, ..TuneParams::default() };
+            let folds = split(&labels, tp.max_dist_m)?;
+            tune(&raster, &folds, &p, &tp, &|done, all| {
+                prog.set(done as f64 / all.max(1) as f64);
+                !prog.cancelled()
+            })
+        });
+    }
+
+    /// The parameters of a fit just finished, once, for the app's state.
+    pub fn take_tuned(&mut self) -> Option<CrownParams> {
+        let t = self.tune.as_mut().filter(|t| !t.applied)?;
+        t.applied = true;
+        Some(t.tuned.chosen.clone())
     }
 
     /// Starts a crown run when the raster or the params changed (resuming from the first

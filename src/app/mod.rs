@@ -173,7 +173,7 @@ impl CanopusApp {
             View::Matching => d.fix.is_none(),
             View::Simulation => d.sim.is_none(),
         };
-        view_missing || d.busy(&self.state) || self.want_match || self.want_sim
+        view_missing || d.busy(&self.state) || self.want_match || self.want_sim || self.overhead.want_tune
     }
 
     /// One frame: collect jobs, start what is out of date, draw. Shared by eframe and tests.
@@ -187,6 +187,7 @@ impl CanopusApp {
         #[cfg(target_arch = "wasm32")]
         web::open_received(self, &ctx);
         self.data.tick(&ctx, &self.state);
+        self.tune_jobs(&ctx);
         self.world_jobs(&ctx);
         menu::handle_input(self, &ctx);
         menu::top_bar(self, ui);
@@ -222,6 +223,19 @@ impl CanopusApp {
             View::Lidar => self.lidar.central(ui, &self.state, &self.data, &mut self.labels),
             View::Matching => matching_view::central(ui, &self.data, &self.steps),
             View::Simulation => sim_view::central(ui, &self.data, &mut self.player),
+        }
+    }
+
+    /// A fit of the crown parameters asked for in the overhead view, and its outcome taken
+    /// into the params (the crowns then re-run).
+    fn tune_jobs(&mut self, ctx: &egui::Context) {
+        if let Some(p) = self.data.take_tuned() {
+            self.state.crowns = p;
+        }
+        if std::mem::take(&mut self.overhead.want_tune) {
+            let crowns = self.labels.items.iter().filter(|l| l.kind == labels::LabelKind::Crown);
+            let labels = crowns.map(|l| crate::overhead::pixel_model::Disc { x: l.x, y: l.y, r: l.radius_m }).collect();
+            self.data.start_tune(ctx, &self.state.crowns, labels, self.state.tune_budget.0);
         }
     }
 

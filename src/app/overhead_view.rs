@@ -4,6 +4,7 @@
 use egui::Color32;
 use egui_plot::{Line, MarkerShape, Plot, PlotImage, PlotPoint, Points, Text};
 
+use crate::eval::tune::{Tuned, MIN_LABELS};
 use crate::io::geotiff::Raster;
 use crate::overhead::{Crown, CrownStages, Verdict};
 
@@ -12,6 +13,17 @@ use super::images::{grey_image, labels_image, mask_image, raster_image, scalar_i
 use super::labels::{Label, LabelKind, Labels, CROWN_RADIUS_M};
 use super::plot_util::{circle, pick_and_drag, score_line, PickResult};
 use super::state::{AppState, OverheadLayer};
+
+/// The outcome of a fit in one line: held-out and train F1 before and after.
+pub fn fit_summary(t: &Tuned) -> String {
+    let (a, b) = (t.start(), &t.trials[t.best]);
+    let head = format!("fit of {} settings: held-out F1 {:.3}", t.trials.len(), a.test.f1);
+    if t.kept_start {
+        format!("{head}, kept (the best on train, {:.3}, scores {:.3} held out)", b.train.f1, b.test.f1)
+    } else {
+        format!("{head} -> {:.3} (train {:.3} -> {:.3})", b.test.f1, a.train.f1, b.train.f1)
+    }
+}
 
 /// Distance within which a predicted crown counts as a labelled one (m).
 pub const CROWN_MATCH_M: f64 = 2.0;
@@ -31,6 +43,8 @@ pub struct OverheadView {
     pub pointer: Option<(f64, f64)>,
     /// Screen rectangle of the plot at the last frame.
     pub plot_rect: Option<egui::Rect>,
+    /// "Fit parameters to my labels" was clicked (the app starts the job).
+    pub want_tune: bool,
 }
 
 impl OverheadView {
@@ -59,11 +73,34 @@ impl OverheadView {
             let pred: Vec<(f64, f64)> = c.stages.constellation.trees.iter().map(|t| (t.easting, t.northing)).collect();
             ui.label(score_line(&pred, &labels.points(LabelKind::Crown), CROWN_MATCH_M));
         }
+        self.fit_ui(ui, st, data, labels);
         self.inspector(ui, data);
         super::labels::selected_ui(ui, labels);
         ui.separator();
         ui.label("CrownParams");
         super::params_ui::params_ui(ui, "crown_params", &mut st.crowns);
+    }
+
+    /// "Fit parameters to my labels": the button, its budget, progress and the outcome.
+    fn fit_ui(&mut self, ui: &mut egui::Ui, st: &mut AppState, data: &Data, labels: &Labels) {
+        let n = labels.points(LabelKind::Crown).len();
+        ui.horizontal(|ui| {
+            let ok = data.raster.is_some() && n >= MIN_LABELS && !data.jobs.tune.busy();
+            let b = ui
+                .add_enabled(ok, egui::Button::new("Fit parameters to my labels"))
+                .on_hover_text(
+                    "search the crown parameters for the best F1 on half the labels, checked on the other half",
+                )
+                .on_disabled_hover_text(format!("needs an orthophoto and {MIN_LABELS} or more crown labels ({n} now)"));
+            self.want_tune |= b.clicked();
+            ui.add(egui::DragValue::new(&mut st.tune_budget.0).range(10..=5000).prefix("budget "));
+        });
+        if let Some((_, f)) = data.jobs.tune.status() {
+            ui.add(egui::ProgressBar::new(f).text(format!("fitting: {:.0} %", f * 100.0)));
+        }
+        if let Some(t) = &data.tune {
+            ui.label(fit_summary(&t.tuned));
+        }
     }
 
     fn inspector(&self, ui: &mut egui::Ui, data: &Data) {
@@ -145,6 +182,7 @@ fn layer_image(r: &Raster, s: Option<&CrownStages>, layer: OverheadLayer) -> Opt
     let Some(s) = s else { return Some(raster_image(r)) };
     Some(match layer {
         OverheadLayer::Image => raster_image(r),
+        OverheadLayer::VegetationIndex => s.green_index.as_ref().map_or_else(|| grey_image(&s.grey), scalar_image),
         OverheadLayer::GreenMask => mask_image(&s.mask),
         OverheadLayer::Grey => grey_image(&s.grey),
         OverheadLayer::Blurred => grey_image(&s.blurred),

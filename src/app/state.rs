@@ -60,6 +60,7 @@ pub struct Files {
 pub enum OverheadLayer {
     #[default]
     Image,
+    VegetationIndex,
     GreenMask,
     Grey,
     Blurred,
@@ -71,8 +72,9 @@ pub enum OverheadLayer {
 }
 
 impl OverheadLayer {
-    pub const ALL: [OverheadLayer; 9] = [
+    pub const ALL: [OverheadLayer; 10] = [
         OverheadLayer::Image,
+        OverheadLayer::VegetationIndex,
         OverheadLayer::GreenMask,
         OverheadLayer::Grey,
         OverheadLayer::Blurred,
@@ -85,6 +87,7 @@ impl OverheadLayer {
     pub fn title(self) -> &'static str {
         match self {
             OverheadLayer::Image => "image",
+            OverheadLayer::VegetationIndex => "vegetation index / canopy probability",
             OverheadLayer::GreenMask => "green mask",
             OverheadLayer::Grey => "grey",
             OverheadLayer::Blurred => "blurred",
@@ -152,6 +155,19 @@ pub struct AppState {
     pub label_mode: bool,
     /// Matching view: pose of the demo path to localize.
     pub demo_pose: DemoPose,
+    /// Overhead view: most settings a fit of the crown parameters tries.
+    pub tune_budget: TuneBudget,
+}
+
+/// The budget of "Fit parameters to my labels" (default that of `canopus tune crowns`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct TuneBudget(pub usize);
+
+impl Default for TuneBudget {
+    fn default() -> Self {
+        TuneBudget(crate::eval::tune::TuneParams::default().budget)
+    }
 }
 
 /// The demo pose the Matching view localizes; by default the first whose submap holds the

@@ -169,7 +169,7 @@ fn stage_profile(a: &BenchGuiArgs) -> Result<()> {
     p.green.threshold += 3.0;
     let px = r.georef.pixel_m;
     let scale = green::check_rgb(&r)?;
-    let index = green::green_index(&r, scale);
+    let index = green::green_index(&r, scale, &p.green);
     let mut rows: Vec<(&str, Vec<f64>)> = Vec::new();
     let mut add = |name: &'static str, ms: f64| match rows.iter_mut().find(|(n, _)| *n == name) {
         Some((_, v)) => v.push(ms),

@@ -25,6 +25,7 @@ mod stems;
 mod synth;
 mod track;
 mod train_ground;
+mod tune;
 #[allow(dead_code)] // the thread clock is for canopus-bench, which includes this file
 mod usage;
 
@@ -75,6 +76,8 @@ pub enum Command {
     Simulate(simulate::SimulateArgs),
     /// Sweep simulation parameters (grid), CSV and Pareto front of error vs fix rate.
     Doe(doe::DoeArgs),
+    /// Fit the crown parameters to hand labels (held-out fold) -> a preset.
+    Tune(tune::TuneArgs),
     /// The main job on generated default data: world, crowns, scans, stems, fixes, Table 9.
     Demo(demo::DemoArgs),
     /// The inspection tool: every stage shown and tuned live, hand labels, export.
@@ -103,6 +106,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Synth(a) => synth::run(a),
         Command::Simulate(a) => simulate::run(a),
         Command::Doe(a) => doe::run(a),
+        Command::Tune(a) => tune::run(a),
         Command::Demo(a) => demo::run(a),
         #[cfg(feature = "gui")]
         Command::Gui(a) => gui::run(a),

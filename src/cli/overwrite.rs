@@ -22,6 +22,9 @@ fn files_of(c: &Command) -> (Vec<&Path>, Vec<&Path>) {
         Command::TrainGround(a) => (vec![&a.cloud], vec![&a.output]),
         Command::Index(a) => (vec![&a.map], vec![&a.output]),
         Command::Track(a) => (vec![&a.fixes, &a.odometry], vec![&a.output]),
+        Command::Tune(super::tune::TuneArgs { what: super::tune::TuneWhat::Crowns(a) }) => {
+            (vec![&a.image, &a.labels], vec![&a.output])
+        }
         _ => (Vec::new(), Vec::new()),
     };
     ins.extend(params_of(c));
@@ -36,6 +39,7 @@ fn params_of(c: &Command) -> Option<&Path> {
         Command::Ground(a) => a.params.as_deref(),
         Command::Index(a) => a.params.as_deref(),
         Command::Track(a) => a.params.as_deref(),
+        Command::Tune(super::tune::TuneArgs { what: super::tune::TuneWhat::Crowns(a) }) => a.params.as_deref(),
         _ => None,
     }
 }

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use clap::{Args, ValueEnum};
 
 use canopus::sim::output::{synthesize, SynthParams};
+use canopus::sim::render::Ground;
 use canopus::sim::scan::ScanPattern;
 use canopus::sim::world::Layout;
 use canopus::Result;
@@ -42,6 +43,10 @@ pub struct SynthArgs {
     /// Render without sun shadows.
     #[arg(long)]
     pub no_shadows: bool,
+    /// Ground cover of the orthophoto: dry (soil, litter, dry grass) or green-grass (a lawn
+    /// greener than the crowns).
+    #[arg(long, value_enum)]
+    pub ground: Option<GroundArg>,
     /// Number of default paths (default 1).
     #[arg(long)]
     pub paths: Option<usize>,
@@ -84,6 +89,13 @@ impl From<PatternArg> for ScanPattern {
     }
 }
 
+/// `--ground` values.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum GroundArg {
+    Dry,
+    GreenGrass,
+}
+
 /// The params of a `synth` invocation: file, then flags.
 pub fn params_of(a: &SynthArgs) -> Result<SynthParams> {
     let mut p: SynthParams = canopus::params::load(a.params.as_deref())?;
@@ -104,6 +116,12 @@ pub fn params_of(a: &SynthArgs) -> Result<SynthParams> {
     a.gsd_m.inspect(|&v| p.render.gsd_m = v);
     if a.no_shadows {
         p.render.shadows = false;
+    }
+    if let Some(g) = a.ground {
+        p.render.ground = match g {
+            GroundArg::Dry => Ground::Dry,
+            GroundArg::GreenGrass => Ground::GreenGrass,
+        };
     }
     a.paths.inspect(|&v| p.path.count = v);
     a.poses.inspect(|&v| p.path.poses = v);

@@ -8,6 +8,7 @@ use crate::error::{Error, Result};
 use crate::eval::assign::match_points;
 use crate::geo::GeoRef;
 use crate::io::csv_table::CsvTable;
+use crate::overhead::pixel_model::Disc;
 
 /// Detection scores of a one-to-one matching within a radius.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -44,6 +45,11 @@ pub fn score(pred: &[(f64, f64)], truth: &[(f64, f64)], max_dist: f64) -> Score 
 /// Box centres in map coordinates from a DeepForest-style CSV of pixel boxes
 /// (`xmin,ymin,xmax,ymax` in pixel-edge coordinates; other columns and their order free).
 pub fn box_centres(path: &Path, georef: &GeoRef) -> Result<Vec<(f64, f64)>> {
+    Ok(box_discs(path, georef)?.iter().map(|d| (d.x, d.y)).collect())
+}
+
+/// The boxes of [`box_centres`] as discs: the centre, and half the mean side in metres.
+pub fn box_discs(path: &Path, georef: &GeoRef) -> Result<Vec<Disc>> {
     let t = CsvTable::read(path)?;
     let cols = [t.require(&["xmin"])?, t.require(&["ymin"])?, t.require(&["xmax"])?, t.require(&["ymax"])?];
     (0..t.len())
@@ -52,7 +58,44 @@ pub fn box_centres(path: &Path, georef: &GeoRef) -> Result<Vec<(f64, f64)>> {
             if v[2] < v[0] || v[3] < v[1] {
                 return Err(Error::format(path, format!("line {}: box has max < min", r + 2)));
             }
-            Ok(georef.to_map((v[0] + v[2]) / 2.0, (v[1] + v[3]) / 2.0))
+            let (x, y) = georef.to_map((v[0] + v[2]) / 2.0, (v[1] + v[3]) / 2.0);
+            Ok(Disc { x, y, r: 0.25 * (v[2] - v[0] + v[3] - v[1]) * georef.pixel_m })
+        })
+        .collect()
+}
+
+/// The crown radius of a label whose file gives none, metres (the GUI's default).
+pub const DEFAULT_RADIUS_M: f64 = 1.5;
+
+/// Crowns from any truth file: the GUI's hand labels (`kind,x,y,radius_m`, crown rows),
+/// DeepForest-style pixel boxes on the image of `georef` (`xmin,ymin,xmax,ymax`), or points
+/// (`easting,northing` or `x,y`, with `crown_radius_m` when the file has it, else
+/// [`DEFAULT_RADIUS_M`]).
+pub fn read_truth(path: &Path, georef: &GeoRef) -> Result<Vec<Disc>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let header = text.lines().next().unwrap_or("");
+    if header.trim() == "kind,x,y,radius_m" {
+        let labels = crate::io::labels::parse(path, &text)?;
+        let crowns: Vec<Disc> = labels
+            .iter()
+            .filter(|l| l.kind == crate::io::labels::LabelKind::Crown)
+            .map(|l| Disc { x: l.x, y: l.y, r: l.radius_m })
+            .collect();
+        if crowns.is_empty() && !labels.is_empty() {
+            return Err(Error::format(path, "holds stem labels only: label crowns on the overhead image"));
+        }
+        return Ok(crowns);
+    }
+    if header.split(',').any(|c| c.trim().eq_ignore_ascii_case("xmin")) {
+        return box_discs(path, georef);
+    }
+    let t = CsvTable::read(path)?;
+    let (cx, cy) = (t.require(&["easting", "x"])?, t.require(&["northing", "y"])?);
+    let cr = t.require(&["crown_radius_m"]).ok();
+    (0..t.len())
+        .map(|r| {
+            let radius = cr.map(|c| t.number(r, c)).transpose()?.unwrap_or(DEFAULT_RADIUS_M);
+            Ok(Disc { x: t.number(r, cx)?, y: t.number(r, cy)?, r: radius })
         })
         .collect()
 }

@@ -5,9 +5,11 @@
 //! 3. [`metrics`]: per-pose errors, Table 9 summaries, histograms.
 //! 4. [`doe`]: parameter sweeps over any numeric params field, with the Pareto front of
 //!    error versus fix rate.
+//! 5. [`tune`]: the crown parameters fitted to a user's labels, with a held-out fold.
 
 pub(crate) mod assign;
 pub mod crowns;
 pub mod doe;
 pub mod fixes;
 pub mod metrics;
+pub mod tune;

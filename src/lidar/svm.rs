@@ -65,14 +65,15 @@ impl Default for SvmTrainParams {
 }
 
 /// Dual coordinate descent for the L1-loss linear SVM; rows of `x` carry a trailing 1 (bias).
-/// Returns the weights (bias last).
-pub fn train_dcd(x: &[[f64; N_FEATURES + 1]], y: &[bool], c: f64, seed: u64) -> [f64; N_FEATURES + 1] {
+/// Returns the weights (bias last). Also the canopy classifier's trainer
+/// (`overhead::pixel_model`).
+pub fn train_dcd<const D: usize>(x: &[[f64; D]], y: &[bool], c: f64, seed: u64) -> [f64; D] {
     let n = x.len();
     // balanced class weights: each class carries half of the total penalty
     let n_pos = y.iter().filter(|&&v| v).count().max(1) as f64;
     let n_neg = (n as f64 - n_pos).max(1.0);
     let (c_pos, c_neg) = (c * n as f64 / (2.0 * n_pos), c * n as f64 / (2.0 * n_neg));
-    let mut w = [0.0; N_FEATURES + 1];
+    let mut w = [0.0; D];
     let mut alpha = vec![0.0; n];
     let q: Vec<f64> = x.iter().map(|r| r.iter().map(|v| v * v).sum()).collect();
     let mut order: Vec<usize> = (0..n).collect();
@@ -161,17 +162,18 @@ impl SvmModel {
     }
 }
 
-fn standardisation(values: &[[f32; N_FEATURES]]) -> ([f64; N_FEATURES], [f64; N_FEATURES]) {
+/// Mean and standard deviation (at least `MIN_SCALE`) of each feature.
+pub fn standardisation<const D: usize>(values: &[[f32; D]]) -> ([f64; D], [f64; D]) {
     let n = values.len().max(1) as f64;
-    let mut mean = [0.0; N_FEATURES];
-    let mut scale = [0.0; N_FEATURES];
+    let mut mean = [0.0; D];
+    let mut scale = [0.0; D];
     for v in values {
-        for k in 0..N_FEATURES {
+        for k in 0..D {
             mean[k] += v[k] as f64 / n;
         }
     }
     for v in values {
-        for k in 0..N_FEATURES {
+        for k in 0..D {
             scale[k] += (v[k] as f64 - mean[k]).powi(2) / n;
         }
     }

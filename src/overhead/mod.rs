@@ -5,7 +5,9 @@
 //! 0. area-averaged to the working resolution (`resample`; the thesis preset keeps the
 //!    native one), so every later stage, and every grid in [`CrownStages`], is at
 //!    [`work_georef`]'s resolution;
-//! 1. green index `g - r/2 - b/2 > t` ([`green`]);
+//! 1. vegetation index above a threshold ([`green`]; the thesis's `g - r/2 - b/2 > 13` by
+//!    default, or ExG, ExG-ExR, VARI, NDVI, darkness), or the canopy probability of a
+//!    classifier trained from labels ([`pixel_model`]);
 //! 2. luminance grey of the vegetation pixels;
 //! 3. Gaussian blur ([`blur`]);
 //! 4. binary image, 5. removal of objects below the noise area ([`binary`]);
@@ -29,6 +31,7 @@ pub(crate) mod entry;
 pub mod green;
 pub(crate) mod gwdt;
 pub mod merge;
+pub mod pixel_model;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod region;
 pub mod render;
@@ -53,7 +56,7 @@ pub use blur::BlurParams;
 pub use chm::ChmParams;
 pub use classify::{ClassifyParams, Crown, Position, Verdict};
 pub use entry::{crowns, CrownOptions, Overhead};
-pub use green::GreenParams;
+pub use green::{GreenParams, Index};
 pub use merge::MergeParams;
 pub use resample::ResampleParams;
 pub use scene::SceneStats;
@@ -81,7 +84,7 @@ pub struct CrownParams {
     pub source: Source,
     /// RGB only: the working resolution (stage 0).
     pub resample: ResampleParams,
-    /// RGB only: green index threshold (stage 1).
+    /// RGB only: vegetation index and its threshold (stage 1).
     pub green: GreenParams,
     /// RGB only: Gaussian blur (stage 3).
     pub blur: BlurParams,
@@ -100,7 +103,7 @@ pub struct CrownParams {
 /// Every intermediate of one run, for the CLI, the GUI and Rerun.
 #[derive(Debug, Clone, Default)]
 pub struct CrownStages {
-    /// Green index `g - r/2 - b/2` (0-255 scale; NaN = no data). RGB only.
+    /// The vegetation index of `green.index` (NaN = no data). RGB only.
     pub green_index: Option<Grid<f32>>,
     /// Vegetation mask (RGB: green index > t; CHM: height >= minimum).
     pub mask: Grid<bool>,
@@ -196,7 +199,7 @@ pub fn run_rgb(r: &Raster, p: &CrownParams) -> Result<CrownStages> {
 
 /// [`run_rgb`] with the statistics `scene`.
 fn run_rgb_in(r: &Raster, p: &CrownParams, scene: &SceneStats) -> Result<CrownStages> {
-    let own = green::check_rgb(r)?;
+    let own = green::check_bands(r, p.green.index)?;
     let scene = SceneStats { scale: Some(scene.scale.unwrap_or(own)), ..*scene };
     let k = resample::factor(r.georef.pixel_m, &p.resample);
     if k == 1 {
@@ -219,7 +222,7 @@ fn run_rgb_native(r: &Raster, p: &CrownParams, scene: &SceneStats) -> Result<Cro
     let px = r.georef.pixel_m;
     let scale = scene.scale.unwrap_or(1.0);
     let mut t = StageTimes::default();
-    let index = t.time("green_index", || green::green_index(r, scale)); // 1. green index
+    let index = t.time("green_index", || green::green_index(r, scale, &p.green)); // 1. index
     let mask = t.time("green_mask", || green::green_mask(&index, &p.green)); //    > t
     let grey = t.time("grey", || green::grey(r, scale, &mask)); // 2. luminance grey
     let blurred = t.time("blur", || blur::blur(&grey, &p.blur, px)); // 3. Gaussian blur

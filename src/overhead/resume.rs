@@ -19,6 +19,8 @@ use super::{
 /// The first stage a parameter change affects, in pipeline order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Stage {
+    /// Vegetation index or classifier: the index grid and everything after.
+    Index,
     /// Green threshold: mask, grey and everything after (the green index is kept).
     Green,
     /// Gaussian blur and after.
@@ -36,7 +38,13 @@ pub enum Stage {
 /// The earliest stage whose parameters differ between `old` and `new`, `None` when equal.
 /// A change of `source` or of the CHM parameters is reported as `Green` (a full run).
 pub fn first_changed(old: &CrownParams, new: &CrownParams) -> Option<Stage> {
-    if old.source != new.source || old.chm != new.chm || old.green != new.green {
+    if old.source != new.source || old.chm != new.chm {
+        Some(Stage::Green)
+    } else if (old.green.method, old.green.index, &old.green.model)
+        != (new.green.method, new.green.index, &new.green.model)
+    {
+        Some(Stage::Index)
+    } else if old.green != new.green {
         Some(Stage::Green)
     } else if old.blur != new.blur {
         Some(Stage::Blur)
@@ -59,15 +67,20 @@ pub fn resume(r: &Raster, p: &CrownParams, prev: &CrownStages, from: Stage) -> R
     if resolve_source(r, p.source) == Source::Chm || !same_shape(r, prev) {
         return run(r, p);
     }
-    let Some(index) = prev.green_index.as_ref() else {
+    if prev.green_index.is_none() {
         return run_rgb(r, p);
-    };
+    }
     let px = r.georef.pixel_m;
     let mut st = prev.clone();
     let mut t = StageTimes::default(); // only the stages run again
+    let scale = green::check_bands(r, p.green.index)?;
+    if from <= Stage::Index {
+        st.green_index = Some(t.time("green_index", || green::green_index(r, scale, &p.green)));
+        // 1.
+    }
     if from <= Stage::Green {
-        let scale = green::check_rgb(r)?;
-        st.mask = t.time("green_mask", || green::green_mask(index, &p.green)); // 1. green index > t
+        let index = st.green_index.as_ref().expect("kept or computed above");
+        st.mask = t.time("green_mask", || green::green_mask(index, &p.green)); // 1. index > t
         st.grey = t.time("grey", || green::grey(r, scale, &st.mask)); // 2. luminance grey
     }
     if from <= Stage::Blur {

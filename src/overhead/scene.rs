@@ -135,27 +135,22 @@ impl SceneStats {
 /// Pass 1 on the window `r` (input pixels): the sums over `core`, a rectangle of the working
 /// grid (see [`work_core`]).
 pub fn grey_sums(r: &Raster, p: &CrownParams, core: Rect) -> Result<GreySums> {
-    green::check_rgb(r)?;
+    green::check_bands(r, p.green.index)?;
     let work = working(r, p);
     let (w, h) = (work.width(), work.height());
     let (rb, gb, bb) = (&work.bands[0].data, &work.bands[1].data, &work.bands[2].data);
     let mut out = GreySums::default();
-    let t = p.green.threshold;
-    for y in core.1..(core.1 + core.3).min(h) {
-        for x in core.0..(core.0 + core.2).min(w) {
-            let i = y * w + x;
-            if !work.is_valid(i) {
-                continue;
-            }
-            out.max = out.max.max(rb[i]).max(gb[i]).max(bb[i]);
-            let index = gb[i] - 0.5 * rb[i] - 0.5 * bb[i];
-            let luma = green::luma(rb[i], gb[i], bb[i]);
-            for (s, sum) in SCALES.iter().zip(out.grey.iter_mut()) {
-                if s * index > t {
-                    sum.sum += (s * luma) as f64;
-                    sum.n += 1;
-                }
-            }
+    let core_px = || {
+        (core.1..(core.1 + core.3).min(h)).flat_map(move |y| (core.0..(core.0 + core.2).min(w)).map(move |x| y * w + x))
+    };
+    for i in core_px().filter(|&i| work.is_valid(i)) {
+        out.max = out.max.max(rb[i]).max(gb[i]).max(bb[i]);
+    }
+    for (&s, sum) in SCALES.iter().zip(out.grey.iter_mut()) {
+        let mask = green::green_mask(&green::green_index(&work, s, &p.green), &p.green);
+        for i in core_px().filter(|&i| work.is_valid(i) && mask.data[i]) {
+            sum.sum += (s * green::luma(rb[i], gb[i], bb[i])) as f64;
+            sum.n += 1;
         }
     }
     Ok(out)
@@ -164,11 +159,11 @@ pub fn grey_sums(r: &Raster, p: &CrownParams, core: Rect) -> Result<GreySums> {
 /// Pass 2 on the window `r` (input pixels) with pass 1's statistics: the sums over `core`,
 /// a rectangle of the working grid.
 pub fn crown_sums(r: &Raster, p: &CrownParams, stats: &SceneStats, core: Rect) -> Result<CrownSums> {
-    let own = green::check_rgb(r)?;
+    let own = green::check_bands(r, p.green.index)?;
     let work = working(r, p);
     let px = work.georef.pixel_m;
     let scale = stats.scale.unwrap_or(own);
-    let mask = green::green_mask(&green::green_index(&work, scale), &p.green);
+    let mask = green::green_mask(&green::green_index(&work, scale, &p.green), &p.green);
     let grey = green::grey(&work, scale, &mask);
     let blurred = blur::blur(&grey, &p.blur, px);
     let level_of = stats.grey_mean.or_else(|| grey.mean_on(&mask));

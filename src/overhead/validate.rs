@@ -7,6 +7,7 @@ use crate::error::{Error, Result};
 impl CrownParams {
     /// `Err` naming the first field out of range.
     pub fn validate(&self) -> Result<()> {
+        self.green.check()?;
         let (w, c, h) = (&self.watershed, &self.classify, &self.chm);
         let non_negative = [
             ("resample.work_gsd_m", self.resample.work_gsd_m),

@@ -4,8 +4,9 @@
 //!    (`super::surface`).
 //! 2. Colour each cell: crowns in species greens with a foliage texture (value noise at
 //!    0.5 m and 0.2 m) and per-tree tone, shaded by the sun (Lambert plus ambient); shrubs
-//!    olive; the ground a mix of brown soil, grey litter and yellowish dry grass. Shadows
-//!    keep only the ambient light.
+//!    olive; the ground a mix of brown soil, grey litter and yellowish dry grass, or a green
+//!    lawn greener than the crowns (`Ground::GreenGrass`). Shadows keep only the ambient
+//!    light.
 //! 3. Resample into the image grid through the georeferencing error: image pixel `q` shows
 //!    the true point `p` with `p + d(p) = q` (bilinear).
 //! 4. Sensor: Gaussian blur (PSF), Gaussian noise per channel, rounding to 8 bits.
@@ -13,7 +14,8 @@
 //!    (the same overhead survey, the same georeferencing error).
 //!
 //! Colours are chosen so that the green index `g - r/2 - b/2` is above 13 on lit and
-//! shaded crowns and below it on the ground (soil ~0, litter ~1, grass ~8).
+//! shaded crowns and below it on the dry ground (soil ~0, litter ~1, grass ~8); the lawn's is
+//! ~60, above the crowns' (~30-50).
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -33,6 +35,8 @@ const SHRUB_RGB: [f64; 3] = [96.0, 122.0, 62.0];
 const SOIL_RGB: [f64; 3] = [128.0, 104.0, 80.0];
 const LITTER_RGB: [f64; 3] = [114.0, 108.0, 100.0];
 const GRASS_RGB: [f64; 3] = [178.0, 160.0, 126.0];
+/// A watered lawn or a spring meadow (`Ground::GreenGrass`): greener than the crowns.
+const LAWN_RGB: [f64; 3] = [122.0, 176.0, 66.0];
 /// Share of light that is ambient (sky) rather than direct sun.
 const AMBIENT: f64 = 0.45;
 /// Shadowed cells keep this share of the ambient light.
@@ -66,6 +70,20 @@ pub struct RenderParams {
     pub texture: f64,
     /// Seed of texture and noise (default 5; combined with the world seed).
     pub seed: u64,
+    /// What covers the ground between the trees (default dry ground).
+    pub ground: Ground,
+}
+
+/// The ground cover of the orthophoto.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Ground {
+    /// Brown soil, grey litter and yellowish dry grass: greenness below the crowns'.
+    #[default]
+    Dry,
+    /// Green grass, greener and brighter than the crowns (oak savanna in spring, parkland):
+    /// the thesis's green index takes the ground for canopy.
+    GreenGrass,
 }
 
 impl Default for RenderParams {
@@ -79,6 +97,7 @@ impl Default for RenderParams {
             blur_px: 0.7,
             texture: 0.25,
             seed: 5,
+            ground: Ground::Dry,
         }
     }
 }
@@ -152,16 +171,20 @@ fn colour_surface(world: &World, s: &Surface, p: &RenderParams, seed: u64) -> Ve
             let direct = if s.shadow[i] { 0.0 } else { (1.0 - AMBIENT) * cos };
             let ambient = if s.shadow[i] { AMBIENT * SHADOW_AMBIENT } else { AMBIENT };
             let light = (ambient + direct) / flat;
-            let base = material(world, s.owner[i], x, y, p.texture, seed);
+            let base = material(world, s.owner[i], x, y, p, seed);
             [(base[0] * light) as f32, (base[1] * light) as f32, (base[2] * light) as f32]
         })
         .collect()
 }
 
 /// Unlit colour of the material `owner` at `(x, y)`.
-fn material(world: &World, owner: u32, x: f64, y: f64, texture: f64, seed: u64) -> [f64; 3] {
+fn material(world: &World, owner: u32, x: f64, y: f64, p: &RenderParams, seed: u64) -> [f64; 3] {
+    let texture = p.texture;
     if owner == OWNER_GROUND {
-        return ground_colour(x, y, seed);
+        return match p.ground {
+            Ground::Dry => ground_colour(x, y, seed),
+            Ground::GreenGrass => lawn_colour(x, y, seed),
+        };
     }
     if owner >= OWNER_SHRUB {
         let t = 1.0 + texture * fractal(seed ^ 0x5, x, y, FOLIAGE_SCALE_M.0);
@@ -187,6 +210,12 @@ fn ground_colour(x: f64, y: f64, seed: u64) -> [f64; 3] {
         out[k] = (soil * (1.0 - grass) + GRASS_RGB[k] * grass) * fine;
     }
     out
+}
+
+fn lawn_colour(x: f64, y: f64, seed: u64) -> [f64; 3] {
+    let patch = 1.0 + 0.12 * fractal(seed ^ 0x6A55, x, y, GROUND_SCALE_M.1);
+    let fine = 1.0 + 0.08 * value_noise(seed ^ 0xF1, x / 0.3, y / 0.3);
+    LAWN_RGB.map(|v| v * patch * fine)
 }
 
 /// Image-grid colour and CHM through the georeferencing error (bilinear in true space).
