@@ -165,6 +165,16 @@ fn the_cli_writes_a_preset_that_crowns_reads_and_refuses_bad_labels() {
         assert!(!out.status.success() && err.contains(why) && err.contains(&*name), "{err}");
         assert!(!bad.exists());
     }
+    // A height model: refused, naming the file (the tuner fits the RGB pipeline).
+    let Some(chm) = common::data_file("ForestTools/kootenayCHM.tif") else { return };
+    let pts = dir.path().join("pts.csv");
+    std::fs::write(&pts, "easting,northing\n439700,5526500\n439710,5526490\n439720,5526480\n439730,5526470\n").unwrap();
+    let out =
+        common::canopus().args(["tune", "crowns"]).arg(&chm).arg("--labels").arg(&pts).arg("-o").arg(&bad).output();
+    let out = out.unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("kootenayCHM.tif") && err.contains("CHM tuner"), "{err}");
+    assert!(!bad.exists());
 }
 
 #[test]

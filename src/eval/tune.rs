@@ -256,14 +256,20 @@ pub fn tune(
     tp: &TuneParams,
     progress: &(dyn Fn(usize, usize) -> bool + Sync),
 ) -> Result<Tuned> {
-    if resolve_source(r, start.source) == Source::Chm {
-        return Err(Error::format(&r.path, "a height model: the crown tuner fits the RGB pipeline's parameters"));
+    if resolve_source(r, start.source) == Source::Chm || r.bands.len() < 3 {
+        return Err(Error::format(
+            &r.path,
+            format!(
+                "{} band(s): the crown tuner fits the RGB pipeline's parameters (a CHM tuner is not built)",
+                r.bands.len()
+            ),
+        ));
     }
     start.validate()?;
     let mut s = Search { r, folds, tp, trials: Vec::new(), progress };
     s.try_all(Phase::Start, vec![start.clone()])?;
     let model = if tp.classifier {
-        classifier(r, folds, start).map_err(|e| e.to_string())
+        classifier(r, folds, start, tp.seed).map_err(|e| e.to_string())
     } else {
         Err("not asked for".into())
     };
@@ -277,12 +283,12 @@ pub fn tune(
 }
 
 /// The canopy classifier trained on the train fold, at the working resolution of `start`.
-fn classifier(r: &Raster, folds: &Folds, start: &CrownParams) -> Result<PixelModel> {
+fn classifier(r: &Raster, folds: &Folds, start: &CrownParams, seed: u64) -> Result<PixelModel> {
     let scale = green::check_bands(r, Index::Gmr)?;
     let discs = folds.train.discs();
     match resample::factor(r.georef.pixel_m, &start.resample) {
-        1 => pixel_model::train(r, scale, &discs, folds.train.area, 1),
-        k => pixel_model::train(&resample::downsample(r, k), scale, &discs, folds.train.area, 1),
+        1 => pixel_model::train(r, scale, &discs, folds.train.area, seed),
+        k => pixel_model::train(&resample::downsample(r, k), scale, &discs, folds.train.area, seed),
     }
 }
 
