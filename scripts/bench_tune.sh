@@ -6,7 +6,12 @@
 #      window (scripts/chm_treetops.py, numpy only); the tuner sees the west half's only; the
 #      defaults and the fitted preset are scored on the east half, for the orthophoto, with the
 #      CHM pipeline's own score beside them.
-# Usage: scripts/bench_tune.sh [CANOPUS] [PYTHON]  (a python with numpy, tifffile, imagecodecs)
+#   3. The CHM pipeline tuned on the same west half (`--source chm`), scored on the east half,
+#      with the tuner's local-maximum baseline on its own held-out fold.
+#   4. MixedConifer.laz (lidR): its CHM by `canopus chm`, truth = the top of each of lidR's
+#      segmented trees (scripts/las_tree_tops.py, laspy); the CHM pipeline tuned on the west
+#      half's trees, scored on the east half's.
+# Usage: scripts/bench_tune.sh [CANOPUS] [PYTHON]  (a python with numpy, tifffile, imagecodecs, laspy)
 set -euo pipefail
 CANOPUS=${1:-target/release/canopus}
 PY=${2:-python3}
@@ -38,3 +43,25 @@ ORTHO="$DATA/ForestTools/kootenayOrtho.tif"
 echo "RGB defaults, east half:  $(east_f1 "$OUT/rgb_default.csv")"
 echo "RGB fitted, east half:    $(east_f1 "$OUT/rgb_tuned.csv")"
 echo "CHM defaults, east half:  $(east_f1 "$OUT/chm_default.csv")"
+"$CANOPUS" tune crowns "$DATA/ForestTools/kootenayCHM.tif" --source chm --labels "$OUT/west.csv" -o "$OUT/kchm.json" | tail -6
+"$CANOPUS" crowns "$DATA/ForestTools/kootenayCHM.tif" --params "$OUT/kchm.json" -o "$OUT/chm_tuned.csv" > /dev/null
+echo "CHM fitted, east half:    $(east_f1 "$OUT/chm_tuned.csv")"
+
+echo "== MixedConifer (lidR): its 206 segmented trees as truth, west half to tune, east half to score"
+"$CANOPUS" chm "$DATA/lidR/MixedConifer.laz" -o "$OUT/mc.tif"
+"$PY" scripts/las_tree_tops.py "$DATA/lidR/MixedConifer.laz" "$OUT/mc_tops.csv"
+# The CHM spans easting 481260 .. 481350: the midline at 481305.
+MCMID=481305
+awk -F, -v m=$MCMID 'NR==1 || $1 < m' "$OUT/mc_tops.csv" > "$OUT/mc_west.csv"
+awk -F, -v m=$MCMID 'NR==1 || $1 >= m' "$OUT/mc_tops.csv" > "$OUT/mc_east.csv"
+mc_east_f1() {
+  awk -F, -v m=$MCMID 'NR==1 || $1 >= m' "$1" > "$1.east"
+  "$CANOPUS" eval crowns --pred "$1.east" --truth "$OUT/mc_east.csv" --max-dist 1.5
+}
+t0=$(date +%s.%N)
+"$CANOPUS" tune crowns "$OUT/mc.tif" --source chm --labels "$OUT/mc_west.csv" -o "$OUT/mc.json" | tail -6
+echo "wall $(echo "$(date +%s.%N) - $t0" | bc) s"
+"$CANOPUS" crowns "$OUT/mc.tif" --source chm -o "$OUT/mc_default.csv" > /dev/null
+"$CANOPUS" crowns "$OUT/mc.tif" --params "$OUT/mc.json" -o "$OUT/mc_tuned.csv" > /dev/null
+echo "CHM defaults, east half:  $(mc_east_f1 "$OUT/mc_default.csv")"
+echo "CHM fitted, east half:    $(mc_east_f1 "$OUT/mc_tuned.csv")"

@@ -114,7 +114,7 @@ fn green_grass_defeats_the_thesis_index_and_twenty_labels_fix_it() {
         ([lo[0].min(p.x), lo[1].min(p.y)], [hi[0].max(p.x), hi[1].max(p.y)])
     });
     let area = [lo[0] - d, lo[1] - d, hi[0] + d, hi[1] + d];
-    let model = canopus::overhead::pixel_model::train(&r, 1.0, labels, area, 1).unwrap();
+    let model = canopus::overhead::pixel_model::train(&r, 1.0, labels, &[], area, 1).unwrap();
     let p = CrownParams { green: GreenParams::classifier(model), ..CrownParams::default() };
     let learnt = score(&detections(&r, &p).into_iter().filter(far).collect::<Vec<_>>(), &rest, d);
     eprintln!("green grass: the classifier from 20 labels alone, F1 {:.3} on the {} others", learnt.f1, rest.len());
@@ -165,16 +165,29 @@ fn the_cli_writes_a_preset_that_crowns_reads_and_refuses_bad_labels() {
         assert!(!out.status.success() && err.contains(why) && err.contains(&*name), "{err}");
         assert!(!bad.exists());
     }
-    // A height model: refused, naming the file (the tuner fits the RGB pipeline).
+    // A height model run as RGB: refused, naming the file; with `--source chm` it is tuned,
+    // and the local-maximum baseline is printed beside the fit.
     let Some(chm) = common::data_file("ForestTools/kootenayCHM.tif") else { return };
     let pts = dir.path().join("pts.csv");
     std::fs::write(&pts, "easting,northing\n439700,5526500\n439710,5526490\n439720,5526480\n439730,5526470\n").unwrap();
-    let out =
-        common::canopus().args(["tune", "crowns"]).arg(&chm).arg("--labels").arg(&pts).arg("-o").arg(&bad).output();
-    let out = out.unwrap();
+    let tune_chm = |source: &[&str]| {
+        let mut c = common::canopus();
+        c.args(["tune", "crowns"]).arg(&chm).arg("--labels").arg(&pts).arg("-o").arg(&bad).args(["--budget", "20"]);
+        c.args(source).output().unwrap()
+    };
+    let out = tune_chm(&[]);
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success() && err.contains("kootenayCHM.tif") && err.contains("CHM tuner"), "{err}");
+    assert!(!out.status.success() && err.contains("kootenayCHM.tif") && err.contains("--source chm"), "{err}");
     assert!(!bad.exists());
+    let out = tune_chm(&["--source", "chm"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        text.lines().next().unwrap().contains("chm.window_slope") && text.contains("baseline   local maxima"),
+        "{text}"
+    );
+    let preset: serde_json::Value = serde_json::from_slice(&std::fs::read(&bad).unwrap()).unwrap();
+    assert_eq!(preset["crowns"]["source"], "chm");
 }
 
 #[test]

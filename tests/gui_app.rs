@@ -4,7 +4,8 @@
 //! undo and redo); a loaded cloud gets its stems drawn; the thesis matcher's grid starts and
 //! ICP iterates are stepped through and the shown E follows; the Simulation view plays the demo
 //! world's run and a run folder written like `canopus run`'s; "Fit parameters to my labels"
-//! runs the tuner on OSBS_029's boxes and the app takes its choice.
+//! runs the tuner on OSBS_029's boxes and the app takes its choice; a drag in background mode
+//! lays a stroke of background discs that save as `background` rows.
 #![cfg(feature = "gui")]
 
 mod common;
@@ -114,6 +115,60 @@ fn label_at_centre(files: &Files) -> Harness<'static, CanopusApp> {
     click_at(&mut h, rect.center());
     h.run_steps(2);
     h
+}
+
+/// Presses at `from`, moves to `to` in `steps` and releases.
+fn drag(h: &mut Harness<'static, CanopusApp>, from: egui::Pos2, to: egui::Pos2, steps: usize) {
+    let button = |pos, pressed| egui::Event::PointerButton {
+        pos,
+        button: egui::PointerButton::Primary,
+        pressed,
+        modifiers: egui::Modifiers::NONE,
+    };
+    h.hover_at(from);
+    h.step();
+    h.event(button(from, true));
+    h.step();
+    for k in 1..=steps {
+        h.event(egui::Event::PointerMoved(from + (to - from) * (k as f32 / steps as f32)));
+        h.step();
+    }
+    h.event(button(to, false));
+    h.step();
+}
+
+#[test]
+fn a_background_stroke_lays_discs_along_the_drag_and_saves_them() {
+    use canopus::app::labels::LabelKind;
+    let Some(tif) = common::data_file("DeepForest/OSBS_029.tif") else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("labels.csv");
+    let mut h = harness(Files { ortho: Some(tif), labels: Some(csv.clone()), ..Files::default() }, View::Overhead);
+    settle(&mut h);
+    h.get_by_label("Label mode").click();
+    h.get_by_label("background").click();
+    h.run_steps(2);
+    assert!(h.state().overhead.background, "the background radio did not switch the label kind");
+    let rect = h.state().overhead.plot_rect.expect("the overhead plot was drawn");
+    let (from, to) = (rect.center(), rect.center() + egui::vec2(rect.width() / 4.0, 0.0));
+    drag(&mut h, from, to, 40);
+    h.run_steps(2);
+    let discs: Vec<_> = h.state().labels.items.iter().filter(|l| l.kind == LabelKind::Background).copied().collect();
+    assert!(discs.len() >= 3, "a quarter of the plot's width laid {} background discs", discs.len());
+    assert_eq!(discs.len(), h.state().labels.items.len(), "the stroke also made other labels");
+    // Along the drag (east), about one radius apart.
+    let spacing = overhead_spacing(&discs);
+    assert!(discs.windows(2).all(|w| w[1].x > w[0].x), "{discs:?}");
+    assert!(spacing >= canopus::app::overhead_view::BACKGROUND_RADIUS_M * 0.99, "spacing {spacing}");
+    h.get_by_label("Save labels").click();
+    h.run_steps(2);
+    let saved = std::fs::read_to_string(&csv).unwrap();
+    assert_eq!(saved.lines().filter(|l| l.starts_with("background,")).count(), discs.len(), "{saved}");
+}
+
+/// The smallest distance between consecutive discs.
+fn overhead_spacing(discs: &[canopus::app::labels::Label]) -> f64 {
+    discs.windows(2).map(|w| (w[1].x - w[0].x).hypot(w[1].y - w[0].y)).fold(f64::MAX, f64::min)
 }
 
 #[test]

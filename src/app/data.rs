@@ -252,14 +252,22 @@ impl Data {
         }
     }
 
-    /// Starts fitting the crown parameters to the crown `labels`, from `p`, in at most
-    /// `budget` runs (see [`crate::eval::tune`]), matched within the view's radius.
-    pub fn start_tune(&mut self, ctx: &egui::Context, p: &CrownParams, labels: Vec<Disc>, budget: usize) {
+    /// Starts fitting the crown parameters to the crown `labels` and `background` discs, from
+    /// `p`, in at most `budget` runs (see [`crate::eval::tune`]), matched within the view's
+    /// radius.
+    pub fn start_tune(
+        &mut self,
+        ctx: &egui::Context,
+        p: &CrownParams,
+        labels: Vec<Disc>,
+        background: Vec<Disc>,
+        budget: usize,
+    ) {
         let Some(raster) = self.raster.clone() else { return };
         let p = p.clone();
         self.jobs.tune.start("fit parameters", ctx, move |prog| {
             let tp = TuneParams { budget, max_dist_m: super::overhead_view::CROWN_MATCH_M, ..TuneParams::default() };
-            let folds = split(&labels, tp.max_dist_m)?;
+            let folds = split(&labels, tp.max_dist_m)?.with_background(&background);
             tune(&raster, &folds, &p, &tp, &|done, all| {
                 prog.set(done as f64 / all.max(1) as f64);
                 !prog.cancelled()

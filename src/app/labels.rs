@@ -118,7 +118,7 @@ const RADIUS_RANGE_M: std::ops::RangeInclusive<f64> = 0.01..=50.0;
 pub fn selected_ui(ui: &mut egui::Ui, labels: &mut Labels) {
     let Some(i) = labels.selected.filter(|i| *i < labels.items.len()) else { return };
     let l = labels.items[i];
-    let kind = if l.kind == LabelKind::Stem { "stem" } else { "crown" };
+    let kind = l.kind.name();
     ui.group(|ui| {
         ui.label(format!("selected {kind} label: {:.2}, {:.2}", l.x, l.y));
         ui.horizontal(|ui| {

@@ -233,9 +233,12 @@ impl CanopusApp {
             self.state.crowns = p;
         }
         if std::mem::take(&mut self.overhead.want_tune) {
-            let crowns = self.labels.items.iter().filter(|l| l.kind == labels::LabelKind::Crown);
-            let labels = crowns.map(|l| crate::overhead::pixel_model::Disc { x: l.x, y: l.y, r: l.radius_m }).collect();
-            self.data.start_tune(ctx, &self.state.crowns, labels, self.state.tune_budget.0);
+            let discs = |k: labels::LabelKind| {
+                let of = self.labels.items.iter().filter(|l| l.kind == k);
+                of.map(|l| crate::overhead::pixel_model::Disc { x: l.x, y: l.y, r: l.radius_m }).collect()
+            };
+            let (crowns, background) = (discs(labels::LabelKind::Crown), discs(labels::LabelKind::Background));
+            self.data.start_tune(ctx, &self.state.crowns, crowns, background, self.state.tune_budget.0);
         }
     }
 

@@ -14,14 +14,19 @@ use super::labels::{Label, LabelKind, Labels, CROWN_RADIUS_M};
 use super::plot_util::{circle, pick_and_drag, score_line, PickResult};
 use super::state::{AppState, OverheadLayer};
 
-/// The outcome of a fit in one line: held-out and train F1 before and after.
+/// The outcome of a fit in one line: held-out and train F1 before and after (and, for a
+/// CHM, the plain local-maximum filter's).
 pub fn fit_summary(t: &Tuned) -> String {
     let (a, b) = (t.start(), &t.trials[t.best]);
     let head = format!("fit of {} settings: held-out F1 {:.3}", t.trials.len(), a.test.f1);
-    if t.kept_start {
+    let line = if t.kept_start {
         format!("{head}, kept (the best on train, {:.3}, scores {:.3} held out)", b.train.f1, b.test.f1)
     } else {
         format!("{head} -> {:.3} (train {:.3} -> {:.3})", b.test.f1, a.train.f1, b.train.f1)
+    };
+    match &t.baseline {
+        Some(l) => format!("{line}; local maxima within {} m: held-out {:.3}", l.radius_m, l.test.f1),
+        None => line,
     }
 }
 
@@ -31,6 +36,10 @@ pub const CROWN_MATCH_M: f64 = 2.0;
 const REJECTED: Color32 = Color32::from_rgb(230, 40, 40);
 const VALID: Color32 = Color32::from_rgb(40, 220, 60);
 const LABEL: Color32 = Color32::from_rgb(0, 200, 255);
+/// Background strokes are drawn in this colour.
+const BACKGROUND: Color32 = Color32::from_rgb(255, 150, 0);
+/// Radius of a background disc, and the spacing of the discs a stroke lays (m).
+pub const BACKGROUND_RADIUS_M: f64 = 1.0;
 
 /// Caches and transient UI state of the view.
 #[derive(Default)]
@@ -45,6 +54,10 @@ pub struct OverheadView {
     pub plot_rect: Option<egui::Rect>,
     /// "Fit parameters to my labels" was clicked (the app starts the job).
     pub want_tune: bool,
+    /// Label clicks and strokes mark background (no canopy) instead of crowns.
+    pub background: bool,
+    /// A background stroke is being drawn.
+    painting: bool,
 }
 
 impl OverheadView {
@@ -78,12 +91,21 @@ impl OverheadView {
         super::labels::selected_ui(ui, labels);
         ui.separator();
         ui.label("CrownParams");
+        let was = st.crowns.green.clone();
         super::params_ui::params_ui(ui, "crown_params", &mut st.crowns);
+        st.crowns.green.follow_stage(&was);
     }
 
     /// "Fit parameters to my labels": the button, its budget, progress and the outcome.
     fn fit_ui(&mut self, ui: &mut egui::Ui, st: &mut AppState, data: &Data, labels: &Labels) {
         let n = labels.points(LabelKind::Crown).len();
+        ui.horizontal(|ui| {
+            ui.label("label");
+            ui.radio_value(&mut self.background, false, "crowns");
+            ui.radio_value(&mut self.background, true, "background")
+                .on_hover_text("drag across ground, grass or road: discs the canopy classifier learns as not canopy");
+            ui.label(format!("({} background)", labels.points(LabelKind::Background).len()));
+        });
         ui.horizontal(|ui| {
             let ok = data.raster.is_some() && n >= MIN_LABELS && !data.jobs.tune.busy();
             let b = ui
@@ -91,7 +113,9 @@ impl OverheadView {
                 .on_hover_text(
                     "search the crown parameters for the best F1 on half the labels, checked on the other half",
                 )
-                .on_disabled_hover_text(format!("needs an orthophoto and {MIN_LABELS} or more crown labels ({n} now)"));
+                .on_disabled_hover_text(format!(
+                    "needs an orthophoto or CHM and {MIN_LABELS} or more crown labels ({n} now)"
+                ));
             self.want_tune |= b.clicked();
             ui.add(egui::DragValue::new(&mut st.tune_budget.0).range(10..=5000).prefix("budget "));
         });
@@ -145,25 +169,43 @@ impl OverheadView {
                     draw_crowns(pui, s, st);
                 }
                 if st.overlays.labels {
+                    draw_labels(pui, labels, LabelKind::Background);
                     draw_labels(pui, labels, LabelKind::Crown);
                 }
                 pui.pointer_coordinate()
             });
         self.pointer = resp.inner.map(|p| (p.x, p.y));
         self.plot_rect = Some(resp.response.rect);
-        let pick = pick_and_drag(
-            &resp.response,
-            self.pointer,
-            label_mode,
-            labels,
-            LabelKind::Crown,
-            &mut self.drag,
-            CROWN_RADIUS_M,
-        );
+        let (kind, radius_m) = if self.background {
+            (LabelKind::Background, BACKGROUND_RADIUS_M)
+        } else {
+            (LabelKind::Crown, CROWN_RADIUS_M)
+        };
+        let pick = pick_and_drag(&resp.response, self.pointer, label_mode, labels, kind, &mut self.drag, radius_m);
+        if label_mode && kind == LabelKind::Background {
+            self.paint(&resp.response, labels);
+        }
         match pick {
-            PickResult::Add(x, y) => labels.add(Label { kind: LabelKind::Crown, x, y, radius_m: CROWN_RADIUS_M }),
+            PickResult::Add(x, y) => labels.add(Label { kind, x, y, radius_m }),
             PickResult::Inspect(x, y) => self.inspected = label_at(&raster, stages.as_deref(), x, y),
             PickResult::None => {}
+        }
+    }
+}
+
+impl OverheadView {
+    /// A drag that starts off every label paints a background stroke: a disc each
+    /// [`BACKGROUND_RADIUS_M`] along the pointer's path.
+    fn paint(&mut self, resp: &egui::Response, labels: &mut Labels) {
+        if resp.drag_started() {
+            self.painting = self.drag.is_none();
+        }
+        if resp.drag_stopped() {
+            self.painting = false;
+        }
+        let Some((x, y)) = self.pointer.filter(|_| self.painting && resp.dragged()) else { return };
+        if labels.nearest(LabelKind::Background, x, y, BACKGROUND_RADIUS_M).is_none() {
+            labels.add(Label { kind: LabelKind::Background, x, y, radius_m: BACKGROUND_RADIUS_M });
         }
     }
 }
@@ -216,14 +258,15 @@ fn draw_crowns(pui: &mut egui_plot::PlotUi, s: &CrownStages, st: &AppState) {
     }
 }
 
-/// Draws the labels of `kind` as cyan circles (the selected one thicker).
+/// Draws the labels of `kind` as circles, cyan (background orange; the selected one thicker).
 pub fn draw_labels(pui: &mut egui_plot::PlotUi, labels: &Labels, kind: LabelKind) {
+    let (name, colour) = if kind == LabelKind::Background { ("background", BACKGROUND) } else { ("labels", LABEL) };
     for (i, l) in labels.items.iter().enumerate().filter(|(_, l)| l.kind == kind) {
         let w = if labels.selected == Some(i) { 3.0 } else { 1.5 };
-        pui.line(Line::new("labels", circle(l.x, l.y, l.radius_m)).color(LABEL).width(w).allow_hover(false));
+        pui.line(Line::new(name, circle(l.x, l.y, l.radius_m)).color(colour).width(w).allow_hover(false));
     }
     let pts: Vec<[f64; 2]> = labels.items.iter().filter(|l| l.kind == kind).map(|l| [l.x, l.y]).collect();
-    pui.points(Points::new("labels", pts).shape(MarkerShape::Cross).radius(5.0).color(LABEL).allow_hover(false));
+    pui.points(Points::new(name, pts).shape(MarkerShape::Cross).radius(5.0).color(colour).allow_hover(false));
 }
 
 /// The watershed label under a map coordinate.

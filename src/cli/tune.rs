@@ -6,13 +6,14 @@ use std::path::{Path, PathBuf};
 
 use clap::{Args, Subcommand};
 
-use canopus::eval::crowns::read_truth;
-use canopus::eval::tune::{split, tune, Trial, TuneParams, Tuned, AXES};
+use canopus::eval::crowns::read_labels;
+use canopus::eval::tune::{axes_of, split, tune, Axis, Trial, TuneParams, Tuned};
 use canopus::io::geotiff::read_raster;
 use canopus::io::maps::write_atomic;
+use canopus::overhead::{resolve_source, Source};
 use canopus::Result;
 
-use super::crowns::crown_params;
+use super::crowns::{crown_params, SourceArg};
 
 /// Arguments of `canopus tune`.
 #[derive(Debug, Args)]
@@ -31,11 +32,13 @@ pub enum TuneWhat {
 /// Arguments of `canopus tune crowns`.
 #[derive(Debug, Args)]
 pub struct TuneCrownsArgs {
-    /// The orthophoto the labels were made on.
+    /// The orthophoto or canopy height model the labels were made on (a one-band float
+    /// raster is tuned as a CHM, or with `--params` naming `"source": "chm"`).
     pub image: PathBuf,
-    /// Crown labels: the GUI's label CSV (kind,x,y,radius_m), pixel boxes
-    /// (xmin,ymin,xmax,ymax) or points (easting,northing). Every crown inside the labelled
-    /// area should be labelled: the area's other detections count as false.
+    /// Crown labels: the GUI's label CSV (kind,x,y,radius_m; its `background` rows are discs
+    /// of ground for the canopy classifier), pixel boxes (xmin,ymin,xmax,ymax) or points
+    /// (easting,northing). Every crown inside the labelled area should be labelled: the
+    /// area's other detections count as false.
     #[arg(long)]
     pub labels: PathBuf,
     /// The preset to write (`{"crowns": {...}}`, for `--params` of crowns, map and gui); the
@@ -45,6 +48,9 @@ pub struct TuneCrownsArgs {
     /// The parameters to start from (a crowns preset); the defaults otherwise.
     #[arg(long)]
     pub params: Option<PathBuf>,
+    /// Overhead source (`chm` for a canopy height model); overrides the preset's `source`.
+    #[arg(long, value_enum)]
+    pub source: Option<SourceArg>,
     /// Largest number of settings tried, the start included.
     #[arg(long, default_value_t = TuneParams::default().budget)]
     pub budget: usize,
@@ -62,16 +68,20 @@ pub struct TuneCrownsArgs {
 /// Runs `canopus tune`.
 pub fn run(a: TuneArgs) -> Result<()> {
     let TuneWhat::Crowns(a) = a.what;
-    let start = crown_params(a.params.as_deref(), None)?;
+    let start = crown_params(a.params.as_deref(), a.source)?;
     let r = read_raster(&a.image)?;
-    let labels = read_truth(&a.labels, &r.georef)?;
+    let set = read_labels(&a.labels, &r.georef)?;
+    let labels = set.crowns;
     let tp = TuneParams { budget: a.budget.max(1), max_dist_m: a.max_dist, seed: a.seed, classifier: !a.no_classifier };
-    let folds = split(&labels, tp.max_dist_m).map_err(|e| canopus::Error::format(&a.labels, e.to_string()))?;
+    let folds = split(&labels, tp.max_dist_m)
+        .map_err(|e| canopus::Error::format(&a.labels, e.to_string()))?
+        .with_background(&set.background);
     eprintln!(
-        "tune: {} labels, {} to train on, {} held out; up to {} settings",
+        "tune: {} labels, {} to train on, {} held out, {} background discs; up to {} settings",
         labels.len(),
         folds.train.truth.len(),
         folds.test.truth.len(),
+        folds.background.len(),
         tp.budget
     );
     let t0 = std::time::Instant::now();
@@ -81,12 +91,13 @@ pub fn run(a: TuneArgs) -> Result<()> {
     })?;
     let secs = t0.elapsed().as_secs_f64();
     eprintln!();
-    let table = table_csv(&out.trials);
+    let chm = resolve_source(&r, start.source) == Source::Chm;
+    let table = table_csv(axes_of(&r, &start), chm, &out.trials);
     print!("{table}");
     let preset = serde_json::json!({ "crowns": out.chosen });
     write_atomic(&a.output, (serde_json::to_string_pretty(&preset).expect("json") + "\n").as_bytes())?;
     write_atomic(&trials_path(&a.output), table.as_bytes())?;
-    print_summary(&out, secs, &a.output);
+    print_summary(&out, chm, secs, &a.output);
     Ok(())
 }
 
@@ -96,16 +107,17 @@ fn trials_path(preset: &Path) -> PathBuf {
     preset.with_file_name(format!("{stem}.trials.csv"))
 }
 
-/// One row per setting: its phase, index, every tuned axis and its scores on both folds.
-fn table_csv(trials: &[Trial]) -> String {
-    let names: Vec<&str> = AXES.iter().map(|a| a.name).collect();
-    let mut s = format!("n,phase,green,{},train_f1,train_p,train_r,test_f1\n", names.join(","));
+/// One row per setting: its phase, first stage (index, classifier, or for a CHM the tree's
+/// position), every tuned axis and its scores on both folds.
+fn table_csv(axes: &[Axis], chm: bool, trials: &[Trial]) -> String {
+    let names: Vec<&str> = axes.iter().map(|a| a.name).collect();
+    let mut s = format!("n,phase,stage,{},train_f1,train_p,train_r,test_f1\n", names.join(","));
     for (i, t) in trials.iter().enumerate() {
-        let axes: Vec<String> = AXES.iter().map(|a| format!("{:.3}", (a.get)(&t.params))).collect();
+        let axes: Vec<String> = axes.iter().map(|a| format!("{:.3}", (a.get)(&t.params))).collect();
         let phase = serde_json::to_value(t.phase).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default();
         s.push_str(&format!(
             "{i},{phase},{},{},{:.3},{:.3},{:.3},{:.3}\n",
-            stage_name(&t.params),
+            stage_name(&t.params, chm),
             axes.join(","),
             t.train.f1,
             t.train.precision,
@@ -116,26 +128,34 @@ fn table_csv(trials: &[Trial]) -> String {
     s
 }
 
-/// The first stage of a setting: its index, or `classifier`.
-fn stage_name(p: &canopus::overhead::CrownParams) -> &'static str {
-    match p.green.method {
-        canopus::overhead::green::Method::Classifier => "classifier",
-        canopus::overhead::green::Method::Index => p.green.index.name(),
+/// The first stage of a setting: its index, or `classifier`; for a CHM, the tree's position.
+fn stage_name(p: &canopus::overhead::CrownParams, chm: bool) -> &'static str {
+    use canopus::overhead::{classify::Position, green::Method};
+    match (chm, p.green.method, p.classify.position) {
+        (true, _, Position::Marker) => "treetop",
+        (true, _, Position::Centroid) => "centroid",
+        (_, Method::Classifier, _) => "classifier",
+        (_, Method::Index, _) => p.green.index.name(),
     }
 }
 
-fn print_summary(out: &Tuned, secs: f64, preset: &Path) {
+fn print_summary(out: &Tuned, chm: bool, secs: f64, preset: &Path) {
     let (start, best) = (out.start(), &out.trials[out.best]);
     println!("settings   {} in {secs:.1} s", out.trials.len());
     println!("start      train F1 {:.3}, held-out F1 {:.3}", start.train.f1, start.test.f1);
     println!(
         "best       #{} ({}): train F1 {:.3}, held-out F1 {:.3}",
         out.best,
-        stage_name(&best.params),
+        stage_name(&best.params, chm),
         best.train.f1,
         best.test.f1
     );
-    if let Some(why) = &out.no_classifier {
+    if let Some(b) = &out.baseline {
+        println!(
+            "baseline   local maxima within {} m: train F1 {:.3}, held-out F1 {:.3}",
+            b.radius_m, b.train.f1, b.test.f1
+        );
+    } else if let Some(why) = &out.no_classifier {
         println!("classifier not tried: {why}");
     }
     if out.kept_start {

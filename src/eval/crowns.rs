@@ -8,6 +8,7 @@ use crate::error::{Error, Result};
 use crate::eval::assign::match_points;
 use crate::geo::GeoRef;
 use crate::io::csv_table::CsvTable;
+use crate::io::labels::LabelKind;
 use crate::overhead::pixel_model::Disc;
 
 /// Detection scores of a one-to-one matching within a radius.
@@ -72,20 +73,39 @@ pub const DEFAULT_RADIUS_M: f64 = 1.5;
 /// (`easting,northing` or `x,y`, with `crown_radius_m` when the file has it, else
 /// [`DEFAULT_RADIUS_M`]).
 pub fn read_truth(path: &Path, georef: &GeoRef) -> Result<Vec<Disc>> {
+    Ok(read_labels(path, georef)?.crowns)
+}
+
+/// Crown labels and background discs (ground the canopy classifier learns from).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct LabelSet {
+    /// The crowns.
+    pub crowns: Vec<Disc>,
+    /// Discs with no canopy: the label CSV's `background` rows (none from other formats).
+    pub background: Vec<Disc>,
+}
+
+/// [`read_truth`] with the background discs of a label CSV.
+pub fn read_labels(path: &Path, georef: &GeoRef) -> Result<LabelSet> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     let header = text.lines().next().unwrap_or("");
     if header.trim() == "kind,x,y,radius_m" {
         let labels = crate::io::labels::parse(path, &text)?;
-        let crowns: Vec<Disc> = labels
-            .iter()
-            .filter(|l| l.kind == crate::io::labels::LabelKind::Crown)
-            .map(|l| Disc { x: l.x, y: l.y, r: l.radius_m })
-            .collect();
-        if crowns.is_empty() && !labels.is_empty() {
+        let of = |k: LabelKind| -> Vec<Disc> {
+            labels.iter().filter(|l| l.kind == k).map(|l| Disc { x: l.x, y: l.y, r: l.radius_m }).collect()
+        };
+        let set = LabelSet { crowns: of(LabelKind::Crown), background: of(LabelKind::Background) };
+        if set.crowns.is_empty() && labels.iter().any(|l| l.kind == LabelKind::Stem) {
             return Err(Error::format(path, "holds stem labels only: label crowns on the overhead image"));
         }
-        return Ok(crowns);
+        return Ok(set);
     }
+    Ok(LabelSet { crowns: read_crown_rows(path, &text, georef)?, background: Vec::new() })
+}
+
+/// Crowns from pixel boxes or a CSV of points.
+fn read_crown_rows(path: &Path, text: &str, georef: &GeoRef) -> Result<Vec<Disc>> {
+    let header = text.lines().next().unwrap_or("");
     if header.split(',').any(|c| c.trim().eq_ignore_ascii_case("xmin")) {
         return box_discs(path, georef);
     }

@@ -13,12 +13,19 @@
 //!    (`overhead::pixel_model`), are tried at a spread of thresholds with the other
 //!    parameters at the start's; a Latin hypercube over the [`AXES`] with the two best
 //!    screened first stages; and local refinement, coordinate steps of each axis from the
-//!    best so far, the steps halved when no step improves.
+//!    best so far, the steps halved when no step improves. When the refinement converges
+//!    with budget left, another hypercube and refinement follow.
 //!
 //!    Settings are ranked by train F1, then by train RMS distance, then by order.
 //! 3. The best is kept only when its held-out F1 is at least the start's; otherwise the start
 //!    is, and [`Tuned::kept_start`] says so. A written preset is never worse than the start
 //!    on the held-out fold.
+//!
+//! A canopy height model is tuned the same way over [`CHM_AXES`]: its screening tries the
+//! tree's position (treetop or region centroid) with and without smoothing, flat or growing
+//! with height. Beside it the plain local-maximum filter (a fixed window, no smoothing, no
+//! watershed, its radius chosen on the train fold) is scored on the same folds, so the run
+//! says what the pipeline adds: [`Tuned::baseline`].
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -28,6 +35,8 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::eval::crowns::{score, Score};
 use crate::io::geotiff::Raster;
+use crate::overhead::chm::{self, ChmParams};
+use crate::overhead::classify::Position;
 use crate::overhead::green::{self, Index, Method};
 use crate::overhead::pixel_model::{self, Disc, PixelModel};
 use crate::overhead::{resample, resolve_source, run, CrownParams, GreenParams, Source};
@@ -85,6 +94,17 @@ pub struct Folds {
     pub train: Fold,
     /// Reported only.
     pub test: Fold,
+    /// Background discs the canopy classifier takes as ground; none in the held-out area.
+    pub background: Vec<Disc>,
+}
+
+impl Folds {
+    /// These folds with the background discs of `bg` that lie outside the held-out area.
+    pub fn with_background(mut self, bg: &[Disc]) -> Folds {
+        let [x0, y0, x1, y1] = self.test.area;
+        self.background = bg.iter().copied().filter(|d| !(d.x >= x0 && d.x < x1 && d.y >= y0 && d.y < y1)).collect();
+        self
+    }
 }
 
 /// Fewest labels [`split`] accepts (two per fold).
@@ -117,7 +137,7 @@ pub fn split(labels: &[Disc], margin: f64) -> Result<Folds> {
     if train.truth.len() < 2 || test.truth.len() < 2 {
         return Err(Error::param(None, "the labels lie on one line across their longer extent: spread them out"));
     }
-    Ok(Folds { train, test })
+    Ok(Folds { train, test, background: Vec::new() })
 }
 
 fn bounds(pts: &[Disc]) -> ([f64; 2], [f64; 2]) {
@@ -142,6 +162,60 @@ fn threshold_range(p: &CrownParams) -> (f64, f64) {
     let (a, b) = p.green.threshold_range();
     (f64::from(a), f64::from(b))
 }
+
+/// The tuned parameters of the pipeline `p` runs.
+pub fn axes_of(r: &Raster, p: &CrownParams) -> &'static [Axis] {
+    match resolve_source(r, p.source) {
+        Source::Chm => &CHM_AXES,
+        _ => &AXES,
+    }
+}
+
+/// The CHM pipeline's tuned parameters (the position is chosen by screening).
+pub const CHM_AXES: [Axis; 7] = [
+    Axis {
+        name: "chm.min_height_m",
+        range: |_| (1.0, 8.0),
+        get: |p| p.chm.min_height_m,
+        set: |p, v| p.chm.min_height_m = v,
+    },
+    Axis {
+        name: "chm.window_base_m",
+        range: |_| (0.2, 2.5),
+        get: |p| p.chm.window_base_m,
+        set: |p, v| p.chm.window_base_m = v,
+    },
+    Axis {
+        name: "chm.window_slope",
+        range: |_| (0.0, 0.15),
+        get: |p| p.chm.window_slope,
+        set: |p, v| p.chm.window_slope = v,
+    },
+    Axis {
+        name: "chm.smooth_sigma_m",
+        range: |_| (0.0, 1.0),
+        get: |p| p.chm.smooth_sigma_m,
+        set: |p, v| p.chm.smooth_sigma_m = v,
+    },
+    Axis {
+        name: "chm.smooth_slope",
+        range: |_| (0.0, 0.05),
+        get: |p| p.chm.smooth_slope,
+        set: |p, v| p.chm.smooth_slope = v,
+    },
+    Axis {
+        name: "classify.min_diameter_m",
+        range: |_| (0.0, 3.0),
+        get: |p| p.classify.min_diameter_m,
+        set: |p, v| p.classify.min_diameter_m = v,
+    },
+    Axis {
+        name: "classify.max_eccentricity",
+        range: |_| (0.7, 1.0),
+        get: |p| p.classify.max_eccentricity,
+        set: |p, v| p.classify.max_eccentricity = v,
+    },
+];
 
 /// The RGB pipeline's tuned parameters (the index itself is chosen by screening).
 pub const AXES: [Axis; 9] = [
@@ -237,7 +311,25 @@ pub struct Tuned {
     pub kept_start: bool,
     /// Why the canopy classifier was not tried, when it was not.
     pub no_classifier: Option<String>,
+    /// For a CHM, the plain local-maximum filter on the same folds.
+    pub baseline: Option<Baseline>,
 }
+
+/// The plain local-maximum filter of a CHM: every cell at least the start's
+/// `chm.min_height_m` tall that is the highest within a fixed radius, unsmoothed; the radius
+/// is the best on the train fold of [`BASELINE_RADII_M`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Baseline {
+    /// The radius chosen, metres.
+    pub radius_m: f64,
+    /// Its score on the train fold.
+    pub train: Score,
+    /// Its score on the held-out fold.
+    pub test: Score,
+}
+
+/// The fixed window radii the local-maximum baseline chooses from, metres.
+pub const BASELINE_RADII_M: [f64; 10] = [0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0];
 
 impl Tuned {
     /// The starting setting's trial.
@@ -256,30 +348,70 @@ pub fn tune(
     tp: &TuneParams,
     progress: &(dyn Fn(usize, usize) -> bool + Sync),
 ) -> Result<Tuned> {
-    if resolve_source(r, start.source) == Source::Chm || r.bands.len() < 3 {
+    start.validate()?;
+    let source = resolve_source(r, start.source);
+    if source != Source::Chm && r.bands.len() < 3 {
         return Err(Error::format(
             &r.path,
-            format!(
-                "{} band(s): the crown tuner fits the RGB pipeline's parameters (a CHM tuner is not built)",
-                r.bands.len()
-            ),
+            format!("{} band(s): the RGB pipeline needs 3 (run a CHM with --source chm)", r.bands.len()),
         ));
     }
-    start.validate()?;
-    let mut s = Search { r, folds, tp, trials: Vec::new(), progress };
+    let mut s = Search { r, folds, tp, axes: axes_of(r, start), trials: Vec::new(), progress };
     s.try_all(Phase::Start, vec![start.clone()])?;
-    let model = if tp.classifier {
-        classifier(r, folds, start, tp.seed).map_err(|e| e.to_string())
+    let (model, baseline) = if source == Source::Chm {
+        let baseline = local_max_baseline(r, folds, start, tp.max_dist_m);
+        s.screen_chm(start, &baseline)?;
+        (Err("a CHM has no colours to classify".into()), Some(baseline))
     } else {
-        Err("not asked for".into())
+        let model = if tp.classifier {
+            classifier(r, folds, start, tp.seed).map_err(|e| e.to_string())
+        } else {
+            Err("not asked for".into())
+        };
+        s.screen(start, model.as_ref().ok())?;
+        (model, None)
     };
-    s.screen(start, model.as_ref().ok())?;
-    s.design()?;
-    s.refine()?;
+    while s.left() > 0 {
+        let before = s.trials.len();
+        s.design()?;
+        s.refine()?;
+        if s.trials.len() == before {
+            break;
+        }
+    }
     let best = s.best();
     let kept_start = s.trials[best].test.f1 < s.trials[0].test.f1;
     let chosen = if kept_start { start.clone() } else { s.trials[best].params.clone() };
-    Ok(Tuned { trials: s.trials, best, chosen, kept_start, no_classifier: model.err() })
+    Ok(Tuned { trials: s.trials, best, chosen, kept_start, no_classifier: model.err(), baseline })
+}
+
+/// The CHM pipeline set to find what `b` finds: a fixed window of its radius, no smoothing,
+/// every region kept, the tree at its treetop.
+fn as_pipeline(start: &CrownParams, b: &Baseline) -> CrownParams {
+    let mut p = start.clone();
+    (p.chm.window_base_m, p.chm.window_slope, p.chm.smooth_sigma_m, p.chm.smooth_slope) = (b.radius_m, 0.0, 0.0, 0.0);
+    (p.classify.min_diameter_m, p.classify.max_diameter_m, p.classify.max_eccentricity) = (0.0, 1e3, 1.0);
+    p.classify.position = Position::Marker;
+    p
+}
+
+/// The fixed-window local-maximum filter of `r`'s heights at each of [`BASELINE_RADII_M`],
+/// the best on the train fold.
+pub fn local_max_baseline(r: &Raster, folds: &Folds, start: &CrownParams, max_dist: f64) -> Baseline {
+    let h = chm::heights(r);
+    let px = r.georef.pixel_m;
+    let all: Vec<Baseline> = BASELINE_RADII_M
+        .par_iter()
+        .map(|&radius_m| {
+            let p = ChmParams { window_base_m: radius_m, window_slope: 0.0, ..start.chm.clone() };
+            let pred: Vec<(f64, f64)> = chm::treetops(&h, &p, px)
+                .into_iter()
+                .map(|(x, y)| r.georef.to_map(x as f64 + 0.5, y as f64 + 0.5))
+                .collect();
+            Baseline { radius_m, train: folds.train.score(&pred, max_dist), test: folds.test.score(&pred, max_dist) }
+        })
+        .collect();
+    all.into_iter().reduce(|a, b| if b.train.f1 > a.train.f1 { b } else { a }).expect("BASELINE_RADII_M is not empty")
 }
 
 /// The canopy classifier trained on the train fold, at the working resolution of `start`.
@@ -287,8 +419,8 @@ fn classifier(r: &Raster, folds: &Folds, start: &CrownParams, seed: u64) -> Resu
     let scale = green::check_bands(r, Index::Gmr)?;
     let discs = folds.train.discs();
     match resample::factor(r.georef.pixel_m, &start.resample) {
-        1 => pixel_model::train(r, scale, &discs, folds.train.area, seed),
-        k => pixel_model::train(&resample::downsample(r, k), scale, &discs, folds.train.area, seed),
+        1 => pixel_model::train(r, scale, &discs, &folds.background, folds.train.area, seed),
+        k => pixel_model::train(&resample::downsample(r, k), scale, &discs, &folds.background, folds.train.area, seed),
     }
 }
 
@@ -296,6 +428,7 @@ struct Search<'a> {
     r: &'a Raster,
     folds: &'a Folds,
     tp: &'a TuneParams,
+    axes: &'static [Axis],
     trials: Vec<Trial>,
     progress: &'a (dyn Fn(usize, usize) -> bool + Sync),
 }
@@ -346,8 +479,24 @@ impl Search<'_> {
         self.try_all(Phase::Screen, params)
     }
 
-    /// A Latin hypercube over [`AXES`] with the two best screened indices, on 40 % of what
-    /// is left.
+    /// A CHM's screening: the baseline's filter as pipeline parameters (so the search
+    /// starts from it), and the treetop or the region centroid as the tree, each unsmoothed,
+    /// smoothed by 0.3 m, and smoothed by 0.03 m per metre of height.
+    fn screen_chm(&mut self, start: &CrownParams, baseline: &Baseline) -> Result<()> {
+        let mut params = vec![as_pipeline(start, baseline)];
+        for position in [Position::Marker, Position::Centroid] {
+            for (sigma, slope) in [(0.0, 0.0), (0.3, 0.0), (0.0, 0.03)] {
+                let mut p = start.clone();
+                p.classify.position = position;
+                (p.chm.smooth_sigma_m, p.chm.smooth_slope) = (sigma, slope);
+                params.push(p);
+            }
+        }
+        self.try_all(Phase::Screen, params)
+    }
+
+    /// A Latin hypercube over the axes with the two best screened first stages, on 40 % of
+    /// what is left.
     fn design(&mut self) -> Result<()> {
         let n = self.left() * 2 / 5;
         let seeds = self.top_indices(2);
@@ -355,11 +504,11 @@ impl Search<'_> {
             return Ok(());
         }
         let mut rng = ChaCha8Rng::seed_from_u64(self.tp.seed);
-        let strata: Vec<Vec<usize>> = AXES.iter().map(|_| shuffled(n, &mut rng)).collect();
+        let strata: Vec<Vec<usize>> = self.axes.iter().map(|_| shuffled(n, &mut rng)).collect();
         let params = (0..n)
             .map(|k| {
                 let mut p = seeds[k % seeds.len()].clone();
-                for (a, s) in AXES.iter().zip(&strata) {
+                for (a, s) in self.axes.iter().zip(&strata) {
                     let (lo, hi) = (a.range)(&p);
                     (a.set)(&mut p, lo + (hi - lo) * (s[k] as f64 + rng.gen::<f64>()) / n as f64);
                 }
@@ -370,7 +519,7 @@ impl Search<'_> {
     }
 
     /// The params of the best trial of each of the `k` best first stages (index or
-    /// classifier).
+    /// classifier, and the tree's position).
     fn top_indices(&self, k: usize) -> Vec<CrownParams> {
         let mut out: Vec<CrownParams> = Vec::new();
         let mut order: Vec<usize> = (0..self.trials.len()).collect();
@@ -378,7 +527,8 @@ impl Search<'_> {
         for i in order {
             let p = &self.trials[i].params;
             let stage = |q: &CrownParams| {
-                (q.green.method, if q.green.method == Method::Index { Some(q.green.index) } else { None })
+                let index = if q.green.method == Method::Index { Some(q.green.index) } else { None };
+                (q.green.method, index, q.classify.position)
             };
             if out.len() < k && out.iter().all(|o| stage(o) != stage(p)) {
                 out.push(p.clone());
@@ -394,7 +544,7 @@ impl Search<'_> {
         while self.left() > 0 && step >= 1.0 / 64.0 {
             let from = self.best();
             let base = self.trials[from].params.clone();
-            let params: Vec<CrownParams> = AXES.iter().flat_map(|a| neighbours(&base, a, step)).collect();
+            let params: Vec<CrownParams> = self.axes.iter().flat_map(|a| neighbours(&base, a, step)).collect();
             if params.is_empty() {
                 break;
             }
@@ -464,7 +614,7 @@ mod tests {
     #[test]
     fn every_axis_reads_what_it_writes_within_its_range() {
         let mut p = CrownParams::default();
-        for a in &AXES {
+        for a in AXES.iter().chain(&CHM_AXES) {
             let (lo, hi) = (a.range)(&p);
             let v = 0.3 * lo + 0.7 * hi;
             (a.set)(&mut p, v);

@@ -20,18 +20,32 @@ pub enum LabelKind {
     Stem,
     /// A tree crown (from the overhead image).
     Crown,
+    /// A disc of the overhead image with no canopy (ground, grass, road): a background
+    /// stroke that the canopy classifier trains on as ground.
+    Background,
+}
+
+impl LabelKind {
+    /// Its name in the label CSV and GeoJSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            LabelKind::Stem => "stem",
+            LabelKind::Crown => "crown",
+            LabelKind::Background => "background",
+        }
+    }
 }
 
 /// One hand label.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Label {
-    /// Stem or crown.
+    /// Stem, crown or background.
     pub kind: LabelKind,
     /// Easting, or the cloud's x (m).
     pub x: f64,
     /// Northing, or the cloud's y (m).
     pub y: f64,
-    /// The stem's or the crown's radius (m).
+    /// The stem's, the crown's or the background disc's radius (m).
     pub radius_m: f64,
 }
 
@@ -50,7 +64,7 @@ pub fn save(csv: &Path, labels: &[Label], epsg: Option<u32>) -> Result<()> {
 pub fn csv_text(labels: &[Label]) -> String {
     let mut s = String::from("kind,x,y,radius_m\n");
     for l in labels {
-        let kind = if l.kind == LabelKind::Stem { "stem" } else { "crown" };
+        let kind = l.kind.name();
         s.push_str(&format!("{kind},{:.3},{:.3},{:.3}\n", l.x, l.y, l.radius_m));
     }
     s
@@ -102,7 +116,8 @@ fn parse_row(csv: &Path, line: usize, row: &str) -> Result<Label> {
     let kind = match f[0] {
         "stem" => LabelKind::Stem,
         "crown" => LabelKind::Crown,
-        k => return Err(bad(&format!("kind '{k}' is not stem or crown"))),
+        "background" => LabelKind::Background,
+        k => return Err(bad(&format!("kind '{k}' is not stem, crown or background"))),
     };
     let num = |s: &str, name: &str| {
         s.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| bad(&format!("{name} '{s}' is not a number")))
@@ -119,11 +134,13 @@ mod tests {
         let l = [
             Label { kind: LabelKind::Stem, x: 404210.1234, y: 3285150.5, radius_m: 0.15 },
             Label { kind: LabelKind::Crown, x: -3.0, y: 7.25, radius_m: 1.5 },
+            Label { kind: LabelKind::Background, x: 1.0, y: 2.0, radius_m: 1.0 },
         ];
         let p = Path::new("l.csv");
         let back = parse(p, &csv_text(&l)).unwrap();
-        assert_eq!(back.len(), 2);
+        assert_eq!(back.len(), 3);
         assert!((back[0].x - l[0].x).abs() <= 5e-4 && back[1].kind == LabelKind::Crown);
+        assert_eq!(back[2].kind, LabelKind::Background);
         let err = |t: &str| parse(p, t).unwrap_err().to_string();
         assert!(err("kind,x,y,radius_m\nstem,1,2,0.1\nstem,NaN,2,0.1\n").contains("line 3: x 'NaN'"));
         assert!(err("kind,x,y,radius_m\ntree,1,2,0.1\n").contains("kind 'tree'"));

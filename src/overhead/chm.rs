@@ -1,6 +1,9 @@
 //! The canopy height model as the overhead source.
 //!
-//! 1. Heights of the valid cells (nodata and NaN -> 0), optionally smoothed.
+//! 1. Heights of the valid cells (nodata and NaN -> 0), optionally smoothed by a Gaussian
+//!    whose sigma grows with height, `sigma = smooth_sigma_m + smooth_slope * height`: tall
+//!    trees have wide crowns whose branch tips make false tops, short ones have narrow crowns
+//!    that a wide blur would merge.
 //! 2. Treetops: cells at least `min_height_m` tall that are the highest within a window whose
 //!    radius grows with height, `radius = window_base_m + window_slope * height`
 //!    (a variable-window filter, Popescu & Wynne 2004).
@@ -28,13 +31,16 @@ pub struct ChmParams {
     pub window_base_m: f64,
     /// Growth of the window radius per metre of height. Default 0.05.
     pub window_slope: f64,
-    /// Gaussian smoothing of the CHM before the search, metres (0 = none). Default 0.
+    /// Gaussian smoothing of the CHM before the search at height 0, metres (0 = none).
+    /// Default 0.
     pub smooth_sigma_m: f64,
+    /// Growth of the smoothing sigma per metre of height (0 = the same everywhere). Default 0.
+    pub smooth_slope: f64,
 }
 
 impl Default for ChmParams {
     fn default() -> Self {
-        ChmParams { min_height_m: 2.0, window_base_m: 0.6, window_slope: 0.05, smooth_sigma_m: 0.0 }
+        ChmParams { min_height_m: 2.0, window_base_m: 0.6, window_slope: 0.05, smooth_sigma_m: 0.0, smooth_slope: 0.0 }
     }
 }
 
@@ -43,6 +49,31 @@ pub fn heights(r: &Raster) -> Grid<f32> {
     let b = &r.bands[0];
     let data = (0..b.len()).map(|i| if r.is_valid(i) { b.data[i].max(0.0) } else { 0.0 }).collect();
     Grid::from_vec(b.width, b.height, data)
+}
+
+/// Number of sigmas the height-dependent smoothing interpolates between.
+const SMOOTH_LEVELS: usize = 5;
+
+/// `h` smoothed with `sigma = smooth_sigma_m + smooth_slope * height` (metres): the blurs at
+/// [`SMOOTH_LEVELS`] heights from 0 to the tallest cell, each cell linearly interpolated
+/// between the two levels around its own height.
+pub fn smooth(h: &Grid<f32>, p: &ChmParams, pixel_m: f64) -> Grid<f32> {
+    let at = |height: f64| blur::blur(h, &BlurParams { sigma_m: p.smooth_sigma_m + p.smooth_slope * height }, pixel_m);
+    let top = h.data.iter().copied().fold(0.0f32, f32::max) as f64;
+    if p.smooth_slope <= 0.0 || top <= 0.0 {
+        return at(0.0);
+    }
+    let step = top / (SMOOTH_LEVELS - 1) as f64;
+    let levels: Vec<Grid<f32>> = (0..SMOOTH_LEVELS).map(|k| at(k as f64 * step)).collect();
+    let data = (0..h.len())
+        .map(|i| {
+            let t = (h.data[i] as f64 / step).clamp(0.0, (SMOOTH_LEVELS - 1) as f64);
+            let k = (t.floor() as usize).min(SMOOTH_LEVELS - 2);
+            let f = (t - k as f64) as f32;
+            levels[k].data[i] * (1.0 - f) + levels[k + 1].data[i] * f
+        })
+        .collect();
+    Grid::from_vec(h.width, h.height, data)
 }
 
 /// Treetops `(col, row)`, highest first.
@@ -86,7 +117,7 @@ pub fn run_chm(r: &Raster, p: &CrownParams) -> Result<CrownStages> {
     let px = r.georef.pixel_m;
     let mut t = StageTimes::default();
     let raw = t.time("heights", || heights(r)); // 1. heights
-    let smoothed = t.time("smooth", || blur::blur(&raw, &BlurParams { sigma_m: p.chm.smooth_sigma_m }, px));
+    let smoothed = t.time("smooth", || smooth(&raw, &p.chm, px));
     let mask = t.time("height_mask", || smoothed.map(|&v| v as f64 >= p.chm.min_height_m));
     let markers = t.time("treetops", || treetops(&smoothed, &p.chm, px)); // 2. treetops
     let labels = t.time("flood", || watershed::watershed(&smoothed, &mask, &markers, FLOOD_UNIT_M)); // 3.
@@ -137,5 +168,26 @@ mod tests {
         let g = Grid::from_vec(w, h, data);
         let tops = treetops(&g, &ChmParams::default(), 0.5);
         assert_eq!(tops, vec![(7, 7), (21, 7)]);
+    }
+
+    #[test]
+    fn smoothing_grows_with_height() {
+        // A 1 m bump on a 2 m plateau and on a 20 m one: with the sigma growing by 0.05 per
+        // metre, the tall one is flattened more.
+        let (w, h) = (40, 20);
+        let data = (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                let base = if x < 20 { 2.0 } else { 20.0 };
+                base + f32::from(y == 10 && (x == 10 || x == 30))
+            })
+            .collect();
+        let g = Grid::from_vec(w, h, data);
+        let p = ChmParams { smooth_sigma_m: 0.25, smooth_slope: 0.05, ..ChmParams::default() };
+        let s = smooth(&g, &p, 0.5);
+        let (low, tall) = (s.get(10, 10) - 2.0, s.get(30, 10) - 20.0);
+        assert!(low > 2.0 * tall && tall > 0.0, "bump left {low} low, {tall} tall");
+        let flat = smooth(&g, &ChmParams { smooth_slope: 0.0, ..p }, 0.5);
+        assert!((flat.get(10, 10) - 2.0 - (flat.get(30, 10) - 20.0)).abs() < 1e-3);
     }
 }

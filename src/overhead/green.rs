@@ -183,6 +183,18 @@ impl GreenParams {
         }
     }
 
+    /// After an edit from `was`: a new first stage (method or index) takes its own default
+    /// threshold, since one index's threshold means nothing on another's scale.
+    pub fn follow_stage(&mut self, was: &GreenParams) {
+        let stage = |g: &GreenParams| (g.method, if g.method == Method::Index { Some(g.index) } else { None });
+        if stage(self) != stage(was) {
+            self.threshold = match self.method {
+                Method::Index => self.index.default_threshold(),
+                Method::Classifier => CLASSIFIER_THRESHOLD,
+            };
+        }
+    }
+
     /// `Err` when the classifier is chosen without a valid model.
     pub fn check(&self) -> Result<()> {
         match (self.method, &self.model) {
@@ -299,6 +311,18 @@ pub fn luma(r: f32, g: f32, b: f32) -> f32 {
 mod tests {
     use super::*;
     use crate::geo::{Crs, GeoRef, GeoTransform};
+
+    #[test]
+    fn a_new_index_takes_its_own_threshold_and_an_edit_keeps_it() {
+        let was = GreenParams::default();
+        let mut g = GreenParams { index: Index::Exg, ..was.clone() };
+        g.follow_stage(&was);
+        assert_eq!(g.threshold, Index::Exg.default_threshold());
+        let was = g.clone();
+        g.threshold = 0.12;
+        g.follow_stage(&was);
+        assert_eq!(g.threshold, 0.12);
+    }
 
     fn raster(px: &[[f32; 3]]) -> Raster {
         let w = px.len();

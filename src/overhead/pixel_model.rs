@@ -167,9 +167,20 @@ fn box_mean(v: &[f32], w: usize, h: usize, half: usize, f: impl Fn(f32) -> f64) 
 }
 
 /// Trains the classifier on `r` (0-255 `scale`) from the crown labels `crowns` of the map
-/// box `area` `[min_e, min_n, max_e, max_n]`.
-pub fn train(r: &Raster, scale: f32, crowns: &[Disc], area: [f64; 4], seed: u64) -> Result<PixelModel> {
-    let (canopy, ground) = samples(r, crowns, area);
+/// box `area` `[min_e, min_n, max_e, max_n]`, with the pixels of the `background` discs
+/// (anywhere in the image) as more ground.
+pub fn train(
+    r: &Raster,
+    scale: f32,
+    crowns: &[Disc],
+    background: &[Disc],
+    area: [f64; 4],
+    seed: u64,
+) -> Result<PixelModel> {
+    let (canopy, mut ground) = samples(r, crowns, area);
+    ground.extend(background_pixels(r, background));
+    ground.sort_unstable();
+    ground.dedup();
     if canopy.is_empty() || ground.is_empty() {
         return Err(Error::Invalid(format!(
             "{}: the canopy classifier needs canopy and ground pixels in the labelled area ({} and {})",
@@ -211,6 +222,26 @@ pub fn train(r: &Raster, scale: f32, crowns: &[Disc], area: [f64; 4], seed: u64)
     };
     m.check()?;
     Ok(m)
+}
+
+/// The valid pixels within any of `discs` (at least the pixel under each centre).
+fn background_pixels(r: &Raster, discs: &[Disc]) -> Vec<usize> {
+    let px = r.georef.pixel_m;
+    let mut out = Vec::new();
+    for d in discs {
+        let area = [d.x - d.r, d.y - d.r, d.x + d.r, d.y + d.r];
+        let Some(((c0, r0), (c1, r1))) = pixel_box(r, area) else { continue };
+        for row in r0..r1 {
+            for col in c0..c1 {
+                let (x, y) = r.georef.to_map(col as f64 + 0.5, row as f64 + 0.5);
+                let i = row * r.width() + col;
+                if r.is_valid(i) && (x - d.x).hypot(y - d.y) <= d.r.max(px) {
+                    out.push(i);
+                }
+            }
+        }
+    }
+    out
 }
 
 /// The valid pixels of `area` that are canopy (near a label's centre) and ground (far from
@@ -286,14 +317,20 @@ mod tests {
                 Disc { x, y, r: 1.2 }
             })
             .collect();
-        let m = train(&r, 1.0, &discs, [0.0, 0.0, 20.0, 20.0], 1).unwrap();
+        let m = train(&r, 1.0, &discs, &[], [0.0, 0.0, 20.0, 20.0], 1).unwrap();
         let p = m.probability(&r, 1.0);
         assert!(*p.get(40, 40) > 0.8 && *p.get(100, 100) < 0.2, "{} {}", p.get(40, 40), p.get(100, 100));
         let mut bad = m.clone();
         bad.features[0] = "red".into();
         assert!(bad.check().unwrap_err().to_string().contains("red"));
         let far: Vec<Disc> = discs.iter().map(|d| Disc { r: 50.0, ..*d }).collect();
-        assert!(train(&r, 1.0, &far, [0.0, 0.0, 20.0, 20.0], 1).unwrap_err().to_string().contains("lawn.tif"));
+        assert!(train(&r, 1.0, &far, &[], [0.0, 0.0, 20.0, 20.0], 1).unwrap_err().to_string().contains("lawn.tif"));
+        // The labels leave no ground in the labelled area: a background stroke on the lawn
+        // gives the classifier its ground.
+        let (x, y) = r.georef.to_map(100.0, 100.0);
+        let stroke = [Disc { x, y, r: 1.0 }, Disc { x: x + 1.0, y, r: 1.0 }];
+        let m = train(&r, 1.0, &far, &stroke, [0.0, 0.0, 20.0, 20.0], 1).unwrap();
+        assert!(m.samples[1] > 0 && *m.probability(&r, 1.0).get(100, 100) < 0.5, "{:?}", m.samples);
     }
 
     #[test]

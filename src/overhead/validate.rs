@@ -27,6 +27,7 @@ impl CrownParams {
             ("chm.window_base_m", h.window_base_m),
             ("chm.window_slope", h.window_slope),
             ("chm.smooth_sigma_m", h.smooth_sigma_m),
+            ("chm.smooth_slope", h.smooth_slope),
         ];
         for (name, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
