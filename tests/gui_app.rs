@@ -5,7 +5,8 @@
 //! ICP iterates are stepped through and the shown E follows; the Simulation view plays the demo
 //! world's run and a run folder written like `canopus run`'s; "Fit parameters to my labels"
 //! runs the tuner on OSBS_029's boxes and the app takes its choice; a drag in background mode
-//! lays a stroke of background discs that save as `background` rows.
+//! lays a stroke of background discs that save as `background` rows; a CHM opened runs the
+//! CHM pipeline and its fit shows the local-maximum filter's score.
 #![cfg(feature = "gui")]
 
 mod common;
@@ -87,6 +88,36 @@ fn fit_parameters_to_my_labels_runs_from_the_button_and_takes_its_choice() {
     let line = canopus::app::overhead_view::fit_summary(tuned);
     eprintln!("{line}");
     h.get_by_label_contains("held-out F1");
+}
+
+#[test]
+fn a_chm_opened_runs_the_chm_pipeline_and_its_fit_shows_the_local_maximum_filter() {
+    use canopus::app::labels::{save, Label, LabelKind};
+    let Some(chm) = common::data_file("ForestTools/kootenayCHM.tif") else { return };
+    // Labels: the default CHM crowns of a 40 m square (a mechanism check, not a score).
+    let r = canopus::io::geotiff::read_raster(&chm).unwrap();
+    let p = canopus::overhead::CrownParams { source: canopus::overhead::Source::Chm, ..Default::default() };
+    let trees = canopus::overhead::run(&r, &p).unwrap().constellation.trees;
+    let (x0, y0) = (trees[0].easting - 20.0, trees[0].northing - 20.0);
+    let inside = trees.iter().filter(|t| t.easting >= x0 && t.easting < x0 + 40.0 && t.northing >= y0);
+    let labels: Vec<Label> = inside
+        .filter(|t| t.northing < y0 + 40.0)
+        .map(|t| Label { kind: LabelKind::Crown, x: t.easting, y: t.northing, radius_m: 1.0 })
+        .collect();
+    assert!(labels.len() >= 8, "{} labels", labels.len());
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("tops.csv");
+    save(&csv, &labels, Some(26911)).unwrap();
+    let state = AppState { tune_budget: canopus::app::state::TuneBudget(20), ..AppState::default() };
+    let mut h = harness_with(state, Files { ortho: Some(chm), labels: Some(csv), ..Files::default() }, View::Overhead);
+    settle(&mut h);
+    assert_eq!(h.state().state.crowns.source, canopus::overhead::Source::Chm);
+    assert!(valid_crowns(&h) > 100, "{} crowns on the CHM", valid_crowns(&h));
+    h.get_by_label("Fit parameters to my labels").click();
+    settle(&mut h);
+    let tuned = &h.state().data.tune.as_ref().expect("the fit ended").tuned;
+    assert!(tuned.baseline.is_some() && tuned.trials.len() == 20);
+    h.get_by_label_contains("local maxima within");
 }
 
 /// Clicks at `pos` (press and release without movement).

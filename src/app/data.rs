@@ -183,8 +183,12 @@ impl Data {
     }
 
     /// Collects finished jobs and starts the stage runs that are out of date.
-    pub fn tick(&mut self, ctx: &egui::Context, st: &AppState) {
+    pub fn tick(&mut self, ctx: &egui::Context, st: &mut AppState) {
+        let gen = self.raster_gen;
         self.collect_inputs();
+        if let Some(r) = self.raster.as_ref().filter(|_| self.raster_gen != gen) {
+            follow_source(&mut st.crowns, r);
+        }
         self.collect_runs();
         self.start_crowns(ctx, &st.crowns);
         self.start_stems(ctx, &st.stems);
@@ -373,4 +377,13 @@ pub fn open_by_extension(
         _ => return Err(format!("{}: unknown file type (want .tif, .las/.laz, .csv/.geojson/.gpkg)", path.display())),
     };
     Ok(what)
+}
+
+/// A newly opened raster sets the crown source it needs: a one-band float raster (a CHM)
+/// runs the CHM pipeline, an image of three or more bands the RGB one; `auto` stays.
+pub fn follow_source(p: &mut CrownParams, r: &Raster) {
+    use crate::overhead::{resolve_source, Source};
+    if p.source != Source::Auto {
+        p.source = resolve_source(r, Source::Auto);
+    }
 }

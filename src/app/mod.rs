@@ -186,7 +186,7 @@ impl CanopusApp {
         jobs::run_queued();
         #[cfg(target_arch = "wasm32")]
         web::open_received(self, &ctx);
-        self.data.tick(&ctx, &self.state);
+        self.data.tick(&ctx, &mut self.state);
         self.tune_jobs(&ctx);
         self.world_jobs(&ctx);
         menu::handle_input(self, &ctx);
