@@ -20,9 +20,14 @@ fn keep_going(_: usize, _: usize) -> bool {
     true
 }
 
-/// Tree tops `(easting, northing)` from a CSV with `easting,northing` columns.
-fn read_tops(path: &Path) -> Vec<(f64, f64)> {
-    canopus::eval::crowns::read_points(path).unwrap()
+/// The tree tops `(easting, northing)` that `scripts/<script> INPUT OUT.csv` writes.
+fn tops_by(py: &Path, script: &str, input: &Path) -> Vec<(f64, f64)> {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("tops.csv");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts").join(script);
+    let st = std::process::Command::new(py).arg(&script).arg(input).arg(&out).status().unwrap();
+    assert!(st.success(), "{} failed", script.display());
+    canopus::eval::crowns::read_points(&out).unwrap()
 }
 
 /// The trees of one half of the raster (west of its midline, or east when `east_trains`)
@@ -69,12 +74,7 @@ fn report(name: &str, t: &Tuned) {
 fn mixed_conifer_chm_fitted_to_one_half_beats_the_local_maximum_filter_on_the_other() {
     let Some(laz) = common::data_file("lidR/MixedConifer.laz") else { return };
     let Some(py) = common::python_with("laspy") else { return };
-    let dir = tempfile::tempdir().unwrap();
-    let tops_csv = dir.path().join("tops.csv");
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/las_tree_tops.py");
-    let st = std::process::Command::new(py).arg(script).arg(&laz).arg(&tops_csv).status().unwrap();
-    assert!(st.success(), "las_tree_tops.py failed");
-    let tops = read_tops(&tops_csv);
+    let tops = tops_by(&py, "las_tree_tops.py", &laz);
     let r = canopy_height_model(&read_cloud(&laz).unwrap(), &laz, None, &CanopyParams::default()).unwrap();
     for east_trains in [false, true] {
         let folds = halves(&r, &tops, east_trains);
@@ -109,12 +109,7 @@ fn kootenay_thirty_labels_in_the_west_fit_the_orthophoto_and_the_chm_for_the_eas
     let Some(chm) = common::data_file("ForestTools/kootenayCHM.tif") else { return };
     let Some(ortho) = common::data_file("ForestTools/kootenayOrtho.tif") else { return };
     let Some(py) = common::python_with("tifffile") else { return };
-    let dir = tempfile::tempdir().unwrap();
-    let tops_csv = dir.path().join("tops.csv");
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/chm_treetops.py");
-    let st = std::process::Command::new(py).arg(script).arg(&chm).arg(&tops_csv).status().unwrap();
-    assert!(st.success(), "chm_treetops.py failed");
-    let tops = read_tops(&tops_csv);
+    let tops = tops_by(&py, "chm_treetops.py", &chm);
     let (c, o) = (read_raster(&chm).unwrap(), read_raster(&ortho).unwrap());
     let folds = box_of_labels(&c, &tops, 30);
     eprintln!(
