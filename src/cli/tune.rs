@@ -32,8 +32,8 @@ pub enum TuneWhat {
 /// Arguments of `canopus tune crowns`.
 #[derive(Debug, Args)]
 pub struct TuneCrownsArgs {
-    /// The orthophoto or canopy height model the labels were made on (a one-band float
-    /// raster is tuned as a CHM, or with `--params` naming `"source": "chm"`).
+    /// The orthophoto or canopy height model the labels were made on (a CHM needs
+    /// `--source chm`, or `--params` naming `"source": "chm"`).
     pub image: PathBuf,
     /// Crown labels: the GUI's label CSV (kind,x,y,radius_m; its `background` rows are discs
     /// of ground for the canopy classifier), pixel boxes (xmin,ymin,xmax,ymax) or points

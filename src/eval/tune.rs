@@ -37,7 +37,7 @@ use crate::eval::crowns::{score, Score};
 use crate::io::geotiff::Raster;
 use crate::overhead::chm::{self, ChmParams};
 use crate::overhead::classify::Position;
-use crate::overhead::green::{self, Index, Method};
+use crate::overhead::green::{self, Index};
 use crate::overhead::pixel_model::{self, Disc, PixelModel};
 use crate::overhead::{resample, resolve_source, run, CrownParams, GreenParams, Source};
 
@@ -526,10 +526,7 @@ impl Search<'_> {
         order.sort_by(|&a, &b| rank(&self.trials[a], &self.trials[b]).then(a.cmp(&b)));
         for i in order {
             let p = &self.trials[i].params;
-            let stage = |q: &CrownParams| {
-                let index = if q.green.method == Method::Index { Some(q.green.index) } else { None };
-                (q.green.method, index, q.classify.position)
-            };
+            let stage = |q: &CrownParams| (q.green.stage(), q.classify.position);
             if out.len() < k && out.iter().all(|o| stage(o) != stage(p)) {
                 out.push(p.clone());
             }

@@ -183,11 +183,15 @@ impl GreenParams {
         }
     }
 
+    /// The first stage these params run: the method, and the index when it is one.
+    pub fn stage(&self) -> (Method, Option<Index>) {
+        (self.method, (self.method == Method::Index).then_some(self.index))
+    }
+
     /// After an edit from `was`: a new first stage (method or index) takes its own default
     /// threshold, since one index's threshold means nothing on another's scale.
     pub fn follow_stage(&mut self, was: &GreenParams) {
-        let stage = |g: &GreenParams| (g.method, if g.method == Method::Index { Some(g.index) } else { None });
-        if stage(self) != stage(was) {
+        if self.stage() != was.stage() {
             self.threshold = match self.method {
                 Method::Index => self.index.default_threshold(),
                 Method::Classifier => CLASSIFIER_THRESHOLD,
