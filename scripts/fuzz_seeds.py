@@ -4,9 +4,10 @@ GeoTIFF crops of the committed fixture in every layout the reader supports, smal
 PLY and text clouds, maps in CSV and GeoJSON, stem CSVs, an index, hand labels, the presets and small ROS 2 bags.
 
     python3 scripts/fuzz_seeds.py [CANOPUS_BINARY]   (needs numpy, tifffile, laspy[lazrs]; the binary,
-    by default target/release or target/debug, writes the index seed)
+    by default release/ or debug/ of $CARGO_TARGET_DIR or target/, writes the index seed)
 """
 import json
+import os
 import pathlib
 import shutil
 import subprocess
@@ -78,7 +79,8 @@ def index(canopus):
 
 def labels():
     d = folder("labels")
-    (d / "mixed.csv").write_text("kind,x,y,radius_m\nstem,404210.125,3285150.500,0.150\ncrown,404215.000,3285160.250,1.500\n")
+    (d / "mixed.csv").write_text("kind,x,y,radius_m\nstem,404210.125,3285150.500,0.150\ncrown,404215.000,3285160.250,1.500\n"
+                                 "background,404220.000,3285170.000,1.000\n")
     (d / "blank_lines.csv").write_text("kind,x,y,radius_m\n\nstem, -1.5e3 ,2,0.2\n\n")
     (d / "header_only.csv").write_text("kind,x,y,radius_m\n")
 
@@ -106,7 +108,8 @@ def presets():
 
 
 if __name__ == "__main__":
-    built = [ROOT / "target" / d / "canopus" for d in ("release", "debug")]
+    target = pathlib.Path(os.environ.get("CARGO_TARGET_DIR") or ROOT / "target")
+    built = [target / d / "canopus" for d in ("release", "debug")]
     canopus = sys.argv[1] if len(sys.argv) > 1 else str(next((b for b in built if b.exists()), built[0]))
     geotiffs()
     clouds()
