@@ -42,6 +42,9 @@ fn settle(h: &mut Harness<'static, CanopusApp>) {
     }
     h.run_steps(3);
     assert!(h.state().data.log.is_empty(), "errors: {:?}", h.state().data.log);
+    // Every input must be reachable by name. The harness checks this only when the frames
+    // settle, and a busy app may not settle, so the check is run here every time.
+    h.check_accessibility();
 }
 
 fn valid_crowns(h: &Harness<'static, CanopusApp>) -> usize {

@@ -134,10 +134,10 @@ fn bool_ui(ui: &mut egui::Ui, key: &str, b: &mut bool, d: &Value) -> bool {
 
 fn string_ui(ui: &mut egui::Ui, key: &str, s: &mut String, d: &Value) -> bool {
     ui.horizontal(|ui| {
-        ui.label(key);
+        let label = ui.label(key);
         let id = ui.scope_id().with(key);
         let mut buf = ui.data_mut(|m| m.get_temp::<String>(id)).unwrap_or_else(|| s.clone());
-        let resp = ui.add(egui::TextEdit::singleline(&mut buf).desired_width(90.0));
+        let resp = ui.add(egui::TextEdit::singleline(&mut buf).desired_width(90.0)).labelled_by(label.id);
         let mut changed = false;
         if resp.lost_focus() {
             changed = buf != *s;
