@@ -5,7 +5,8 @@
 #   2. Kootenay (ForestTools): truth = the CHM's treetops by ForestTools' documented variable
 #      window (scripts/chm_treetops.py, numpy only); the tuner sees the west half's only; the
 #      defaults and the fitted preset are scored on the east half, for the orthophoto, with the
-#      CHM pipeline's own score beside them.
+#      CHM pipeline's own score beside them; then at budget 80 without and with the CHM's
+#      height as a feature of the canopy classifier (`--height`).
 #   3. The CHM pipeline tuned on the same west half (`--source chm`), scored on the east half,
 #      with the tuner's local-maximum baseline on its own held-out fold.
 #   4. MixedConifer.laz (lidR): its CHM by `canopus chm`, truth = the top of each of lidR's
@@ -43,6 +44,14 @@ ORTHO="$DATA/ForestTools/kootenayOrtho.tif"
 echo "RGB defaults, east half:  $(east_f1 "$OUT/rgb_default.csv")"
 echo "RGB fitted, east half:    $(east_f1 "$OUT/rgb_tuned.csv")"
 echo "CHM defaults, east half:  $(east_f1 "$OUT/chm_default.csv")"
+# The orthophoto with its CHM beside it: the classifier also reads the height (budget 80).
+for with in colour height; do
+  h=()
+  [ "$with" = height ] && h=(--height "$DATA/ForestTools/kootenayCHM.tif")
+  "$CANOPUS" tune crowns "$ORTHO" "${h[@]}" --budget 80 --labels "$OUT/west.csv" -o "$OUT/koot80.json" > /dev/null
+  "$CANOPUS" crowns "$ORTHO" "${h[@]}" --params "$OUT/koot80.json" -o "$OUT/rgb80.csv" > /dev/null
+  echo "RGB fitted, budget 80, $with: $(east_f1 "$OUT/rgb80.csv")"
+done
 "$CANOPUS" tune crowns "$DATA/ForestTools/kootenayCHM.tif" --source chm --labels "$OUT/west.csv" -o "$OUT/kchm.json" | tail -6
 "$CANOPUS" crowns "$DATA/ForestTools/kootenayCHM.tif" --params "$OUT/kchm.json" -o "$OUT/chm_tuned.csv" > /dev/null
 echo "CHM fitted, east half:    $(east_f1 "$OUT/chm_tuned.csv")"

@@ -75,7 +75,7 @@ pub mod web;
 
 pub use error::{Error, Result};
 pub use io::cloud::{read_cloud, Cloud};
-pub use io::geotiff::{read_raster, Raster};
+pub use io::geotiff::{read_raster, read_raster_with_height, Raster};
 pub use io::maps::{read_constellation, read_stems, write_constellation, write_stems};
 pub use lidar::{run as stems, StemParams, StemStages};
 pub use map::{Constellation, MapTree, Stem, StemMap};

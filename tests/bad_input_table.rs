@@ -65,6 +65,12 @@ const CASES: &[Case] = &[
         "tune crowns",
         "o18.csv",
     ),
+    writes(
+        "height model off the image's grid",
+        "crowns @/in.tif -o @/o19.csv --height @/in.tif",
+        "must lie on the image's grid",
+        "o19.csv",
+    ),
     writes("tuning from three labels", "tune crowns @/in.tif --labels @/few.csv -o @/p1.json", "at least 4", "p1.json"),
     writes(
         "tuning from stem labels",

@@ -2,8 +2,9 @@
 //! real height models, with a truth canopus did not make (lidR's segmented trees of
 //! MixedConifer.laz; ForestTools' variable-window treetops of the Kootenay CHM), the fitted
 //! parameters score above the defaults and at least the plain local-maximum filter scored in
-//! the same run (above it on MixedConifer), on trees the tuner never saw. On the Kootenay orthophoto the same 30 labels fit
-//! the RGB pipeline above its defaults.
+//! the same run (above it on MixedConifer), on trees the tuner never saw. On the Kootenay
+//! orthophoto the same 30 labels fit the RGB pipeline above its defaults, with and without
+//! the CHM's height as a feature of the canopy classifier.
 
 mod common;
 
@@ -137,4 +138,22 @@ fn kootenay_thirty_labels_in_the_west_fit_the_orthophoto_and_the_chm_for_the_eas
         t.kept_start
     );
     assert!(!t.kept_start && b.test.f1 > a.test.f1, "RGB fitted {:.3} <= defaults {:.3}", b.test.f1, a.test.f1);
+    // The orthophoto with its CHM beside it: the canopy classifier also reads the height.
+    let oh = o.with_height(&c).unwrap();
+    let th = tune(&oh, &folds, &CrownParams::default(), &TuneParams { budget: 80, ..tp }, &keep_going).unwrap();
+    let bh = &th.trials[th.best];
+    let reads_height = |t: &canopus::eval::tune::Trial| t.params.green.model.as_ref().is_some_and(|m| m.uses_height());
+    let best_height = th.trials.iter().filter(|t| reads_height(t)).max_by(|x, y| x.train.f1.total_cmp(&y.train.f1));
+    eprintln!(
+        "Kootenay RGB + CHM height: held-out F1 defaults {:.3}, fitted {:.3} ({}), best classifier with height {:.3} \
+         (train {:.3}); kept start {}",
+        th.start().test.f1,
+        bh.test.f1,
+        if reads_height(bh) { "classifier+height" } else { "no height" },
+        best_height.map_or(f64::NAN, |t| t.test.f1),
+        best_height.map_or(f64::NAN, |t| t.train.f1),
+        th.kept_start
+    );
+    assert!(best_height.is_some(), "no setting read the height");
+    assert!(!th.kept_start && bh.test.f1 > th.start().test.f1);
 }

@@ -17,6 +17,7 @@ fn raster(w: usize, h: usize, bands: Vec<Vec<f32>>, kind: SampleKind) -> Raster 
             h,
         ),
         path: "mem.tif".into(),
+        height: None,
     }
 }
 

@@ -2,7 +2,9 @@
 //! the real OSBS_029 tile the written preset never scores below the defaults on the held-out
 //! fold; on a synthetic scene with green grass between the crowns the thesis's index finds
 //! nothing useful and the parameters fitted to 20 labels in one corner find the trees of the
-//! rest of the image; bad label files are refused with the file named.
+//! rest of the image; bad label files are refused with the file named; a CHM beside the
+//! orthophoto reaches the classifier in the library, the tiles and the CLI, and one off the
+//! image's grid is refused.
 
 mod common;
 
@@ -196,4 +198,92 @@ fn a_fold_scores_only_its_own_area() {
     // The detection at (20, 5) lies outside: it is not a false positive of this fold.
     let s = f.score(&[(5.2, 5.0), (20.0, 5.0)], 1.5);
     assert_eq!((s.tp, s.fp, s.fn_), (1, 0, 0));
+}
+
+/// A canopy classifier trained on the Kootenay orthophoto with its CHM beside it, from the
+/// default CHM crowns of a 40 m square (a mechanism check, not a score), as a crowns preset.
+fn height_preset(ortho: &Path, chm: &Path, out: &Path) -> CrownParams {
+    use canopus::overhead::Source;
+    let c = read_raster(chm).unwrap();
+    let trees = run(&c, &CrownParams { source: Source::Chm, ..CrownParams::default() }).unwrap().constellation.trees;
+    let (x0, y0) = (trees[0].easting - 20.0, trees[0].northing - 20.0);
+    let area = [x0, y0, x0 + 40.0, y0 + 40.0];
+    let inside =
+        |t: &&canopus::MapTree| t.easting >= x0 && t.easting < area[2] && t.northing >= y0 && t.northing < area[3];
+    let discs: Vec<Disc> = trees.iter().filter(inside).map(|t| Disc { x: t.easting, y: t.northing, r: 1.0 }).collect();
+    let r = read_raster(ortho).unwrap().with_height(&c).unwrap();
+    let model = canopus::overhead::pixel_model::train(&r, 1.0, &discs, &[], area, 1).unwrap();
+    assert!(model.uses_height());
+    let p = CrownParams { green: GreenParams::classifier(model), ..CrownParams::default() };
+    std::fs::write(out, serde_json::to_string(&serde_json::json!({ "crowns": p })).unwrap()).unwrap();
+    p
+}
+
+#[test]
+fn a_chm_beside_the_orthophoto_feeds_the_classifier_in_every_face_and_one_off_its_grid_is_refused() {
+    let Some(ortho) = common::data_file("ForestTools/kootenayOrtho.tif") else { return };
+    let Some(chm) = common::data_file("ForestTools/kootenayCHM.tif") else { return };
+    let Some(osbs) = common::data_file("DeepForest/OSBS_029.tif") else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let preset = dir.path().join("height.json");
+    let p = height_preset(&ortho, &chm, &preset);
+    // In memory, the files in one tile (the library's front door), and 96 px tiles each
+    // reading its CHM window.
+    use canopus::overhead::tiles::run_tiled_with;
+    let mem = run(&read_raster(&ortho).unwrap().with_height(&read_raster(&chm).unwrap()).unwrap(), &p).unwrap();
+    let whole = canopus::CrownOptions { tile_px: 0, progress: false };
+    let one = canopus::crowns(canopus::Overhead::FileAndHeight(&ortho, &chm), &p, &whole).unwrap();
+    let tiled = run_tiled_with(&ortho, Some(&chm), &p, 96, false, None).unwrap();
+    assert!(mem.constellation.trees.len() > 50 && tiled.tiles >= 4, "{} trees", mem.constellation.trees.len());
+    assert_eq!(mem.constellation.trees, one.constellation.trees);
+    let near =
+        |a: &canopus::MapTree, b: &canopus::MapTree| (a.easting - b.easting).hypot(a.northing - b.northing) < 0.5;
+    let t = &tiled.constellation.trees;
+    let common_n = one.constellation.trees.iter().filter(|a| t.iter().any(|b| near(a, b))).count();
+    assert!(common_n as f64 >= 0.9 * one.constellation.trees.len() as f64, "{common_n} of {}", t.len());
+    // The CLI: with --height it maps; without, the classifier's missing input is named.
+    let map = dir.path().join("map.csv");
+    let crowns = |height: Option<&Path>| {
+        let mut c = common::canopus();
+        c.arg("crowns").arg(&ortho).arg("--params").arg(&preset).arg("-o").arg(&map);
+        if let Some(h) = height {
+            c.arg("--height").arg(h);
+        }
+        c.output().unwrap()
+    };
+    let out = crowns(None);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("kootenayOrtho.tif") && err.contains("--height"), "{err}");
+    assert!(!map.exists());
+    let out = crowns(Some(&osbs));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("OSBS_029.tif") && err.contains("3 bands"), "{err}");
+    let out = crowns(Some(&chm));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let rows = std::fs::read_to_string(&map).unwrap().lines().count() - 1;
+    assert_eq!(rows, one.constellation.trees.len());
+    // `tune crowns --height` screens the classifier trained with the height.
+    let pts = dir.path().join("pts.csv");
+    let mut csv = String::from("easting,northing\n");
+    let [x0, y0] = [one.constellation.trees[0].easting, one.constellation.trees[0].northing];
+    for t in mem.constellation.trees.iter().filter(|t| (t.easting - x0).abs() < 20.0 && (t.northing - y0).abs() < 20.0)
+    {
+        csv.push_str(&format!("{},{}\n", t.easting, t.northing));
+    }
+    std::fs::write(&pts, csv).unwrap();
+    let tuned = dir.path().join("tuned.json");
+    let out = common::canopus()
+        .args(["tune", "crowns"])
+        .arg(&ortho)
+        .arg("--height")
+        .arg(&chm)
+        .arg("--labels")
+        .arg(&pts)
+        .args(["--budget", "16", "-o"])
+        .arg(&tuned)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains(",classifier+height,"), "{stdout}");
 }

@@ -6,7 +6,8 @@
 //! world's run and a run folder written like `canopus run`'s; "Fit parameters to my labels"
 //! runs the tuner on OSBS_029's boxes and the app takes its choice; a drag in background mode
 //! lays a stroke of background discs that save as `background` rows; a CHM opened runs the
-//! CHM pipeline and its fit shows the local-maximum filter's score.
+//! CHM pipeline and its fit shows the local-maximum filter's score; a CHM opened beside the
+//! orthophoto reaches the canopy classifier of the fit.
 #![cfg(feature = "gui")]
 
 mod common;
@@ -121,6 +122,38 @@ fn a_chm_opened_runs_the_chm_pipeline_and_its_fit_shows_the_local_maximum_filter
     let tuned = &h.state().data.tune.as_ref().expect("the fit ended").tuned;
     assert!(tuned.baseline.is_some() && tuned.trials.len() == 20);
     h.get_by_label_contains("local maxima within");
+}
+
+#[test]
+fn a_chm_opened_beside_the_orthophoto_reaches_the_classifier_of_the_fit() {
+    use canopus::app::labels::{save, Label, LabelKind};
+    let Some(ortho) = common::data_file("ForestTools/kootenayOrtho.tif") else { return };
+    let Some(chm) = common::data_file("ForestTools/kootenayCHM.tif") else { return };
+    // Labels: the default CHM crowns of a 40 m square (a mechanism check, not a score).
+    let r = canopus::io::geotiff::read_raster(&chm).unwrap();
+    let p = canopus::overhead::CrownParams { source: canopus::overhead::Source::Chm, ..Default::default() };
+    let trees = canopus::overhead::run(&r, &p).unwrap().constellation.trees;
+    let (x0, y0) = (trees[0].easting - 20.0, trees[0].northing - 20.0);
+    let labels: Vec<Label> = trees
+        .iter()
+        .filter(|t| t.easting >= x0 && t.easting < x0 + 40.0 && t.northing >= y0 && t.northing < y0 + 40.0)
+        .map(|t| Label { kind: LabelKind::Crown, x: t.easting, y: t.northing, radius_m: 1.0 })
+        .collect();
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("tops.csv");
+    save(&csv, &labels, Some(26911)).unwrap();
+    let state = AppState { tune_budget: canopus::app::state::TuneBudget(16), ..AppState::default() };
+    let files = Files { ortho: Some(ortho), height: Some(chm), labels: Some(csv), ..Files::default() };
+    let mut h = harness_with(state, files, View::Overhead);
+    settle(&mut h);
+    let raster = h.state().data.raster.clone().expect("the orthophoto is read");
+    assert!(raster.height.is_some() && raster.bands.len() == 3, "the CHM did not come beside the orthophoto");
+    h.get_by_label_contains("height beside it: kootenayCHM.tif");
+    h.get_by_label("Fit parameters to my labels").click();
+    settle(&mut h);
+    let tuned = &h.state().data.tune.as_ref().expect("the fit ended").tuned;
+    let reads_height = |t: &canopus::eval::tune::Trial| t.params.green.model.as_ref().is_some_and(|m| m.uses_height());
+    assert!(tuned.trials.iter().any(reads_height), "no setting of the fit read the height");
 }
 
 /// Clicks at `pos` (press and release without movement).

@@ -127,10 +127,13 @@ impl Jobs {
 }
 
 impl Data {
-    /// Starts reading an orthophoto or CHM.
-    pub fn open_ortho(&mut self, ctx: &egui::Context, path: &Path) {
-        let p = path.to_path_buf();
-        self.jobs.raster.start("read raster", ctx, move |_| crate::io::geotiff::read_raster(&p));
+    /// Starts reading an orthophoto or CHM, with the canopy height model `height` on its grid
+    /// beside it.
+    pub fn open_ortho(&mut self, ctx: &egui::Context, path: &Path, height: Option<&Path>) {
+        let (p, h) = (path.to_path_buf(), height.map(Path::to_path_buf));
+        self.jobs
+            .raster
+            .start("read raster", ctx, move |_| crate::io::geotiff::read_raster_with_height(&p, h.as_deref()));
     }
     /// Starts reading a LAS/LAZ cloud.
     pub fn open_cloud(&mut self, ctx: &egui::Context, path: &Path) {
@@ -360,8 +363,9 @@ pub fn open_by_extension(
     }
     let what = match ext.as_str() {
         "tif" | "tiff" => {
-            data.open_ortho(ctx, &path);
+            data.open_ortho(ctx, &path, None);
             st.files.ortho = Some(path);
+            st.files.height = None;
             "orthophoto"
         }
         "las" | "laz" => {

@@ -69,5 +69,6 @@ fn rgb_raster(img: &Grid<[u8; 3]>, georef: crate::geo::GeoRef) -> Raster {
         nodata: None,
         georef,
         path: "demo-ortho".into(),
+        height: None,
     }
 }

@@ -108,7 +108,7 @@ impl CanopusApp {
             }
         }
         if let Some(p) = &f.ortho {
-            self.data.open_ortho(ctx, p);
+            self.data.open_ortho(ctx, p, f.height.as_deref());
         }
         if let Some(p) = &f.cloud {
             self.data.open_cloud(ctx, p);
@@ -318,6 +318,9 @@ fn merge_files(into: &mut Files, from: &Files) {
             a.clone_from(b);
         }
     };
+    if from.ortho.is_some() {
+        into.height.clone_from(&from.height); // a height model belongs to its orthophoto
+    }
     pick(&mut into.ortho, &from.ortho);
     pick(&mut into.cloud, &from.cloud);
     pick(&mut into.map, &from.map);

@@ -69,6 +69,18 @@ pub fn open_menu(app: &mut CanopusApp, ui: &mut egui::Ui) {
             }
         }
     }
+    let beside = ui
+        .add_enabled(app.state.files.ortho.is_some(), egui::Button::new("Open CHM beside the orthophoto…"))
+        .on_hover_text(
+            "a canopy height model on the orthophoto's grid: the canopy classifier then reads each pixel's height",
+        );
+    if beside.clicked() {
+        let pick = rfd::FileDialog::new().add_filter("GeoTIFF", &["tif", "tiff"]).pick_file();
+        if let (Some(h), Some(o)) = (pick, app.state.files.ortho.clone()) {
+            app.data.open_ortho(&ctx, &o, Some(&h));
+            app.state.files.height = Some(h);
+        }
+    }
     if ui.button("Open run folder… (track.csv, submaps.csv)").clicked() {
         if let Some(p) = rfd::FileDialog::new().pick_folder() {
             app.data.open_run(&ctx, &p);

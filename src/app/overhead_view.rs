@@ -75,6 +75,11 @@ impl OverheadView {
             ui.checkbox(&mut st.overlays.centroids, "centroids");
             ui.checkbox(&mut st.overlays.labels, "labels");
         });
+        if data.raster.as_ref().is_some_and(|r| r.height.is_some()) {
+            let name = st.files.height.as_ref().and_then(|h| h.file_name());
+            let name = name.map_or("a CHM".into(), |n| n.to_string_lossy().into_owned());
+            ui.label(format!("height beside it: {name} (read by a classifier trained with it)"));
+        }
         if let Some(c) = &data.crowns {
             let n_valid = c.stages.constellation.trees.len();
             ui.label(format!("crowns: {n_valid} valid of {} regions ({:.0} ms)", c.stages.crowns.len(), c.ms));

@@ -39,6 +39,9 @@ impl View {
 #[serde(default)]
 pub struct Files {
     pub ortho: Option<PathBuf>,
+    /// A canopy height model on the orthophoto's grid, read beside it for the canopy
+    /// classifier (`crowns --height`).
+    pub height: Option<PathBuf>,
     pub cloud: Option<PathBuf>,
     /// Constellation map S.
     pub map: Option<PathBuf>,

@@ -1,10 +1,11 @@
 //! `canopus crowns IMAGE.tif -o OUT.{csv,geojson,gpkg}`: the overhead pipeline.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::{Args, ValueEnum};
 
 use canopus::geo::Crs;
+use canopus::io::geotiff::read_raster_with_height;
 use canopus::io::maps::write_constellation;
 use canopus::overhead::{tiles, CrownParams, Source, Verdict};
 use canopus::{params, Result};
@@ -33,6 +34,10 @@ pub struct CrownsArgs {
     /// Overhead source; overrides the preset's `source`.
     #[arg(long, value_enum)]
     pub source: Option<SourceArg>,
+    /// A canopy height model on the image's grid (one band; same size, CRS and transform),
+    /// read beside it for a canopy classifier trained with the height (`tune crowns --height`).
+    #[arg(long, value_name = "CHM.tif")]
+    pub height: Option<PathBuf>,
     /// Also write a PNG of every stage into this folder (whole image in one tile).
     #[arg(long)]
     pub stages: Option<PathBuf>,
@@ -71,7 +76,7 @@ pub enum SourceArg {
 }
 
 /// The crown parameters of `--params` (or the defaults) with `--source` over them.
-pub fn crown_params(params: Option<&std::path::Path>, source: Option<SourceArg>) -> Result<CrownParams> {
+pub fn crown_params(params: Option<&Path>, source: Option<SourceArg>) -> Result<CrownParams> {
     let mut p: CrownParams = params::load_stage(params, "crowns")?;
     if let Some(s) = source {
         p.source = match s {
@@ -87,10 +92,10 @@ pub fn crown_params(params: Option<&std::path::Path>, source: Option<SourceArg>)
 pub fn run(a: CrownsArgs) -> Result<()> {
     let p = crown_params(a.params.as_deref(), a.source)?;
     if let Some(dir) = &a.stages {
-        write_stage_pictures(&a.image, &p, dir)?;
+        write_stage_pictures(&a.image, a.height.as_deref(), &p, dir)?;
     }
     if let Some(mut rec) = a.viz.open()? {
-        let r = canopus::io::geotiff::read_raster(&a.image)?;
+        let r = read_raster_with_height(&a.image, a.height.as_deref())?;
         rec.log_params("crowns", &p)?;
         rec.log_crowns(&r, &canopus::overhead::run(&r, &p)?)?;
         finish(Some(rec), &a.viz)?;
@@ -100,7 +105,7 @@ pub fn run(a: CrownsArgs) -> Result<()> {
         .build()
         .map_err(|e| canopus::Error::Invalid(format!("--threads {}: {e}", a.threads)))?;
     let to = a.to_epsg.map(Crs::from_epsg).transpose()?;
-    let mut out = pool.install(|| tiles::run_tiled_in(&a.image, &p, a.tile_px, true, a.bbox))?;
+    let mut out = pool.install(|| tiles::run_tiled_with(&a.image, a.height.as_deref(), &p, a.tile_px, true, a.bbox))?;
     if let Some(to) = to {
         out.constellation = out.constellation.reprojected(to)?;
     }
@@ -142,10 +147,10 @@ fn print_summary(a: &CrownsArgs, out: &tiles::CrownMap) {
 }
 
 /// Writes `green_index.png`, `mask.png`, ... `overlay.png` into `dir`.
-fn write_stage_pictures(image: &std::path::Path, p: &CrownParams, dir: &std::path::Path) -> Result<()> {
+fn write_stage_pictures(image: &Path, height: Option<&Path>, p: &CrownParams, dir: &Path) -> Result<()> {
     use canopus::overhead::render;
     std::fs::create_dir_all(dir).map_err(|e| canopus::Error::io(dir, e))?;
-    let r = canopus::io::geotiff::read_raster(image)?;
+    let r = read_raster_with_height(image, height)?;
     let s = canopus::overhead::run(&r, p)?;
     let base = if r.bands.len() >= 3 {
         let k = canopus::overhead::green::rgb_scale(&r);

@@ -1,6 +1,6 @@
-//! `canopus gui [--ortho X.tif] [--cloud Y.laz] [--map S.csv] [--stems M.csv] [--labels L.csv]
-//! [--world DIR] [--params P.json] [--run DIR] [--view V] [--screenshot OUT.png]`: the
-//! inspection tool.
+//! `canopus gui [--ortho X.tif [--height CHM.tif]] [--cloud Y.laz] [--map S.csv]
+//! [--stems M.csv] [--labels L.csv] [--world DIR] [--params P.json] [--run DIR] [--view V]
+//! [--screenshot OUT.png]`: the inspection tool.
 
 use std::path::PathBuf;
 
@@ -16,6 +16,10 @@ pub struct GuiArgs {
     /// Orthophoto (RGB) or canopy height model GeoTIFF.
     #[arg(long)]
     pub ortho: Option<PathBuf>,
+    /// A canopy height model on the orthophoto's grid, read beside it for the canopy
+    /// classifier (as `crowns --height`).
+    #[arg(long, requires = "ortho")]
+    pub height: Option<PathBuf>,
     /// Ground LiDAR scan (LAS/LAZ).
     #[arg(long)]
     pub cloud: Option<PathBuf>,
@@ -57,7 +61,7 @@ pub enum ViewArg {
 
 /// Opens the window (or takes the screenshot).
 pub fn run(a: GuiArgs) -> Result<()> {
-    for p in [&a.ortho, &a.cloud, &a.map, &a.stems, &a.world, &a.params, &a.run].into_iter().flatten() {
+    for p in [&a.ortho, &a.height, &a.cloud, &a.map, &a.stems, &a.world, &a.params, &a.run].into_iter().flatten() {
         if !p.exists() {
             return Err(Error::param(None, format!("{}: no such file or folder", p.display())));
         }
@@ -70,6 +74,7 @@ pub fn run(a: GuiArgs) -> Result<()> {
     });
     let files = Files {
         ortho: a.ortho,
+        height: a.height,
         cloud: a.cloud,
         map: a.map,
         stems: a.stems,

@@ -8,7 +8,7 @@ use clap::{Args, Subcommand};
 
 use canopus::eval::crowns::read_labels;
 use canopus::eval::tune::{axes_of, split, tune, Axis, Trial, TuneParams, Tuned};
-use canopus::io::geotiff::read_raster;
+use canopus::io::geotiff::read_raster_with_height;
 use canopus::io::maps::write_atomic;
 use canopus::overhead::{resolve_source, Source};
 use canopus::Result;
@@ -51,6 +51,10 @@ pub struct TuneCrownsArgs {
     /// Overhead source (`chm` for a canopy height model); overrides the preset's `source`.
     #[arg(long, value_enum)]
     pub source: Option<SourceArg>,
+    /// A canopy height model on the orthophoto's grid: the canopy classifier then also
+    /// reads each pixel's height, and the preset needs the same `--height` in `crowns`.
+    #[arg(long, value_name = "CHM.tif")]
+    pub height: Option<PathBuf>,
     /// Largest number of settings tried, the start included.
     #[arg(long, default_value_t = TuneParams::default().budget)]
     pub budget: usize,
@@ -69,7 +73,7 @@ pub struct TuneCrownsArgs {
 pub fn run(a: TuneArgs) -> Result<()> {
     let TuneWhat::Crowns(a) = a.what;
     let start = crown_params(a.params.as_deref(), a.source)?;
-    let r = read_raster(&a.image)?;
+    let r = read_raster_with_height(&a.image, a.height.as_deref())?;
     let set = read_labels(&a.labels, &r.georef)?;
     let labels = set.crowns;
     let tp = TuneParams { budget: a.budget.max(1), max_dist_m: a.max_dist, seed: a.seed, classifier: !a.no_classifier };
@@ -134,6 +138,7 @@ fn stage_name(p: &canopus::overhead::CrownParams, chm: bool) -> &'static str {
     match (chm, p.green.method, p.classify.position) {
         (true, _, Position::Marker) => "treetop",
         (true, _, Position::Centroid) => "centroid",
+        (_, Method::Classifier, _) if p.green.model.as_ref().is_some_and(|m| m.uses_height()) => "classifier+height",
         (_, Method::Classifier, _) => "classifier",
         (_, Method::Index, _) => p.green.index.name(),
     }

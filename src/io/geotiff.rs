@@ -60,6 +60,9 @@ pub struct Raster {
     pub georef: GeoRef,
     /// The file it came from.
     pub path: PathBuf,
+    /// A canopy height model on this raster's grid, metres (NaN where it holds no data),
+    /// read beside an orthophoto for the canopy classifier (see [`Raster::with_height`]).
+    pub height: Option<Grid<f32>>,
 }
 
 /// True when sample `v` is the no-data value `nd`: equal to 1e-6 relative, any value below
@@ -76,7 +79,7 @@ impl Raster {
     /// A raster built in memory: `bands` of equal size holding `kind` samples, no `GDAL_NODATA`
     /// (NaN cells are no data), `name` standing for the file in messages.
     pub fn from_bands(bands: Vec<Grid<f32>>, kind: SampleKind, georef: GeoRef, name: &str) -> Raster {
-        Raster { bands, kind, nodata: None, georef, path: PathBuf::from(name) }
+        Raster { bands, kind, nodata: None, georef, path: PathBuf::from(name), height: None }
     }
 
     /// Width in pixels.
@@ -274,7 +277,7 @@ impl GeoTiff {
         t.0[3] = n;
         let mut georef = self.georef;
         georef.transform = t;
-        Raster { bands, kind: self.kind, nodata: self.nodata, georef, path: self.path.clone() }
+        Raster { bands, kind: self.kind, nodata: self.nodata, georef, path: self.path.clone(), height: None }
     }
 
     fn chunks_across(&self) -> usize {
@@ -509,6 +512,65 @@ pub fn read_raster(path: &Path) -> Result<Raster> {
     GeoTiff::open(path)?.read_all()
 }
 
+/// Reads a whole GeoTIFF and, when `height` is given, the canopy height model on its grid
+/// beside it (see [`Raster::with_height`]).
+pub fn read_raster_with_height(path: &Path, height: Option<&Path>) -> Result<Raster> {
+    let r = read_raster(path)?;
+    match height {
+        Some(h) => r.with_height(&read_raster(h)?),
+        None => Ok(r),
+    }
+}
+
+/// `Err` naming both files unless the height model `chm` (`samples` bands, `size` pixels,
+/// georeference `g`) is one band on the image's grid: same size, CRS and pixel corners (to a
+/// thousandth of a pixel).
+pub fn check_height_grid(
+    image: (&Path, &GeoRef, (usize, usize)),
+    chm: (&Path, &GeoRef, (usize, usize), usize),
+) -> Result<()> {
+    let (ip, ig, isize) = image;
+    let (cp, cg, csize, samples) = chm;
+    let tol = 1e-3 * ig.transform.0[1].abs().max(ig.transform.0[5].abs());
+    let same_corners = ig.transform.0.iter().zip(&cg.transform.0).all(|(a, b)| (a - b).abs() <= tol);
+    let problem = if samples != 1 {
+        format!("{samples} bands, a canopy height model has one")
+    } else if csize != isize {
+        format!("{} x {} px, the image {} x {}", csize.0, csize.1, isize.0, isize.1)
+    } else if cg.crs != ig.crs {
+        format!("CRS {:?}, the image {:?}", cg.crs, ig.crs)
+    } else if !same_corners {
+        format!("transform {:?}, the image {:?}", cg.transform.0, ig.transform.0)
+    } else {
+        return Ok(());
+    };
+    let msg = format!("as the height model of {}: {problem}; it must lie on the image's grid", ip.display());
+    Err(Error::format(cp, msg))
+}
+
+impl Raster {
+    /// This raster with the one band of `chm` as its [`Raster::height`] (NaN where `chm` holds
+    /// no data); `Err` naming both files unless `chm` lies on this raster's grid.
+    pub fn with_height(mut self, chm: &Raster) -> Result<Raster> {
+        check_height_grid(
+            (&self.path, &self.georef, (self.width(), self.height())),
+            (&chm.path, &chm.georef, (chm.width(), chm.height()), chm.bands.len()),
+        )?;
+        self.height = Some(chm.band_or_nan(0));
+        Ok(self)
+    }
+
+    /// Band `b`, NaN where the pixel holds no data.
+    pub fn band_or_nan(&self, b: usize) -> Grid<f32> {
+        let g = &self.bands[b];
+        Grid::from_vec(
+            g.width,
+            g.height,
+            (0..g.len()).map(|i| if self.is_valid(i) { g.data[i] } else { f32::NAN }).collect(),
+        )
+    }
+}
+
 /// Reads a whole GeoTIFF from its bytes; `name` names it in errors.
 pub fn read_raster_bytes(name: &Path, bytes: Vec<u8>) -> Result<Raster> {
     GeoTiff::from_bytes(name, bytes)?.read_all()
@@ -516,7 +578,27 @@ pub fn read_raster_bytes(name: &Path, bytes: Vec<u8>) -> Result<Raster> {
 
 #[cfg(test)]
 mod tests {
-    use super::is_nodata;
+    use super::*;
+
+    #[test]
+    fn a_height_model_off_the_image_grid_is_refused_naming_both_files() {
+        use crate::geo::{Crs, GeoTransform};
+        let g = |w: usize, e0: f64| {
+            GeoRef::new(GeoTransform::north_up(e0, 100.0, 0.5, 0.5), Crs::from_epsg(32611).unwrap(), w, 4)
+        };
+        let ortho = Raster::from_bands(vec![Grid::filled(4, 4, 9.0); 3], SampleKind::U8, g(4, 0.0), "ortho.tif");
+        let chm = |w: usize, e0: f64, b: usize| {
+            Raster::from_bands(vec![Grid::filled(w, 4, 12.0); b], SampleKind::F32, g(w, e0), "chm.tif")
+        };
+        for (bad, what) in [(chm(5, 0.0, 1), "5 x 4 px"), (chm(4, 0.25, 1), "transform"), (chm(4, 0.0, 2), "2 bands")] {
+            let e = ortho.clone().with_height(&bad).unwrap_err().to_string();
+            assert!(e.contains("chm.tif") && e.contains("ortho.tif") && e.contains(what), "{e}");
+        }
+        let mut good = chm(4, 0.0, 1);
+        good.bands[0].data[5] = f32::NAN;
+        let h = ortho.with_height(&good).unwrap().height.unwrap();
+        assert!(h.data[5].is_nan() && h.data[0] == 12.0);
+    }
 
     #[test]
     fn infinite_and_huge_nodata_values() {

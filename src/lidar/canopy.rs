@@ -53,7 +53,14 @@ pub fn canopy_height_model(cloud: &Cloud, path: &Path, crs: Option<Crs>, p: &Can
     let (grid, left, top) = highest_above(cloud, p.cell_m, |x, y| dtm.height(x, y));
     let transform = GeoTransform::north_up(left, top, p.cell_m, p.cell_m);
     let georef = GeoRef::new(transform, crs, grid.width, grid.height);
-    Ok(Raster { bands: vec![grid], kind: SampleKind::F32, nodata: None, georef, path: path.to_path_buf() })
+    Ok(Raster {
+        bands: vec![grid],
+        kind: SampleKind::F32,
+        nodata: None,
+        georef,
+        path: path.to_path_buf(),
+        height: None,
+    })
 }
 
 /// Step 2: the highest height above `terrain` per cell, with the world left and top edges.

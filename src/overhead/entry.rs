@@ -17,6 +17,9 @@ pub enum Overhead<'a> {
     Raster(&'a Raster),
     /// A GeoTIFF file, read tile by tile (images larger than memory work).
     File(&'a Path),
+    /// A GeoTIFF image and a canopy height model on its grid, read tile by tile side by side
+    /// (for a canopy classifier trained with the height, `pixel_model::HEIGHT_FEATURE`).
+    FileAndHeight(&'a Path, &'a Path),
 }
 
 /// How a run is carried out (not what it computes: the output does not depend on these).
@@ -46,6 +49,7 @@ impl Default for CrownOptions {
 pub fn crowns(input: Overhead<'_>, p: &CrownParams, o: &CrownOptions) -> Result<CrownMap> {
     match input {
         Overhead::File(path) => tiles::run_tiled(path, p, o.tile_px, o.progress),
+        Overhead::FileAndHeight(path, h) => tiles::run_tiled_with(path, Some(h), p, o.tile_px, o.progress, None),
         Overhead::Raster(r) => {
             let t0 = Instant::now();
             let st = run(r, p)?;

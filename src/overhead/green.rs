@@ -244,6 +244,15 @@ pub fn check_rgb(r: &Raster) -> Result<f32> {
     check_bands(r, Index::Gmr)
 }
 
+/// Checks the raster has what the first stage `p` reads (the bands of its index, or the
+/// height model its classifier was trained with) and returns its 0-255 scale factor.
+pub fn check_green(r: &Raster, p: &GreenParams) -> Result<f32> {
+    if let (Method::Classifier, Some(m)) = (p.method, &p.model) {
+        m.check_input(r)?;
+    }
+    check_bands(r, p.index)
+}
+
 /// Checks the raster has the bands `index` reads and returns its 0-255 scale factor.
 pub fn check_bands(r: &Raster, index: Index) -> Result<f32> {
     if r.bands.len() < 3 {
@@ -337,6 +346,7 @@ mod tests {
             nodata: None,
             georef: GeoRef::new(GeoTransform::north_up(0.0, 0.0, 1.0, 1.0), Crs::from_epsg(32617).unwrap(), w, 1),
             path: "t.tif".into(),
+            height: None,
         }
     }
 

@@ -199,7 +199,7 @@ pub fn run_rgb(r: &Raster, p: &CrownParams) -> Result<CrownStages> {
 
 /// [`run_rgb`] with the statistics `scene`.
 fn run_rgb_in(r: &Raster, p: &CrownParams, scene: &SceneStats) -> Result<CrownStages> {
-    let own = green::check_bands(r, p.green.index)?;
+    let own = green::check_green(r, &p.green)?;
     let scene = SceneStats { scale: Some(scene.scale.unwrap_or(own)), ..*scene };
     let k = resample::factor(r.georef.pixel_m, &p.resample);
     if k == 1 {

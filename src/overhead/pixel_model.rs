@@ -4,7 +4,9 @@
 //!
 //! 1. Features of a pixel ([`FEATURE_NAMES`]): its chromatic red and green, VARI, the
 //!    thesis's `g - r/2 - b/2` and its luminance (0-255), and the mean and standard deviation
-//!    of the luminance over a square of about [`WINDOW_M`] (local brightness and texture).
+//!    of the luminance over a square of about [`WINDOW_M`] (local brightness and texture);
+//!    and [`HEIGHT_FEATURE`], the canopy height in metres, when the raster carries a canopy
+//!    height model on its grid ([`Raster::height`]; no data counts as 0 m).
 //! 2. [`train`]: the pixels within [`CANOPY_SHARE`] of a label's radius of its centre are
 //!    canopy; the pixels of the labelled area farther than [`GROUND_FACTOR`] radii from every
 //!    label are not (label every crown of the area you label). At most [`MAX_SAMPLES`] of
@@ -24,10 +26,12 @@ use crate::raster::Grid;
 
 use super::green::{luma, Index};
 
-/// Number of features.
+/// Number of colour and texture features.
 pub const N: usize = 7;
-/// The features, in the order of the model's weights.
+/// The colour and texture features, in the order of the model's weights.
 pub const FEATURE_NAMES: [&str; N] = ["r_chroma", "g_chroma", "vari", "gmr", "luma", "luma_mean", "luma_std"];
+/// The height feature, after the others, in a model trained on a raster with a height model.
+pub const HEIGHT_FEATURE: &str = "chm_height_m";
 /// Side of the square of the texture features, metres.
 pub const WINDOW_M: f64 = 1.0;
 /// Canopy samples lie within this share of a label's radius of its centre.
@@ -43,14 +47,15 @@ const C: f64 = 1.0;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PixelModel {
-    /// Feature names, in order (checked on load).
+    /// Feature names, in order (checked on load): [`FEATURE_NAMES`], then
+    /// [`HEIGHT_FEATURE`] when the model reads a height model.
     pub features: Vec<String>,
     /// Feature means of the training pixels.
-    pub mean: [f64; N],
+    pub mean: Vec<f64>,
     /// Feature standard deviations of the training pixels.
-    pub scale: [f64; N],
+    pub scale: Vec<f64>,
     /// Hyperplane weights on the standardised features.
-    pub weights: [f64; N],
+    pub weights: Vec<f64>,
     /// Hyperplane offset: canopy when `w . x + bias > 0`.
     pub bias: f64,
     /// Side of the texture square, metres.
@@ -73,10 +78,20 @@ pub struct Disc {
 impl PixelModel {
     /// `Err` naming the problem when the model does not fit this version's features.
     pub fn check(&self) -> Result<()> {
-        if self.features.iter().map(String::as_str).ne(FEATURE_NAMES) {
+        let n = if self.uses_height() { N + 1 } else { N };
+        if self.features.iter().take(N).map(String::as_str).ne(FEATURE_NAMES) || self.features.len() != n {
             return Err(Error::param(
                 None,
-                format!("crowns.green.model: features {:?} differ from {FEATURE_NAMES:?}", self.features),
+                format!(
+                    "crowns.green.model: features {:?} differ from {FEATURE_NAMES:?} (and {HEIGHT_FEATURE:?} last, if any)",
+                    self.features
+                ),
+            ));
+        }
+        if [&self.mean, &self.scale, &self.weights].iter().any(|v| v.len() != n) {
+            return Err(Error::param(
+                None,
+                format!("crowns.green.model: mean, scale and weights need {n} numbers each"),
             ));
         }
         let mut numbers = self.mean.iter().chain(&self.scale).chain(&self.weights).chain([&self.bias, &self.window_m]);
@@ -86,9 +101,27 @@ impl PixelModel {
         Ok(())
     }
 
-    /// The SVM's decision value of one feature vector (> 0: canopy).
-    pub fn decision(&self, f: &[f32; N]) -> f64 {
-        (0..N).map(|k| self.weights[k] * (f64::from(f[k]) - self.mean[k]) / self.scale[k]).sum::<f64>() + self.bias
+    /// True when the model reads the canopy height ([`HEIGHT_FEATURE`]).
+    pub fn uses_height(&self) -> bool {
+        self.features.last().is_some_and(|f| f == HEIGHT_FEATURE)
+    }
+
+    /// The SVM's decision value of one feature vector (> 0: canopy); the height, last, is
+    /// read only by a model that uses it.
+    pub fn decision(&self, f: &[f32; N + 1]) -> f64 {
+        let k = self.weights.len().min(N + 1);
+        (0..k).map(|k| self.weights[k] * (f64::from(f[k]) - self.mean[k]) / self.scale[k]).sum::<f64>() + self.bias
+    }
+
+    /// `Err` naming the file when the model reads the canopy height and `r` carries none.
+    pub fn check_input(&self, r: &Raster) -> Result<()> {
+        if self.uses_height() && r.height.is_none() {
+            return Err(Error::format(
+                &r.path,
+                "the canopy classifier was trained with a canopy height model: give the CHM on this image's grid (--height CHM.tif)",
+            ));
+        }
+        Ok(())
     }
 
     /// The canopy probability of every pixel of `r` (samples times `scale` on 0-255); NaN
@@ -126,7 +159,7 @@ impl Texture {
         Texture { luma, mean: mean.iter().map(|&m| m as f32).collect(), std }
     }
 
-    fn features(&self, r: &Raster, scale: f32, i: usize) -> [f32; N] {
+    fn features(&self, r: &Raster, scale: f32, i: usize) -> [f32; N + 1] {
         let px = [r.bands[0].data[i], r.bands[1].data[i], r.bands[2].data[i], 0.0];
         let sum = px[0] + px[1] + px[2];
         let chroma = |v: f32| if sum > 0.0 { v / sum } else { 1.0 / 3.0 };
@@ -138,6 +171,7 @@ impl Texture {
             self.luma[i],
             self.mean[i],
             self.std[i],
+            r.height.as_ref().map_or(0.0, |h| h.data[i]).max(0.0), // NaN (no data) counts as 0
         ]
     }
 }
@@ -197,31 +231,43 @@ pub fn train(
     };
     let (canopy, ground) = (pick(canopy, &mut rng), pick(ground, &mut rng));
     let t = Texture::of(r, scale, WINDOW_M);
-    let f: Vec<[f32; N]> = canopy.iter().chain(&ground).map(|&i| t.features(r, scale, i)).collect();
+    let f: Vec<[f32; N + 1]> = canopy.iter().chain(&ground).map(|&i| t.features(r, scale, i)).collect();
     let y: Vec<bool> = (0..f.len()).map(|k| k < canopy.len()).collect();
-    let (mean, sd) = standardisation(&f);
-    let x: Vec<[f64; N + 1]> = f
-        .iter()
-        .map(|v| {
-            let mut row = [1.0; N + 1];
-            (0..N).for_each(|k| row[k] = (f64::from(v[k]) - mean[k]) / sd[k]);
-            row
-        })
-        .collect();
-    let w = train_dcd(&x, &y, C, seed);
-    let mut weights = [0.0; N];
-    weights.copy_from_slice(&w[..N]);
+    let mut features = FEATURE_NAMES.map(String::from).to_vec();
+    let (weights, bias, mean, sd) = if r.height.is_some() {
+        features.push(HEIGHT_FEATURE.into());
+        fit::<{ N + 1 }, { N + 2 }>(&f, &y, seed)
+    } else {
+        let colour: Vec<[f32; N]> = f.iter().map(|v| std::array::from_fn(|k| v[k])).collect();
+        fit::<N, { N + 1 }>(&colour, &y, seed)
+    };
     let m = PixelModel {
-        features: FEATURE_NAMES.iter().map(|s| s.to_string()).collect(),
+        features,
         mean,
         scale: sd,
         weights,
-        bias: w[N],
+        bias,
         window_m: WINDOW_M,
         samples: [canopy.len(), ground.len()],
     };
     m.check()?;
     Ok(m)
+}
+
+/// The linear SVM on the standardised features `f` of `D` (with the bias, `B = D + 1`)
+/// columns: weights, bias, feature means and standard deviations.
+fn fit<const D: usize, const B: usize>(f: &[[f32; D]], y: &[bool], seed: u64) -> (Vec<f64>, f64, Vec<f64>, Vec<f64>) {
+    let (mean, sd) = standardisation(f);
+    let x: Vec<[f64; B]> = f
+        .iter()
+        .map(|v| {
+            let mut row = [1.0; B];
+            (0..D).for_each(|k| row[k] = (f64::from(v[k]) - mean[k]) / sd[k]);
+            row
+        })
+        .collect();
+    let w = train_dcd(&x, y, C, seed);
+    (w[..D].to_vec(), w[D], mean.to_vec(), sd.to_vec())
 }
 
 /// The valid pixels within any of `discs` (at least the pixel under each centre).
@@ -303,6 +349,7 @@ mod tests {
             nodata: None,
             georef: GeoRef::new(GeoTransform::north_up(0.0, 20.0, 0.1, 0.1), Crs::from_epsg(32617).unwrap(), w, w),
             path: "lawn.tif".into(),
+            height: None,
         }
     }
 
@@ -331,6 +378,62 @@ mod tests {
         let stroke = [Disc { x, y, r: 1.0 }, Disc { x: x + 1.0, y, r: 1.0 }];
         let m = train(&r, 1.0, &far, &stroke, [0.0, 0.0, 20.0, 20.0], 1).unwrap();
         assert!(m.samples[1] > 0 && *m.probability(&r, 1.0).get(100, 100) < 0.5, "{:?}", m.samples);
+    }
+
+    #[test]
+    fn a_height_model_separates_canopy_from_ground_of_the_same_colour() {
+        let centres = [(40.0, 40.0), (140.0, 60.0), (60.0, 150.0), (150.0, 150.0)];
+        let mut r = lawn(200, &centres);
+        // The same colour and texture inside and outside the crowns: only the height differs.
+        r.bands = r
+            .bands
+            .iter()
+            .map(|b| Grid::from_vec(200, 200, (0..b.len()).map(|i| 90.0 + (i % 7) as f32).collect()))
+            .collect();
+        let inside = |i: usize| {
+            centres.iter().any(|&(cx, cy)| ((i % 200) as f64 + 0.5 - cx).hypot((i / 200) as f64 + 0.5 - cy) < 12.0)
+        };
+        let heights = (0..200 * 200).map(|i| {
+            if inside(i) {
+                15.0
+            } else if i % 11 == 0 {
+                f32::NAN
+            } else {
+                0.3
+            }
+        });
+        let discs: Vec<Disc> = centres
+            .iter()
+            .map(|&(c, rw)| {
+                let (x, y) = r.georef.to_map(c, rw);
+                Disc { x, y, r: 1.2 }
+            })
+            .collect();
+        let area = [0.0, 0.0, 20.0, 20.0];
+        // The mean probability over the crowns' pixels and over the ground's.
+        let means = |p: &Grid<f32>| {
+            let mean = |crown: bool| {
+                let v: Vec<f64> = (0..p.len()).filter(|&i| inside(i) == crown).map(|i| f64::from(p.data[i])).collect();
+                v.iter().sum::<f64>() / v.len() as f64
+            };
+            (mean(true), mean(false))
+        };
+        let colour_only = train(&r, 1.0, &discs, &[], area, 1).unwrap();
+        let (crown, ground) = means(&colour_only.probability(&r, 1.0));
+        assert!((crown - ground).abs() < 0.2, "colour alone told them apart: {crown:.2} {ground:.2}");
+        r.height = Some(Grid::from_vec(200, 200, heights.collect()));
+        let m = train(&r, 1.0, &discs, &[], area, 1).unwrap();
+        assert!(m.uses_height() && m.features.len() == N + 1 && m.weights.len() == N + 1);
+        let (crown, ground) = means(&m.probability(&r, 1.0));
+        assert!(crown > 0.8 && ground < 0.2, "with the height: {crown:.2} {ground:.2}");
+        // A model with the height needs a raster with one; a colour model loads from its JSON.
+        r.height = None;
+        assert!(m.check_input(&r).unwrap_err().to_string().contains("--height"));
+        let back: PixelModel = serde_json::from_str(&serde_json::to_string(&colour_only).unwrap()).unwrap();
+        assert!(!back.uses_height() && back.check().is_ok() && colour_only.check_input(&r).is_ok());
+        let mut short = m.clone();
+        short.weights.pop();
+        assert!(short.check().unwrap_err().to_string().contains("8 numbers"));
     }
 
     #[test]

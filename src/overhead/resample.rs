@@ -86,7 +86,27 @@ pub fn downsample(r: &Raster, k: usize) -> Raster {
     }
     let bands = out.into_iter().map(|d| Grid::from_vec(ow, oh, d)).collect();
     let georef = scaled_georef(&r.georef, k, w, h);
-    Raster { bands, kind: r.kind, nodata: None, georef, path: r.path.clone() }
+    let height = r.height.as_ref().map(|g| block_mean(g, k));
+    Raster { bands, kind: r.kind, nodata: None, georef, path: r.path.clone(), height }
+}
+
+/// The grid averaged over `k x k` blocks, NaN cells left out (partial blocks at the right
+/// and bottom edges average what they hold; a block of NaN only is NaN).
+pub fn block_mean(g: &Grid<f32>, k: usize) -> Grid<f32> {
+    let k = k.max(1);
+    let (ow, oh) = (g.width.div_ceil(k), g.height.div_ceil(k));
+    let mut sum = vec![(0.0f64, 0u32); ow * oh];
+    for (i, &v) in g.data.iter().enumerate() {
+        if v.is_finite() {
+            let s = &mut sum[(i / g.width / k) * ow + (i % g.width) / k];
+            *s = (s.0 + f64::from(v), s.1 + 1);
+        }
+    }
+    Grid::from_vec(
+        ow,
+        oh,
+        sum.iter().map(|&(s, n)| if n == 0 { f32::NAN } else { (s / f64::from(n)) as f32 }).collect(),
+    )
 }
 
 /// Adds one input row into the block sums (`k` pixels per block).
@@ -123,7 +143,23 @@ mod tests {
             nodata: None,
             georef: GeoRef::new(GeoTransform::north_up(500.0, 900.0, 0.1, 0.1), Crs::from_epsg(32617).unwrap(), w, h),
             path: "t.tif".into(),
+            height: None,
         }
+    }
+
+    #[test]
+    fn block_mean_leaves_out_nan_and_averages_partial_blocks() {
+        let g = Grid::from_vec(3, 2, vec![1.0, 3.0, 5.0, f32::NAN, 2.0, f32::NAN]);
+        let m = block_mean(&g, 2);
+        assert_eq!((m.width, m.height), (2, 1));
+        assert_eq!(m.data[0], 2.0);
+        assert_eq!(m.data[1], 5.0);
+        assert!(block_mean(&Grid::from_vec(1, 1, vec![f32::NAN]), 2).data[0].is_nan());
+        // The height model of a raster is averaged with its bands.
+        let mut r = raster(4, 4, |x, _| x as f32, SampleKind::U8);
+        r.height = Some(Grid::from_vec(4, 4, (0..16).map(|i| (i % 4) as f32).collect()));
+        let d = downsample(&r, 2);
+        assert_eq!(d.height.as_ref().map(|h| h.data.clone()), Some(vec![0.5, 2.5, 0.5, 2.5]));
     }
 
     #[test]

@@ -73,7 +73,7 @@ pub fn resume(r: &Raster, p: &CrownParams, prev: &CrownStages, from: Stage) -> R
     let px = r.georef.pixel_m;
     let mut st = prev.clone();
     let mut t = StageTimes::default(); // only the stages run again
-    let scale = green::check_bands(r, p.green.index)?;
+    let scale = green::check_green(r, &p.green)?;
     if from <= Stage::Index {
         st.green_index = Some(t.time("green_index", || green::green_index(r, scale, &p.green)));
         // 1.

@@ -135,7 +135,7 @@ impl SceneStats {
 /// Pass 1 on the window `r` (input pixels): the sums over `core`, a rectangle of the working
 /// grid (see [`work_core`]).
 pub fn grey_sums(r: &Raster, p: &CrownParams, core: Rect) -> Result<GreySums> {
-    green::check_bands(r, p.green.index)?;
+    green::check_green(r, &p.green)?;
     let work = working(r, p);
     let (w, h) = (work.width(), work.height());
     let (rb, gb, bb) = (&work.bands[0].data, &work.bands[1].data, &work.bands[2].data);
@@ -159,7 +159,7 @@ pub fn grey_sums(r: &Raster, p: &CrownParams, core: Rect) -> Result<GreySums> {
 /// Pass 2 on the window `r` (input pixels) with pass 1's statistics: the sums over `core`,
 /// a rectangle of the working grid.
 pub fn crown_sums(r: &Raster, p: &CrownParams, stats: &SceneStats, core: Rect) -> Result<CrownSums> {
-    let own = green::check_bands(r, p.green.index)?;
+    let own = green::check_green(r, &p.green)?;
     let work = working(r, p);
     let px = work.georef.pixel_m;
     let scale = stats.scale.unwrap_or(own);

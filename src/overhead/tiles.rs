@@ -19,8 +19,9 @@ use web_time::Instant;
 
 use crate::error::{Error, Result};
 use crate::geo::GeoRef;
-use crate::io::geotiff::{GeoTiff, Raster, SampleKind};
+use crate::io::geotiff::{check_height_grid, GeoTiff, Raster, SampleKind};
 use crate::map::Constellation;
+use crate::overhead::resample::block_mean;
 use crate::overhead::scene::{self, CrownSums, GreySums, Rect, SceneStats};
 use crate::overhead::{resolve_source_of, run_in_scene, to_constellation, Crown, CrownParams, Source, StageTimes};
 
@@ -74,10 +75,29 @@ pub fn run_tiled_in(
     progress: bool,
     bbox: Option<MapBox>,
 ) -> Result<CrownMap> {
+    run_tiled_with(path, None, p, tile_px, progress, bbox)
+}
+
+/// [`run_tiled_in`] with the canopy height model `height` (a GeoTIFF on the image's grid)
+/// read beside each window as its [`Raster::height`], for a canopy classifier trained with
+/// one.
+pub fn run_tiled_with(
+    path: &Path,
+    height: Option<&Path>,
+    p: &CrownParams,
+    tile_px: usize,
+    progress: bool,
+    bbox: Option<MapBox>,
+) -> Result<CrownMap> {
     let t0 = Instant::now();
     p.validate()?;
     let tif = GeoTiff::open(path)?;
     let (w, h, px) = (tif.width, tif.height, tif.georef.pixel_m);
+    if let Some(hp) = height {
+        let chm = GeoTiff::open(hp)?;
+        let chm_grid = (hp, &chm.georef, (chm.width, chm.height), chm.samples);
+        check_height_grid((path, &tif.georef, (w, h)), chm_grid)?;
+    }
     // Cores and overlaps in whole working-resolution blocks, so that every tile averages the
     // same blocks as a whole-image run.
     let k = super::resample::factor(px, &p.resample);
@@ -94,6 +114,7 @@ pub fn run_tiled_in(
     let bin = if params.source != Source::Chm && tif.samples >= 3 && tif.can_bin() { k } else { 1 };
     let mut job = TileJob {
         path,
+        height,
         params: &params,
         ov,
         k,
@@ -107,7 +128,7 @@ pub fn run_tiled_in(
         job.scene = job.scene_of(&self::cores(w, h, tile, k), tif.kind)?;
     }
     let per_core: Vec<Result<(Vec<Crown>, StageTimes)>> =
-        cores.par_iter().map_init(|| None, |handle: &mut Option<GeoTiff>, core| job.run_core(handle, *core)).collect();
+        cores.par_iter().map_init(Handles::default, |handles, core| job.run_core(handles, *core)).collect();
     if progress && cores.len() > 1 {
         eprintln!();
     }
@@ -128,9 +149,18 @@ pub fn run_tiled_in(
     Ok(CrownMap { crowns, constellation, width: w, height: h, pixel_m: px, tiles: cores.len(), ms, times })
 }
 
+/// One worker's open files: the image and the height model beside it.
+#[derive(Default)]
+struct Handles {
+    image: Option<GeoTiff>,
+    height: Option<GeoTiff>,
+}
+
 /// What every tile of one run shares.
 struct TileJob<'a> {
     path: &'a Path,
+    /// The canopy height model on the image's grid, read beside each window.
+    height: Option<&'a Path>,
     params: &'a CrownParams,
     /// Overlap and decode binning, input pixels, and the working block size.
     ov: usize,
@@ -149,7 +179,7 @@ impl TileJob<'_> {
     /// pixels, and the time of each stage.
     fn run_core(
         &self,
-        handle: &mut Option<GeoTiff>,
+        handle: &mut Handles,
         (x0, y0, cw, ch): (usize, usize, usize, usize),
     ) -> Result<(Vec<Crown>, StageTimes)> {
         let mut times = StageTimes::default();
@@ -178,23 +208,26 @@ impl TileJob<'_> {
 
     /// The window of `core` with `ov` pixels around it (clipped at the image's top and left),
     /// and its top-left pixel.
-    fn read(
-        &self,
-        handle: &mut Option<GeoTiff>,
-        (x0, y0, cw, ch): Rect,
-        ov: usize,
-    ) -> Result<(Raster, (usize, usize))> {
-        let tif = match handle {
+    fn read(&self, handles: &mut Handles, (x0, y0, cw, ch): Rect, ov: usize) -> Result<(Raster, (usize, usize))> {
+        let tif = match &mut handles.image {
             Some(t) => t,
-            None => handle.insert(GeoTiff::open(self.path)?),
+            none => none.insert(GeoTiff::open(self.path)?),
         };
         let (wx, wy) = (x0.saturating_sub(ov), y0.saturating_sub(ov));
         let (ww, wh) = (cw + (x0 - wx) + ov, ch + (y0 - wy) + ov);
-        let win = if self.bin > 1 {
+        let mut win = if self.bin > 1 {
             tif.read_window_binned(wx, wy, ww, wh, self.bin)?
         } else {
             tif.read_window(wx, wy, ww, wh)?
         };
+        if let Some(hp) = self.height {
+            let chm = match &mut handles.height {
+                Some(t) => t,
+                none => none.insert(GeoTiff::open(hp)?),
+            };
+            let h = chm.read_window(wx, wy, ww, wh)?.band_or_nan(0);
+            win.height = Some(if self.bin > 1 { block_mean(&h, self.bin) } else { h });
+        }
         Ok((win, (wx, wy)))
     }
 
@@ -204,26 +237,20 @@ impl TileJob<'_> {
         let p = self.params;
         let grey = cores
             .par_iter()
-            .map_init(
-                || None,
-                |h, &c| {
-                    let (win, at) = self.read(h, c, 0)?;
-                    scene::grey_sums(&win, p, scene::work_core(c, at, self.k))
-                },
-            )
+            .map_init(Handles::default, |h, &c| {
+                let (win, at) = self.read(h, c, 0)?;
+                scene::grey_sums(&win, p, scene::work_core(c, at, self.k))
+            })
             .collect::<Result<Vec<_>>>()?
             .into_iter()
             .fold(GreySums::default(), |a, b| a + b); // in tile order: the same sums on any pool
         let first = SceneStats::from_grey(&grey, kind);
         let crowns = cores
             .par_iter()
-            .map_init(
-                || None,
-                |h, &c| {
-                    let (win, at) = self.read(h, c, self.ov)?;
-                    scene::crown_sums(&win, p, &first, scene::work_core(c, at, self.k))
-                },
-            )
+            .map_init(Handles::default, |h, &c| {
+                let (win, at) = self.read(h, c, self.ov)?;
+                scene::crown_sums(&win, p, &first, scene::work_core(c, at, self.k))
+            })
             .collect::<Result<Vec<_>>>()?
             .into_iter()
             .fold(CrownSums::default(), |a, b| a + b);

@@ -176,6 +176,7 @@ mod tests {
             nodata: None,
             georef,
             path: std::path::PathBuf::new(),
+            height: None,
         };
         let truth: Vec<Pose2> = (0..50).map(|k| Pose2::new(10.0 + k as f64, 50.0, 0.0)).collect();
         let off: Vec<Option<Pose2>> = truth.iter().map(|p| Some(Pose2::new(p.e, p.n + 5.0, 0.0))).collect();
