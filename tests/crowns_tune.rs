@@ -203,14 +203,9 @@ fn a_fold_scores_only_its_own_area() {
 /// A canopy classifier trained on the Kootenay orthophoto with its CHM beside it, from the
 /// default CHM crowns of a 40 m square (a mechanism check, not a score), as a crowns preset.
 fn height_preset(ortho: &Path, chm: &Path, out: &Path) -> CrownParams {
-    use canopus::overhead::Source;
+    let (tops, area) = common::chm_crowns_in_a_square(chm);
+    let discs: Vec<Disc> = tops.iter().map(|&(x, y)| Disc { x, y, r: 1.0 }).collect();
     let c = read_raster(chm).unwrap();
-    let trees = run(&c, &CrownParams { source: Source::Chm, ..CrownParams::default() }).unwrap().constellation.trees;
-    let (x0, y0) = (trees[0].easting - 20.0, trees[0].northing - 20.0);
-    let area = [x0, y0, x0 + 40.0, y0 + 40.0];
-    let inside =
-        |t: &&canopus::MapTree| t.easting >= x0 && t.easting < area[2] && t.northing >= y0 && t.northing < area[3];
-    let discs: Vec<Disc> = trees.iter().filter(inside).map(|t| Disc { x: t.easting, y: t.northing, r: 1.0 }).collect();
     let r = read_raster(ortho).unwrap().with_height(&c).unwrap();
     let model = canopus::overhead::pixel_model::train(&r, 1.0, &discs, &[], area, 1).unwrap();
     assert!(model.uses_height());

@@ -99,14 +99,10 @@ fn a_chm_opened_runs_the_chm_pipeline_and_its_fit_shows_the_local_maximum_filter
     use canopus::app::labels::{save, Label, LabelKind};
     let Some(chm) = common::data_file("ForestTools/kootenayCHM.tif") else { return };
     // Labels: the default CHM crowns of a 40 m square (a mechanism check, not a score).
-    let r = canopus::io::geotiff::read_raster(&chm).unwrap();
-    let p = canopus::overhead::CrownParams { source: canopus::overhead::Source::Chm, ..Default::default() };
-    let trees = canopus::overhead::run(&r, &p).unwrap().constellation.trees;
-    let (x0, y0) = (trees[0].easting - 20.0, trees[0].northing - 20.0);
-    let inside = trees.iter().filter(|t| t.easting >= x0 && t.easting < x0 + 40.0 && t.northing >= y0);
-    let labels: Vec<Label> = inside
-        .filter(|t| t.northing < y0 + 40.0)
-        .map(|t| Label { kind: LabelKind::Crown, x: t.easting, y: t.northing, radius_m: 1.0 })
+    let labels: Vec<Label> = common::chm_crowns_in_a_square(&chm)
+        .0
+        .into_iter()
+        .map(|(x, y)| Label { kind: LabelKind::Crown, x, y, radius_m: 1.0 })
         .collect();
     assert!(labels.len() >= 8, "{} labels", labels.len());
     let dir = tempfile::tempdir().unwrap();
@@ -130,14 +126,10 @@ fn a_chm_opened_beside_the_orthophoto_reaches_the_classifier_of_the_fit() {
     let Some(ortho) = common::data_file("ForestTools/kootenayOrtho.tif") else { return };
     let Some(chm) = common::data_file("ForestTools/kootenayCHM.tif") else { return };
     // Labels: the default CHM crowns of a 40 m square (a mechanism check, not a score).
-    let r = canopus::io::geotiff::read_raster(&chm).unwrap();
-    let p = canopus::overhead::CrownParams { source: canopus::overhead::Source::Chm, ..Default::default() };
-    let trees = canopus::overhead::run(&r, &p).unwrap().constellation.trees;
-    let (x0, y0) = (trees[0].easting - 20.0, trees[0].northing - 20.0);
-    let labels: Vec<Label> = trees
-        .iter()
-        .filter(|t| t.easting >= x0 && t.easting < x0 + 40.0 && t.northing >= y0 && t.northing < y0 + 40.0)
-        .map(|t| Label { kind: LabelKind::Crown, x: t.easting, y: t.northing, radius_m: 1.0 })
+    let labels: Vec<Label> = common::chm_crowns_in_a_square(&chm)
+        .0
+        .into_iter()
+        .map(|(x, y)| Label { kind: LabelKind::Crown, x, y, radius_m: 1.0 })
         .collect();
     let dir = tempfile::tempdir().unwrap();
     let csv = dir.path().join("tops.csv");

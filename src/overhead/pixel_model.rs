@@ -335,11 +335,27 @@ mod tests {
     use crate::geo::{Crs, GeoRef, GeoTransform};
     use crate::io::geotiff::SampleKind;
 
+    const CENTRES: [(f64, f64); 4] = [(40.0, 40.0), (140.0, 60.0), (60.0, 150.0), (150.0, 150.0)];
+
+    /// True when pixel `i` of a `w`-wide image lies within 12 px of one of `centres`.
+    fn in_crown(w: usize, centres: &[(f64, f64)], i: usize) -> bool {
+        centres.iter().any(|&(cx, cy)| ((i % w) as f64 + 0.5 - cx).hypot((i / w) as f64 + 0.5 - cy) < 12.0)
+    }
+
+    /// Labels of 1.2 m at the crown centres (pixels) of `r`.
+    fn discs_at(r: &Raster, centres: &[(f64, f64)]) -> Vec<Disc> {
+        centres
+            .iter()
+            .map(|&(c, rw)| {
+                let (x, y) = r.georef.to_map(c, rw);
+                Disc { x, y, r: 1.2 }
+            })
+            .collect()
+    }
+
     /// Dark green discs on a brighter, greener lawn (the thesis index prefers the lawn).
     fn lawn(w: usize, centres: &[(f64, f64)]) -> Raster {
-        let inside = |i: usize| {
-            centres.iter().any(|&(cx, cy)| ((i % w) as f64 + 0.5 - cx).hypot((i / w) as f64 + 0.5 - cy) < 12.0)
-        };
+        let inside = |i: usize| in_crown(w, centres, i);
         let band = |on: f32, off: f32| {
             Grid::from_vec(w, w, (0..w * w).map(|i| if inside(i) { on } else { off + (i % 7) as f32 }).collect())
         };
@@ -355,15 +371,8 @@ mod tests {
 
     #[test]
     fn learns_dark_canopy_on_a_greener_lawn_and_checks_its_features() {
-        let centres = [(40.0, 40.0), (140.0, 60.0), (60.0, 150.0), (150.0, 150.0)];
-        let r = lawn(200, &centres);
-        let discs: Vec<Disc> = centres
-            .iter()
-            .map(|&(c, rw)| {
-                let (x, y) = r.georef.to_map(c, rw);
-                Disc { x, y, r: 1.2 }
-            })
-            .collect();
+        let r = lawn(200, &CENTRES);
+        let discs = discs_at(&r, &CENTRES);
         let m = train(&r, 1.0, &discs, &[], [0.0, 0.0, 20.0, 20.0], 1).unwrap();
         let p = m.probability(&r, 1.0);
         assert!(*p.get(40, 40) > 0.8 && *p.get(100, 100) < 0.2, "{} {}", p.get(40, 40), p.get(100, 100));
@@ -382,17 +391,14 @@ mod tests {
 
     #[test]
     fn a_height_model_separates_canopy_from_ground_of_the_same_colour() {
-        let centres = [(40.0, 40.0), (140.0, 60.0), (60.0, 150.0), (150.0, 150.0)];
-        let mut r = lawn(200, &centres);
+        let mut r = lawn(200, &CENTRES);
         // The same colour and texture inside and outside the crowns: only the height differs.
         r.bands = r
             .bands
             .iter()
             .map(|b| Grid::from_vec(200, 200, (0..b.len()).map(|i| 90.0 + (i % 7) as f32).collect()))
             .collect();
-        let inside = |i: usize| {
-            centres.iter().any(|&(cx, cy)| ((i % 200) as f64 + 0.5 - cx).hypot((i / 200) as f64 + 0.5 - cy) < 12.0)
-        };
+        let inside = |i: usize| in_crown(200, &CENTRES, i);
         let heights = (0..200 * 200).map(|i| {
             if inside(i) {
                 15.0
@@ -402,13 +408,7 @@ mod tests {
                 0.3
             }
         });
-        let discs: Vec<Disc> = centres
-            .iter()
-            .map(|&(c, rw)| {
-                let (x, y) = r.georef.to_map(c, rw);
-                Disc { x, y, r: 1.2 }
-            })
-            .collect();
+        let discs = discs_at(&r, &CENTRES);
         let area = [0.0, 0.0, 20.0, 20.0];
         // The mean probability over the crowns' pixels and over the ground's.
         let means = |p: &Grid<f32>| {

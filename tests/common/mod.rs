@@ -59,3 +59,16 @@ pub fn python_with(module: &str) -> Option<PathBuf> {
 pub fn canopus() -> std::process::Command {
     std::process::Command::new(env!("CARGO_BIN_EXE_canopus"))
 }
+
+/// The default CHM crowns of the 40 m square whose south-west corner lies 20 m south-west of
+/// the first crown of the height model `chm`, and that square `[min_e, min_n, max_e, max_n]`:
+/// labels with every crown of their area labelled, for checking a mechanism (not a score).
+pub fn chm_crowns_in_a_square(chm: &std::path::Path) -> (Vec<(f64, f64)>, [f64; 4]) {
+    use canopus::overhead::{run, CrownParams, Source};
+    let r = canopus::io::geotiff::read_raster(chm).unwrap();
+    let trees = run(&r, &CrownParams { source: Source::Chm, ..CrownParams::default() }).unwrap().constellation.trees;
+    let (x0, y0) = (trees[0].easting - 20.0, trees[0].northing - 20.0);
+    let area = [x0, y0, x0 + 40.0, y0 + 40.0];
+    let inside = trees.iter().map(|t| (t.easting, t.northing));
+    (inside.filter(|&(e, n)| e >= area[0] && e < area[2] && n >= area[1] && n < area[3]).collect(), area)
+}
